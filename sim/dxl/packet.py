@@ -1,0 +1,144 @@
+"""Protocol 2.0 packets: CRC-16, byte stuffing, encoding and stream decoding.
+
+Layout: FF FF FD 00 | ID | LEN_L LEN_H | INST | params | CRC_L CRC_H, where LEN
+counts INST + (stuffed) params + CRC. Stuffing turns every FF FF FD inside
+INST..params into FF FF FD FD; the CRC covers the stuffed bytes.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+from sim.dxl.protocol import BROADCAST_ID, CRC_POLY, HEADER, STUFF_BYTE, Instruction
+
+
+def _crc_table() -> tuple[int, ...]:
+    table = []
+    for i in range(256):
+        crc = i << 8
+        for _ in range(8):
+            crc = ((crc << 1) ^ CRC_POLY) if crc & 0x8000 else (crc << 1)
+        table.append(crc & 0xFFFF)
+    return tuple(table)
+
+
+_TABLE = _crc_table()
+
+
+def crc16(data: bytes | bytearray, crc: int = 0) -> int:
+    """CRC-16/BUYPASS (poly 0x8005, init 0, MSB first): the Dynamixel packet CRC."""
+    for b in data:
+        crc = ((crc << 8) ^ _TABLE[((crc >> 8) ^ b) & 0xFF]) & 0xFFFF
+    return crc
+
+
+def stuff(body: bytes | bytearray) -> bytes:
+    """Insert FD after every FF FF FD in `body` (INST through the last parameter)."""
+    out = bytearray()
+    run = 0  # how much of FF FF FD the tail of `out` matches
+    for b in body:
+        out.append(b)
+        if run == 2 and b == 0xFD:
+            out.append(STUFF_BYTE)
+            run = 0
+        elif b == 0xFF:
+            run = 2 if run >= 1 else 1
+        else:
+            run = 0
+    return bytes(out)
+
+
+def unstuff(body: bytes | bytearray) -> bytes:
+    """Drop the FD that follows every FF FF FD (inverse of `stuff`)."""
+    out = bytearray()
+    i, n = 0, len(body)
+    while i < n:
+        out.append(body[i])
+        if body[i] == 0xFD and i >= 2 and body[i - 1] == 0xFF and body[i - 2] == 0xFF:
+            # body[i-2:i+1] is the pattern; a following FD is the stuffing byte
+            if i + 1 < n and body[i + 1] == STUFF_BYTE:
+                i += 1
+        i += 1
+    return bytes(out)
+
+
+def encode(dxl_id: int, instruction: int, params: bytes | bytearray = b"") -> bytes:
+    """A complete packet: header, id, length, stuffed INST+params, CRC."""
+    body = stuff(bytes((instruction,)) + bytes(params))
+    length = len(body) + 2
+    head = HEADER + bytes((dxl_id & 0xFF, length & 0xFF, length >> 8))
+    crc = crc16(head + body)
+    return head + body + bytes((crc & 0xFF, crc >> 8))
+
+
+def encode_status(dxl_id: int, error: int, params: bytes | bytearray = b"") -> bytes:
+    """A status packet (INST 0x55): error byte, then the parameters."""
+    return encode(dxl_id, Instruction.STATUS, bytes((error,)) + bytes(params))
+
+
+class Packet(NamedTuple):
+    """One decoded packet; `params` is unstuffed (status packets: error byte first)."""
+
+    id: int
+    instruction: int
+    params: bytes
+    crc_ok: bool
+    raw: bytes
+
+    @property
+    def is_broadcast(self) -> bool:
+        return self.id == BROADCAST_ID
+
+
+def decode(raw: bytes) -> Packet:
+    """Decode exactly one complete packet (as `PacketDecoder` yields them)."""
+    length = raw[5] | (raw[6] << 8)
+    body = raw[7 : 7 + length - 2]
+    crc = raw[5 + 2 + length - 2] | (raw[5 + 2 + length - 1] << 8)
+    ok = crc16(raw[: 7 + length - 2]) == crc
+    data = unstuff(body)
+    return Packet(raw[4], data[0], bytes(data[1:]), ok, bytes(raw))
+
+
+class PacketDecoder:
+    """Incremental decoder: feed bytes as they arrive, take complete packets.
+
+    Garbage before a header is skipped; a length that cannot be right (under 3
+    or over `max_length`) drops the header's first byte and resynchronises.
+    """
+
+    def __init__(self, max_length: int = 1024) -> None:
+        self._buf = bytearray()
+        self.max_length = max_length
+        self.skipped = 0  # bytes discarded while hunting for a header
+
+    def feed(self, data: bytes) -> list[Packet]:
+        self._buf += data
+        out: list[Packet] = []
+        while True:
+            start = self._buf.find(HEADER[:3])
+            if start < 0:
+                keep = 2 if self._buf.endswith(b"\xff\xff") else 1 if self._buf.endswith(b"\xff") else 0
+                self.skipped += len(self._buf) - keep
+                del self._buf[: len(self._buf) - keep]
+                return out
+            if start:
+                self.skipped += start
+                del self._buf[:start]
+            if len(self._buf) < 7:
+                return out
+            length = self._buf[5] | (self._buf[6] << 8)
+            if self._buf[3] != 0x00 or length < 3 or length > self.max_length:
+                self.skipped += 1
+                del self._buf[:1]
+                continue
+            total = 7 + length
+            if len(self._buf) < total:
+                return out
+            raw = bytes(self._buf[:total])
+            del self._buf[:total]
+            out.append(decode(raw))
+
+    @property
+    def pending(self) -> int:
+        return len(self._buf)
