@@ -19,8 +19,6 @@ from sim.dxl.protocol import BROADCAST_ID, HardwareError, Instruction, StatusErr
 from sim.dxl.servo import VirtualServo
 from sim.errors import SimError
 
-RETURN_DELAY_UNIT = 2e-6  # [s] per unit of Return Delay Time
-
 
 class Reply(NamedTuple):
     """One status packet as it goes on the wire."""
@@ -124,7 +122,7 @@ class VirtualChain:
         data = encode_status(s.id, s.error_byte(error), params)
         if action.corrupt:
             data = data[:-2] + bytes((data[-2] ^ 0xFF, data[-1] ^ 0xFF))
-        delay = s.get(Reg.RETURN_DELAY_TIME) * RETURN_DELAY_UNIT + action.delay
+        delay = s.get(Reg.RETURN_DELAY_TIME) * s.table.return_delay_unit_s + action.delay
         return [Reply(s.id, data, delay)]
 
     def _status(self, s: VirtualServo, error: StatusError, params: bytes = b"") -> list[Reply]:

@@ -122,6 +122,11 @@ class ControlTable:
     center_tick: int
     eeprom_end: int
     no_load_speed_rpm: float
+    velocity_unit_rpm: float  # Profile/Present Velocity [rev/min] per unit
+    acceleration_unit_rpm2: float  # Profile Acceleration [rev/min^2] per unit
+    current_unit_a: float  # Present/Goal Current [A] per unit
+    return_delay_unit_s: float  # Return Delay Time [s] per unit
+    watchdog_unit_s: float  # Bus Watchdog [s] per unit
     registers: dict[Reg, Register]
     source: Path
 
@@ -182,6 +187,11 @@ def load_control_table(model: str = "xm430_w350") -> ControlTable:
         center_tick=int(raw["center_tick"]),
         eeprom_end=eeprom_end,
         no_load_speed_rpm=float(raw["no_load_speed_rpm"]),
+        velocity_unit_rpm=float(raw["velocity_unit_rpm"]),
+        acceleration_unit_rpm2=float(raw["acceleration_unit_rpm2"]),
+        current_unit_a=float(raw["current_unit_a"]),
+        return_delay_unit_s=float(raw["return_delay_unit_s"]),
+        watchdog_unit_s=float(raw["watchdog_unit_s"]),
         registers=regs,
         source=path,
     )

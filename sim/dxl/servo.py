@@ -19,9 +19,6 @@ from dataclasses import dataclass
 from sim.dxl.control_table import ControlTable, Reg, Register, load_control_table
 from sim.dxl.protocol import ALERT_BIT, HardwareError, StatusError
 
-RPM_UNIT = 0.229  # [rev/min] per unit of Profile Velocity / Present Velocity
-ACC_UNIT = 214.577  # [rev/min^2] per unit of Profile Acceleration
-CURRENT_UNIT = 2.69e-3  # [A] per unit of Present Current
 POSITION_MODE = 3
 AMBIENT_TEMPERATURE = 30  # [degC]
 
@@ -149,7 +146,7 @@ class VirtualServo:
         if bits & HardwareError.OVERHEATING:
             self._set(Reg.PRESENT_TEMPERATURE, self.get(Reg.TEMPERATURE_LIMIT) + 5)
         if bits & HardwareError.OVERLOAD:
-            self.motion.current = self.get(Reg.CURRENT_LIMIT) * CURRENT_UNIT
+            self.motion.current = self.get(Reg.CURRENT_LIMIT) * self.table.current_unit_a
         if self.get(Reg.SHUTDOWN) & int(bits):
             self._set(Reg.TORQUE_ENABLE, 0)
         self._refresh_present()
@@ -188,7 +185,7 @@ class VirtualServo:
         limit = self.get(Reg.BUS_WATCHDOG)
         if self.watchdog_expired or limit <= 0 or not self.torque_on:
             return
-        if self.last_instruction_time is not None and now - self.last_instruction_time > limit * 0.020:
+        if self.last_instruction_time is not None and now - self.last_instruction_time > limit * self.table.watchdog_unit_s:
             self.watchdog_expired = True
             self._set(Reg.BUS_WATCHDOG, -1)
             self._set(Reg.GOAL_POSITION, round(self.setpoint))
@@ -213,8 +210,8 @@ class VirtualServo:
         ticks = self.table.ticks_per_revolution
         pv = self.get(Reg.PROFILE_VELOCITY)
         pa = self.get(Reg.PROFILE_ACCELERATION)
-        vmax = (pv * RPM_UNIT if pv > 0 else self.table.no_load_speed_rpm) * ticks / 60.0
-        amax = pa * ACC_UNIT * ticks / 3600.0 if pa > 0 else math.inf
+        vmax = (pv * self.table.velocity_unit_rpm if pv > 0 else self.table.no_load_speed_rpm) * ticks / 60.0
+        amax = pa * self.table.acceleration_unit_rpm2 * ticks / 3600.0 if pa > 0 else math.inf
         steps = max(1, min(200, math.ceil(dt / 0.001)))
         h = dt / steps
         x, v = self.setpoint, self.setpoint_velocity
@@ -241,13 +238,13 @@ class VirtualServo:
 
     def _refresh_present(self) -> None:
         ticks = self.table.ticks_per_revolution
-        vel_unit = RPM_UNIT * ticks / 60.0  # [tick/s] per register unit
+        vel_unit = self.table.velocity_unit_rpm * ticks / 60.0  # [tick/s] per register unit
         self._set(Reg.PRESENT_POSITION, round(self.motion.position))
         self._set(Reg.PRESENT_VELOCITY, round(self.motion.velocity / vel_unit))
         self._set(Reg.POSITION_TRAJECTORY, round(self.setpoint))
         self._set(Reg.VELOCITY_TRAJECTORY, round(self.setpoint_velocity / vel_unit))
         limit = self.get(Reg.CURRENT_LIMIT)
-        self._set(Reg.PRESENT_CURRENT, max(-limit, min(limit, round(self.motion.current / CURRENT_UNIT))))
+        self._set(Reg.PRESENT_CURRENT, max(-limit, min(limit, round(self.motion.current / self.table.current_unit_a))))
         goal = self.goal_ticks()
         moving = goal is not None and (
             abs(goal - self.motion.position) > self.get(Reg.MOVING_THRESHOLD) or self.setpoint_velocity != 0

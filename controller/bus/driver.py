@@ -1,0 +1,494 @@
+"""The Dynamixel bus driver: scan, check, configure, move and read a servo table.
+
+    table = load_servo_table("op3")
+    with DynamixelBus("/dev/ttyUSB0", 2_000_000, table) as bus, bus.stop_on_signals():
+        bus.check_models()
+        bus.configure()
+        bus.torque_on()
+        while running:
+            state = bus.cycle(goals)   # sync write goals, sync read current/velocity/position
+
+Every SDK call runs on the port thread (port.py). Goals are checked (NaN ->
+error, nothing sent), clamped to the joint limits, capped per cycle and then
+converted to ticks inside Min/Max Position Limit, which configure() also writes
+into each servo. A failed cycle is retried; failures are tolerated within the
+error budget, then the driver stops the robot (torque off) and raises
+SafeStopError. Hardware errors (alert bit in a status packet) make the driver
+read Hardware Error Status, stop the robot and raise HardwareFaultError. Torque
+goes off on close(), on SIGINT/SIGTERM (stop_on_signals) and on fatal errors.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Iterable, Sequence
+from contextlib import AbstractContextManager
+from typing import NamedTuple
+
+import numpy as np
+from dynamixel_sdk import COMM_SUCCESS, GroupSyncWrite
+
+from controller.bus.control_table import ControlTable, Reg, Register, control_table_for
+from controller.bus.conversion import Converter
+from controller.bus.errors import (
+    BusConfigError,
+    BusError,
+    CommunicationError,
+    HardwareFaultError,
+    PortLostError,
+    SafeStopError,
+    ServoStatusError,
+)
+from controller.bus.port import SDK_LATENCY_MS, PortThread
+from controller.bus.safety import ErrorBudget, StepLimiter, stop_on_signals
+from controller.bus.servo_table import ServoTable
+from sim.dxl.protocol import (
+    ALERT_BIT,
+    BROADCAST_ID,
+    STATUS_OVERHEAD,
+    StatusError,
+    describe_hardware_error,
+    describe_status_error,
+)
+
+POSITION_MODE = 3
+RETRYABLE_STATUS = {StatusError.CRC}  # a servo saw a garbled packet: sending again can help
+
+
+class BusState(NamedTuple):
+    position: np.ndarray  # (n,) [rad], robot joint order
+    velocity: np.ndarray  # (n,) [rad/s]
+    current: np.ndarray  # (n,) [A]
+    stamp: float  # time.monotonic() [s] of the read
+    fresh: bool  # False: this cycle's read failed within the error budget; last good values
+
+
+class _Reply(NamedTuple):
+    data: bytes | None
+    result: int
+    error: int
+
+
+class DynamixelBus(AbstractContextManager):
+    def __init__(
+        self,
+        port: str,
+        baud: int,
+        table: ServoTable,
+        *,
+        retries: int = 3,
+        error_budget_s: float = 0.5,
+        max_step: float = 0.1,  # [rad] per cycle
+        watchdog_s: float = 0.1,  # servo-side Bus Watchdog; 0 disables
+        return_delay: int = 1,  # Return Delay Time register [2 us]
+        profile_velocity: int = 0,  # Profile Velocity register (0 = unlimited)
+        profile_acceleration: int = 0,  # Profile Acceleration register (0 = unlimited)
+        latency_ms: float = SDK_LATENCY_MS,  # the adapter's latency timer; arms reply timeouts
+        log=None,
+    ):
+        if retries < 1:
+            raise BusConfigError(f"retries must be >= 1, got {retries}")
+        self.table = table
+        tables = {control_table_for(r.model).model for r in table}
+        if len(tables) != 1:
+            raise BusConfigError(f"one bus drives one control-table layout; the table mixes {sorted(tables)}")
+        self.ct: ControlTable = control_table_for(table[0].model)
+        self.conv = Converter(table)
+        self.retries = retries
+        self.budget = ErrorBudget(error_budget_s)
+        self.limiter = StepLimiter(max_step)
+        self.watchdog_units = round(watchdog_s / self.ct.watchdog_unit_s)
+        if not 0 <= self.watchdog_units <= self.reg(Reg.BUS_WATCHDOG).max:
+            raise BusConfigError(f"watchdog_s {watchdog_s} s is outside 0..{self.reg(Reg.BUS_WATCHDOG).max * self.ct.watchdog_unit_s} s")
+        self.return_delay = return_delay
+        self.profile = (profile_velocity, profile_acceleration)
+        self._port = PortThread(port, baud, latency_ms)
+        self.log = log or (lambda msg: print(f"bus: {msg}", file=sys.stderr))
+        self.ids = list(table.ids)
+        self.stopped: str | None = None  # why the driver stopped, once it has
+        self.torque_is_on = False
+        self._last: BusState | None = None
+        self._last_cycle_end: float | None = None
+        self.stats = {"cycles": 0, "retries": 0, "failed_cycles": 0, "clamped": 0, "capped": 0}
+        first, last = Reg.PRESENT_CURRENT, Reg.PRESENT_POSITION
+        self._state_span = self.ct.span(first, last)
+
+    # -- lifetime -------------------------------------------------------------------
+    def reg(self, name: Reg) -> Register:
+        return self.ct[name]
+
+    def open(self) -> DynamixelBus:
+        self._port.open()
+        return self
+
+    def __enter__(self) -> DynamixelBus:
+        return self.open()
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Torque off (when the port still works), then close the port."""
+        try:
+            if self._port.is_open and self.torque_is_on:
+                self._torque_off_best_effort()
+        finally:
+            self._port.close()
+
+    def stop_on_signals(self):
+        """Context: SIGINT/SIGTERM turn torque off, then interrupt the program."""
+        return stop_on_signals(self.safe_stop)
+
+    @property
+    def port_path(self) -> str:
+        return self._port.path
+
+    # -- low-level transactions (run on the port thread) ---------------------------------
+    def _label(self, dxl_id: int) -> str:
+        return self.table.label(dxl_id) if dxl_id in self.table.ids else f"servo {dxl_id}"
+
+    def _unicast(self, what: str, dxl_id: int, reg: Register | None, op, tries: int | None = None) -> _Reply:
+        """Retry `op(port, ph) -> (data, result, error)` until a clean reply; raise naming
+        the servo, register and tries. Alert bits are left for the caller."""
+        tries = tries or self.retries
+        regname = reg.name.value if reg else "-"
+        detail = ""
+        for attempt in range(1, tries + 1):
+            data, result, error = self._port.call(op, f"{what} {regname} of {self._label(dxl_id)}")
+            if result != COMM_SUCCESS:
+                detail = self._port.packet.getTxRxResult(result)
+            elif error & 0x7F:
+                detail = describe_status_error(error)
+                if (error & 0x7F) not in RETRYABLE_STATUS:
+                    raise ServoStatusError(what, self._label(dxl_id), regname, attempt, detail, error)
+            else:
+                if attempt > 1:
+                    self.stats["retries"] += attempt - 1
+                return _Reply(data, result, error)
+        raise CommunicationError(what, self._label(dxl_id), regname, tries, detail)
+
+    def read_register(self, dxl_id: int, name: Reg) -> int:
+        reg = self.reg(name)
+        r = self._unicast("read", dxl_id, reg, lambda p, ph: ph.readTxRx(p, dxl_id, reg.address, reg.size))
+        return reg.decode(bytes(r.data))
+
+    def write_register(self, dxl_id: int, name: Reg, value: int) -> None:
+        reg = self.reg(name)
+        if not reg.in_range(int(value)):
+            raise BusConfigError(f"{name.value} = {value} is out of range for {self._label(dxl_id)}; "
+                                 f"valid: {reg.choices or (reg.min, reg.max)}")
+        data = list(reg.encode(int(value)))
+
+        def op(p, ph):
+            result, error = ph.writeTxRx(p, dxl_id, reg.address, reg.size, data)
+            return None, result, error
+
+        self._unicast("write", dxl_id, reg, op)
+
+    def _sync_write(self, name: Reg, values: dict[int, int]) -> None:
+        reg = self.reg(name)
+
+        def op(p, ph):
+            group = GroupSyncWrite(p, ph, reg.address, reg.size)
+            for dxl_id, v in values.items():
+                group.addParam(dxl_id, list(reg.encode(int(v))))
+            return group.txPacket()
+
+        result = self._port.call(op, f"sync write {name.value}")
+        if result != COMM_SUCCESS:
+            raise CommunicationError("sync write", "all servos", name.value, 1,
+                                     self._port.packet.getTxRxResult(result))
+
+    def _sync_read_raw(self, address: int, length: int, ids: Sequence[int]):
+        """SYNC_READ through the SDK's packet handler, one readRx per servo so that each
+        servo's error byte is kept (GroupSyncRead discards it). -> {id: _Reply}."""
+
+        def op(p, ph):
+            out = {}
+            result = ph.syncReadTx(p, address, length, list(ids), len(ids), False)
+            if result != COMM_SUCCESS:
+                return {i: _Reply(None, result, 0) for i in ids}
+            p.arm_replies(len(ids), STATUS_OVERHEAD + length)
+            for i in ids:
+                data, result, error = ph.readRx(p, i, length)
+                out[i] = _Reply(bytes(data) if result == COMM_SUCCESS else None, result, error)
+            return out
+
+        return self._port.call(op, f"sync read at {address}")
+
+    def _sync_read(self, what: str, address: int, length: int, ids: Sequence[int], regname: str):
+        """Sync read with retries of the servos that failed; -> ({id: bytes}, alert ids)."""
+        todo, got, alerts, detail = list(ids), {}, set(), {}
+        for attempt in range(1, self.retries + 1):
+            replies = self._sync_read_raw(address, length, todo)
+            failed = []
+            for i in todo:
+                r = replies[i]
+                if r.result != COMM_SUCCESS:
+                    failed.append(i)
+                    detail[i] = self._port.packet.getTxRxResult(r.result)
+                    continue
+                if r.error & ALERT_BIT:
+                    alerts.add(i)
+                if r.error & 0x7F:
+                    raise ServoStatusError(what, self._label(i), regname, attempt, describe_status_error(r.error),
+                                           r.error)
+                got[i] = r.data
+            if not failed:
+                if attempt > 1:
+                    self.stats["retries"] += attempt - 1
+                return got, alerts
+            todo = failed
+        names = ", ".join(self._label(i) for i in todo)
+        raise CommunicationError(what, names, regname, self.retries, detail[todo[0]])
+
+    def _read_all(self, name: Reg, ids: Sequence[int] | None = None) -> dict[int, int]:
+        reg = self.reg(name)
+        got, _ = self._sync_read("sync read", reg.address, reg.size, ids or self.ids, name.value)
+        return {i: reg.decode(d) for i, d in got.items()}
+
+    # -- discovery and configuration ------------------------------------------------------
+    def ping(self, dxl_id: int, tries: int | None = None) -> int:
+        """Model number of one servo (CommunicationError when it does not answer)."""
+        return self._unicast("ping", dxl_id, self.reg(Reg.MODEL_NUMBER),
+                             lambda p, ph: ph.ping(p, dxl_id), tries).data
+
+    def scan(self, ids: Iterable[int] | None = None) -> dict[int, int]:
+        """{id: model number} of the servos that answer. ids=None: one broadcast ping."""
+        if ids is None:
+            found, result = self._port.call(lambda p, ph: ph.broadcastPing(p), "broadcast ping")
+            if result != COMM_SUCCESS and not found:
+                return {}
+            return {i: v[0] for i, v in sorted(found.items())}
+        out = {}
+        for i in ids:
+            try:
+                out[i] = self.ping(i, tries=1)
+            except PortLostError:
+                raise
+            except (CommunicationError, ServoStatusError):
+                pass  # nobody (sane) at this id
+        return out
+
+    def check_models(self) -> dict[int, int]:
+        """Ping every servo of the table; error listing the missing or wrong ones."""
+        missing, wrong, found = [], [], {}
+        for r in self.table:
+            try:
+                found[r.id] = model = self.ping(r.id)
+            except CommunicationError as e:
+                if isinstance(e, PortLostError):
+                    raise
+                missing.append(r.label)
+                continue
+            expected = control_table_for(r.model).model_number
+            if model != expected:
+                wrong.append(f"{r.label} is model {model}, the table says {r.model} ({expected})")
+        if missing or wrong:
+            parts = ([f"not answering: {', '.join(missing)}"] if missing else []) + wrong
+            raise BusConfigError("servo check failed on " + self._port.path + ": " + "; ".join(parts))
+        return found
+
+    def configure(self, takeover: bool = False) -> None:
+        """Position mode, return delay, Min/Max Position Limit from the joint limits, bus
+        watchdog and profile. Refuses when a servo already has torque on, unless `takeover`."""
+        torque = self._read_all(Reg.TORQUE_ENABLE)
+        live = [self._label(i) for i, v in torque.items() if v]
+        if live and not takeover:
+            raise BusConfigError(f"torque is already on at start-up for {', '.join(live)}; refusing to "
+                                 "reconfigure a live robot (turn it off, or pass takeover=True)")
+        if live:
+            self._sync_write(Reg.TORQUE_ENABLE, {i: 0 for i in self.ids})
+        for k, r in enumerate(self.table):
+            self.write_register(r.id, Reg.OPERATING_MODE, POSITION_MODE)
+            self.write_register(r.id, Reg.RETURN_DELAY_TIME, self.return_delay)
+            self.write_register(r.id, Reg.MIN_POSITION_LIMIT, int(self.conv.tick_min[k]))
+            self.write_register(r.id, Reg.MAX_POSITION_LIMIT, int(self.conv.tick_max[k]))
+        self._port.port.return_delay_ms = self.return_delay * self.ct.return_delay_unit_s * 1e3
+        self._configure_ram(self.ids)
+
+    def _configure_ram(self, ids: Sequence[int]) -> None:
+        for i in ids:
+            self.write_register(i, Reg.PROFILE_VELOCITY, self.profile[0])
+            self.write_register(i, Reg.PROFILE_ACCELERATION, self.profile[1])
+            self.write_register(i, Reg.BUS_WATCHDOG, 0)  # clears an expired watchdog
+            self.write_register(i, Reg.BUS_WATCHDOG, self.watchdog_units)
+
+    # -- torque -------------------------------------------------------------------------------
+    def torque_on(self) -> BusState:
+        """Hold the present pose (goal = present), then torque on, servo by servo."""
+        self._check_running()
+        state = self.read_state()
+        ticks = self.conv.to_ticks(state.position)
+        self._sync_write(Reg.GOAL_POSITION, dict(zip(self.ids, ticks.tolist(), strict=True)))
+        self.limiter.reset(self.conv.to_radians(ticks))
+        self.torque_is_on = True
+        try:
+            for i in self.ids:
+                self.write_register(i, Reg.TORQUE_ENABLE, 1)
+        except BusError as e:
+            self._torque_off_best_effort()
+            raise SafeStopError(f"torque on failed, torque is off again: {e}") from e
+        self._last_cycle_end = time.monotonic()
+        return state
+
+    def torque_off(self) -> None:
+        """Torque off everywhere: broadcast, then each servo confirms (errors raised)."""
+        self._broadcast_torque_off()
+        self.torque_is_on = False
+        for i in self.ids:
+            self.write_register(i, Reg.TORQUE_ENABLE, 0)
+
+    def _broadcast_torque_off(self) -> None:
+        reg = self.reg(Reg.TORQUE_ENABLE)
+        for _ in range(2):  # twice: no status comes back from a broadcast
+            self._port.call(lambda p, ph: ph.writeTxOnly(p, BROADCAST_ID, reg.address, reg.size, [0]),
+                            "broadcast torque off")
+
+    def _torque_off_best_effort(self) -> str:
+        try:
+            self._broadcast_torque_off()
+            self.torque_is_on = False
+            return "torque off sent to all servos"
+        except BusError as e:
+            return f"torque off could NOT be sent ({e}); the servos' bus watchdog stops them"
+
+    def safe_stop(self, reason: str) -> str:
+        """Stop the robot: torque off (best effort); later cycles raise SafeStopError."""
+        if self.stopped is None:
+            self.stopped = reason
+        outcome = self._torque_off_best_effort() if self._port.is_open else \
+            "port is gone; torque off could not be sent, the servos' bus watchdog stops them"
+        self.log(f"safe stop ({reason}): {outcome}")
+        return outcome
+
+    def _check_running(self) -> None:
+        if self.stopped is not None:
+            raise SafeStopError(f"bus on {self._port.path} is stopped: {self.stopped}")
+
+    # -- the control cycle -------------------------------------------------------------------
+    def read_state(self) -> BusState:
+        """Sync read of Present Current, Velocity and Position of every servo."""
+        address, length = self._state_span
+        got, alerts = self._sync_read("sync read", address, length, self.ids, "present_current..present_position")
+        if alerts:
+            self._hardware_fault(sorted(alerts))
+        cur, vel, pos = self.reg(Reg.PRESENT_CURRENT), self.reg(Reg.PRESENT_VELOCITY), self.reg(Reg.PRESENT_POSITION)
+
+        def field(reg, i):
+            d = got[i]
+            return reg.decode(d[reg.address - address : reg.end - address])
+
+        pos_t = [field(pos, i) for i in self.ids]
+        state = BusState(
+            position=self.conv.to_radians(pos_t),
+            velocity=self.conv.velocity_to_rad_s([field(vel, i) for i in self.ids]),
+            current=self.conv.current_to_amps([field(cur, i) for i in self.ids]),
+            stamp=time.monotonic(),
+            fresh=True,
+        )
+        self._last = state
+        return state
+
+    def write_goals(self, q) -> np.ndarray:
+        """Check, clamp, cap and sync-write goals [rad]; returns the ticks sent."""
+        self._check_running()
+        q = self.conv.check(q)  # NaN / shape -> BusConfigError, nothing sent
+        if not self.torque_is_on:
+            raise BusError("write_goals before torque_on(): the goal would not move anything safely")
+        clamped = self.conv.clamp(q)
+        self.stats["clamped"] += int(np.count_nonzero(clamped != q))
+        capped = self.limiter.limit(clamped)
+        self.stats["capped"] += int(np.count_nonzero(capped != clamped))
+        ticks = self.conv.to_ticks(capped)
+        self._rearm_watchdog_if_stale()
+        self._sync_write(Reg.GOAL_POSITION, dict(zip(self.ids, ticks.tolist(), strict=True)))
+        self.limiter.commit(self.conv.to_radians(ticks))
+        return ticks
+
+    def _rearm_watchdog_if_stale(self) -> None:
+        """After a pause longer than the servo watchdog, its goals would be refused
+        (sync write has no reply to say so): clear and re-arm it first."""
+        if not self.watchdog_units or self._last_cycle_end is None:
+            return
+        if time.monotonic() - self._last_cycle_end > 0.8 * self.watchdog_units * self.ct.watchdog_unit_s:
+            self._sync_write(Reg.BUS_WATCHDOG, {i: 0 for i in self.ids})
+            self._sync_write(Reg.BUS_WATCHDOG, {i: self.watchdog_units for i in self.ids})
+
+    def cycle(self, q) -> BusState:
+        """One control cycle: write goals, read back. Within the error budget a failed
+        read returns the last good state with fresh=False; beyond it: SafeStopError."""
+        q = self.conv.check(q)
+        self._check_running()
+        now = time.monotonic()
+        try:
+            self.write_goals(q)
+            state = self.read_state()
+        except PortLostError as e:
+            self.safe_stop(f"serial port {self._port.path} lost")
+            raise SafeStopError(f"serial port {self._port.path} lost mid-run; robot stopped: {e}") from e
+        except CommunicationError as e:
+            self.stats["failed_cycles"] += 1
+            if self.budget.fail(now):
+                self.safe_stop(f"no good cycle for {now - self.budget.last_ok:.3f} s")
+                raise SafeStopError(
+                    f"communication failed for longer than the {self.budget.budget_s:.3f} s error budget "
+                    f"({self.budget.failures} failed cycles); robot stopped. Last error: {e}") from e
+            self.log(f"cycle failed within the error budget: {e}")
+            self._last_cycle_end = time.monotonic()
+            last = self._last
+            if last is None:
+                raise
+            return last._replace(fresh=False)
+        except ServoStatusError as e:
+            if not isinstance(e, HardwareFaultError):
+                self.safe_stop(str(e))
+            raise
+        self.budget.ok(now)
+        self.stats["cycles"] += 1
+        self._last_cycle_end = time.monotonic()
+        return state
+
+    # -- hardware errors -------------------------------------------------------------------------
+    def read_hardware_errors(self) -> dict[int, int]:
+        """{id: Hardware Error Status} for every servo (0 = fine)."""
+        return self._read_all(Reg.HARDWARE_ERROR_STATUS)
+
+    def _hardware_fault(self, ids: Sequence[int]) -> None:
+        bits = {}
+        for i in ids:
+            try:
+                bits[i] = self.read_register(i, Reg.HARDWARE_ERROR_STATUS)
+            except ServoStatusError as e:
+                bits[i] = -1 if e.error_byte == 0 else bits.get(i, -1)
+            except CommunicationError:
+                bits[i] = -1
+        faults = {self._label(i): (describe_hardware_error(b) if b >= 0 else "unreadable") for i, b in bits.items()}
+        err = HardwareFaultError(faults, bits)
+        self.safe_stop(str(err))
+        raise err
+
+    def reboot_faulted(self, settle_s: float = 1.0) -> list[int]:
+        """Reboot only the servos whose Hardware Error Status is set, wait for them to
+        answer again, restore their RAM settings. Torque stays off. -> rebooted ids."""
+        errors = self.read_hardware_errors()
+        faulted = [i for i, b in errors.items() if b]
+        for i in faulted:
+            self._unicast("reboot", i, None, lambda p, ph, i=i: (None, *ph.reboot(p, i)))
+        deadline = time.monotonic() + settle_s
+        for i in faulted:
+            while True:
+                try:
+                    self.ping(i, tries=1)
+                    break
+                except CommunicationError:
+                    if time.monotonic() > deadline:
+                        raise
+                    time.sleep(0.02)
+        self._configure_ram(faulted)
+        if faulted:
+            self.log("rebooted " + ", ".join(self._label(i) for i in faulted))
+        self.stopped = None
+        self.torque_is_on = False
+        return faulted

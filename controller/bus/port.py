@@ -1,0 +1,133 @@
+"""The serial port and the one thread that owns it.
+
+dynamixel-sdk is not thread-safe (`is_using` is a bare flag) and nothing stops a
+second PortHandler from opening the same device, so every SDK call of a bus
+runs on a single worker thread, one job at a time. After each job the worker
+clears `is_using`, which the SDK leaves set after Tx-only calls and when
+pyserial raises (every later call would otherwise answer PORT_BUSY).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from typing import TypeVar
+
+import serial
+from dynamixel_sdk import PacketHandler, PortHandler
+
+from controller.bus.errors import BusConfigError, PortLostError
+
+T = TypeVar("T")
+SDK_LATENCY_MS = 16.0  # the SDK's LATENCY_TIMER: an FTDI adapter's default latency timer [ms]
+
+
+class TunedPortHandler(PortHandler):
+    """PortHandler whose reply timeout uses the adapter's real latency timer.
+
+    The SDK arms every timeout as bytes x byte time + 2 x 16 ms + 2 ms; with the
+    USB latency timer set to 1 ms (as ROBOTIS recommends for the OP3) or on a
+    pty, a lost reply need not stall the loop for 34 ms.
+    """
+
+    # The factory Return Delay Time (250 x 2 us) until configure() lowers it; the SDK's
+    # formula has no term for it, and 20 servos at 0.5 ms each outlast a tight timeout.
+    return_delay_ms = 0.5
+
+    def __init__(self, port_name: str, latency_ms: float = SDK_LATENCY_MS):
+        super().__init__(port_name)
+        self.latency_ms = latency_ms
+
+    def setPacketTimeout(self, packet_length):  # noqa: N802 - SDK name
+        self.packet_start_time = self.getCurrentTime()
+        self.packet_timeout = (self.tx_time_per_byte * packet_length + self.return_delay_ms
+                               + self.latency_ms * 2.0 + 2.0)
+
+    def arm_replies(self, n_replies: int, reply_bytes: int) -> None:
+        """Timeout [ms] for `n_replies` status packets of `reply_bytes` each (sync/bulk read)."""
+        self.packet_start_time = self.getCurrentTime()
+        self.packet_timeout = (n_replies * (self.tx_time_per_byte * reply_bytes + self.return_delay_ms)
+                               + self.latency_ms * 2.0 + 2.0)
+
+
+def supported_bauds() -> list[int]:
+    probe = PortHandler("")
+    return [b for b in (9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000, 576000, 921600,
+                        1000000, 1152000, 1500000, 2000000, 2500000, 3000000, 3500000, 4000000)
+            if probe.getCFlagBaud(b) > 0]
+
+
+class PortThread:
+    """Opens `path` at `baud` on its own thread and runs SDK jobs there."""
+
+    def __init__(self, path: str, baud: int, latency_ms: float = SDK_LATENCY_MS):
+        if PortHandler(path).getCFlagBaud(baud) <= 0:
+            raise BusConfigError(f"baud rate {baud} is not accepted by dynamixel-sdk; "
+                                 f"choose one of {supported_bauds()}")
+        self.path, self.baud = path, baud
+        self.port = TunedPortHandler(path, latency_ms)
+        self.packet = PacketHandler(2.0)
+        self._pool: ThreadPoolExecutor | None = None
+        self.lost: BaseException | None = None  # set once the port failed
+
+    @property
+    def is_open(self) -> bool:
+        return self._pool is not None and self.port.is_open and self.lost is None
+
+    def open(self) -> None:
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix=f"dxl-port {self.path}")
+        try:
+            self._pool.submit(self._open).result()
+        except BaseException:
+            self._pool.shutdown(wait=True)
+            self._pool = None
+            raise
+
+    def _open(self) -> None:
+        try:
+            ok = self.port.openPort()
+        except (serial.SerialException, OSError) as e:
+            raise BusConfigError(f"cannot open port {self.path!r}: {e}") from None
+        if not ok:
+            raise BusConfigError(f"cannot open port {self.path!r} at {self.baud} baud")
+        try:
+            self.port.setBaudRate(self.baud)
+        except (serial.SerialException, OSError, ValueError) as e:
+            self.port.closePort()
+            raise BusConfigError(f"port {self.path!r} rejects {self.baud} baud: {e}") from None
+
+    def call(self, job: Callable[[PortHandler, PacketHandler], T], what: str = "I/O on the bus") -> T:
+        """Run `job(port, packet_handler)` on the port thread and return its result."""
+        if self._pool is None:
+            raise PortLostError(what, "the bus", self.path, 0, "port is not open")
+        if self.lost is not None:
+            raise PortLostError(what, "the bus", self.path, 0, f"port was lost earlier: {self.lost}")
+        return self._pool.submit(self._run, job, what).result()
+
+    def _run(self, job, what):
+        try:
+            return job(self.port, self.packet)
+        except (serial.SerialException, OSError, TypeError) as e:
+            # TypeError: pyserial reading a closed fd; all mean the device is gone
+            self.lost = e
+            raise PortLostError(what, "the bus", self.path, 1,
+                                f"serial port lost ({type(e).__name__}: {e}); adapter unplugged?") from e
+        finally:
+            self.port.is_using = False
+
+    def close(self) -> None:
+        if self._pool is None:
+            return
+        pool, self._pool = self._pool, None
+
+        def _close(port, _):
+            try:
+                if port.is_open:
+                    port.closePort()
+            except (serial.SerialException, OSError):
+                pass
+
+        try:
+            pool.submit(_close, self.port, self.packet).result()
+        finally:
+            pool.shutdown(wait=True)
