@@ -14,6 +14,7 @@ Velocity and Profile Acceleration (0 = unlimited), in position mode only.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 from sim.dxl.control_table import ControlTable, Reg, Register, load_control_table
@@ -50,6 +51,7 @@ class VirtualServo:
         self.watchdog_expired = False
         self.registered: tuple[int, bytes] | None = None  # REG_WRITE (address, data)
         self.reboots = 0
+        self.goal_writes: deque[int] = deque(maxlen=100_000)  # every Goal Position that reached it [tick]
         self._refresh_present()
 
     # -- register access -------------------------------------------------
@@ -112,6 +114,10 @@ class VirtualServo:
         return StatusError.NONE if reg.in_range(value) else StatusError.DATA_RANGE
 
     def write(self, address: int, data: bytes, now: float) -> StatusError:
+        goal = self.table[Reg.GOAL_POSITION]
+        if self._touches(address, len(data), Reg.GOAL_POSITION) and address <= goal.address \
+                and goal.end <= address + len(data):
+            self.goal_writes.append(goal.decode(data[goal.address - address : goal.end - address]))
         error = self.check_write(address, data)
         if error:
             return error

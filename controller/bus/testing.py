@@ -1,0 +1,32 @@
+"""A driver wired to a virtual chain in one call, for tests, demos and the CLI.
+
+    with virtual_robot(table) as (chain, link, bus):
+        bus.configure(); bus.torque_on(); bus.cycle(q)
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+from controller.bus.driver import DynamixelBus
+from controller.bus.servo_table import ServoRecord, ServoTable
+from sim.dxl import VirtualBus, VirtualChain
+
+
+def demo_table(ids=range(1, 5), lower: float = -1.5, upper: float = 1.5) -> ServoTable:
+    """A small XM430-W350 table: joints j<id>, alternating direction, small zero offsets."""
+    return ServoTable(ServoRecord(f"j{i}", i, "XM430-W350", 1 if i % 2 else -1, 0.01 * (i % 3), lower, upper)
+                      for i in ids)
+
+
+@contextmanager
+def virtual_robot(table: ServoTable, baud: int | None = None, bus_baud: int = 2_000_000,
+                  chain: VirtualChain | None = None, **bus_kwargs) -> Iterator[tuple[VirtualChain, VirtualBus,
+                                                                                     DynamixelBus]]:
+    """A VirtualChain with the table's ids on a pty (wire timing at `baud`, None = off)
+    and an open DynamixelBus on it. Reply timeouts default to a 2 ms latency timer."""
+    chain = chain or VirtualChain(table.ids)
+    bus_kwargs.setdefault("latency_ms", 2.0)
+    with VirtualBus(chain, baud=baud) as link, DynamixelBus(link.path, bus_baud, table, **bus_kwargs) as bus:
+        yield chain, link, bus
