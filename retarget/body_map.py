@@ -29,6 +29,7 @@ class FrameMap:
     position_weight: float
     rotation_weight: float
     position_offset: tuple[float, float, float]  # [m] in the robot frame's axes
+    rotation_from: str  # human joint whose orientation the frame follows (default: human)
 
 
 @dataclass(frozen=True)
@@ -90,6 +91,7 @@ def load_body_map(path: Path, model: mujoco.MjModel) -> BodyMap:
                 position_weight=float(f.get("position_weight", 1.0)),
                 rotation_weight=float(f.get("rotation_weight", 0.0)),
                 position_offset=tuple(float(x) for x in f.get("position_offset", (0, 0, 0))),
+                rotation_from=f.get("rotation_from", f["human"]),
             )
             for f in raw["frames"]
         )
@@ -119,6 +121,7 @@ def load_body_map(path: Path, model: mujoco.MjModel) -> BodyMap:
         obj = mujoco.mjtObj.mjOBJ_BODY if f.type == "body" else mujoco.mjtObj.mjOBJ_SITE
         _need(model, obj, f.frame, f.type, f"{where} frame")
         _human(f.human, f"{where} frame {f.frame!r}")
+        _human(f.rotation_from, f"{where} frame {f.frame!r} rotation_from")
         if f.position_weight < 0 or f.rotation_weight < 0:
             raise RetargetError(f"{where}: frame {f.frame!r} has a negative weight")
     if not any(f.human == "pelvis" for f in bmap.frames):

@@ -1,0 +1,157 @@
+"""The Retargeter: one human frame in, the robot's joint targets and root pose out.
+
+Per frame: validate -> scale the human to the robot -> IK (or the direct fallback) warm
+started from the previous frame -> fingers -> filter -> clip to the joint ranges. The
+object keeps the IK configuration and the filter between calls; `reset()` forgets both.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numpy as np
+
+from marrs.skeleton import N_JOINTS, N_ROWS, Skeleton
+from retarget.direct import DirectMapper
+from retarget.errors import RetargetError
+from retarget.filtering import OneEuroConfig, OneEuroFilter
+from retarget.frames import rotations_to_mujoco
+from retarget.hands import HandMapper
+from retarget.ik import IKConfig, IKSolver
+from retarget.robots import Robot, load_robot
+from retarget.scaling import scale_human
+from retarget.validate import check_pose, check_positions
+
+METHODS = ("ik", "direct")
+
+
+@dataclass(frozen=True)
+class RetargetConfig:
+    method: str = "ik"  # "ik" | "direct"
+    fps: float = 30.0  # motion frame rate [Hz]
+    ik: IKConfig = field(default_factory=IKConfig)
+    filter: OneEuroConfig | None = field(default_factory=OneEuroConfig)  # None: unfiltered
+
+
+class RobotFrame(NamedTuple):
+    q: np.ndarray  # (n,) joint targets [rad], robot joint order
+    root_pos: np.ndarray  # (3,) [m] MuJoCo world
+    root_quat: np.ndarray  # (4,) w, x, y, z
+    targets: np.ndarray  # (F, 3) scaled human targets of the body-map frames [m]
+
+
+class Trajectory(NamedTuple):
+    q: np.ndarray  # (T, n) [rad]
+    root_pos: np.ndarray  # (T, 3) [m]
+    root_quat: np.ndarray  # (T, 4)
+    targets: np.ndarray  # (T, F, 3) [m]
+    fps: float
+
+    def qpos(self, robot: Robot) -> np.ndarray:
+        """(T, nq) full MuJoCo configurations."""
+        out = np.tile(robot.model.qpos0, (len(self.q), 1))
+        out[:, 0:3] = self.root_pos
+        out[:, 3:7] = self.root_quat
+        out[:, robot.qpos_index] = self.q
+        return out
+
+
+class Retargeter:
+    def __init__(self, robot: Robot | str, config: RetargetConfig | None = None,
+                 skeleton: Skeleton | None = None):
+        self.robot = load_robot(robot) if isinstance(robot, str) else robot
+        self.config = config or RetargetConfig()
+        if self.config.method not in METHODS:
+            raise RetargetError(f"unknown retargeting method {self.config.method!r}; "
+                                f"methods are: {', '.join(METHODS)}")
+        self.skeleton = skeleton or Skeleton.default()
+        self.hands = HandMapper(self.robot)
+        self.direct = DirectMapper(self.robot) if self.config.method == "direct" else None
+        extra = self.direct.human_joints if self.direct else ()
+        self.scaled = scale_human(self.robot, self.skeleton, extra_joints=extra)
+        self.ik = IKSolver(self.robot, self.config.ik) if self.config.method == "ik" else None
+        self.dt = 1.0 / self.config.fps
+        n = self.robot.n_joints
+        self._filter = (OneEuroFilter(self.dt, self.config.filter)
+                        if self.config.filter is not None else None)
+        self._root_f = next(i for i, f in enumerate(self.robot.body_map.frames)
+                            if f.human == "pelvis")
+        self._lo, self._hi = self.robot.joint_limits[:, 0], self.robot.joint_limits[:, 1]
+        self._n = n
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the warm start and the filter state; the next frame is frame 0."""
+        self.frame = 0
+        self._last_quat = None
+        if self.ik is not None:
+            self.ik.reset()
+        if self._filter is not None:
+            self._filter.reset()
+
+    def step(self, pose_or_positions: np.ndarray) -> RobotFrame:
+        """One human frame: a pose (56, 3) (ReGenNet rows) or joint positions (55, 3) [m],
+        both in the human y-up world."""
+        x = np.asarray(pose_or_positions)
+        frame = self.frame
+        pose = None
+        if x.shape == (N_ROWS, 3):
+            pose = check_pose(x, frame)
+            targets, rots = self.scaled.targets(pose)
+        elif x.shape == (N_JOINTS, 3):
+            pos = check_positions(x, frame, self.skeleton, self.scaled.joints)
+            targets, rots = self.scaled.targets_from_positions(pos), None
+        else:
+            raise RetargetError(f"frame {frame}: expected a pose (56, 3) or joint positions "
+                                f"(55, 3), got shape {x.shape}")
+        q_full = self._solve(pose, targets, rots)
+        q = q_full[self.robot.qpos_index]
+        root_pos, root_quat = q_full[0:3].copy(), q_full[3:7].copy()
+        if pose is not None and len(self.hands):
+            q[self.hands.robot_index] = self.hands(pose)
+        if self._last_quat is not None and np.dot(root_quat, self._last_quat) < 0:
+            root_quat = -root_quat  # keep the quaternion on one hemisphere for filtering
+        if self._filter is not None:
+            y = self._filter(np.concatenate([q, root_pos, root_quat]))
+            q, root_pos, root_quat = y[:self._n], y[self._n:self._n + 3], y[self._n + 3:]
+            root_quat = root_quat / np.linalg.norm(root_quat)
+        self._last_quat = root_quat
+        self.frame += 1
+        return RobotFrame(np.clip(q, self._lo, self._hi), root_pos, root_quat, targets)
+
+    def _solve(self, pose, targets, rots) -> np.ndarray:
+        if self.ik is not None:
+            self.ik.set_targets(targets, rots)
+            return self.ik.solve(self.dt, first=self.frame == 0)
+        # Direct fallback: joint angles from rotations; the root follows the pelvis target.
+        q_full = self.robot.model.qpos0.copy()
+        if pose is None:
+            raise RetargetError(f"frame {self.frame}: the direct method needs joint rotations "
+                                "(a (56, 3) pose), not joint positions")
+        _, rot_h = self.scaled.fk(pose)
+        q_full[self.robot.qpos_index] = self.direct(rot_h)
+        q_full[0:3] = targets[self._root_f]
+        q_full[3:7] = _quat(rotations_to_mujoco(rot_h[0]))
+        return q_full
+
+    def run(self, clip: np.ndarray) -> Trajectory:
+        """Retarget a whole clip (T, 56, 3) or (T, 55, 3) from a fresh start."""
+        clip = np.asarray(clip)
+        self.reset()
+        frames = [self.step(x) for x in clip]
+        return Trajectory(
+            q=np.array([f.q for f in frames]).reshape(len(frames), self._n),
+            root_pos=np.array([f.root_pos for f in frames]).reshape(-1, 3),
+            root_quat=np.array([f.root_quat for f in frames]).reshape(-1, 4),
+            targets=np.array([f.targets for f in frames]),
+            fps=self.config.fps,
+        )
+
+
+def _quat(r: np.ndarray) -> np.ndarray:
+    import mujoco
+
+    q = np.empty(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(r).reshape(9))
+    return q

@@ -1,0 +1,230 @@
+"""The retargeter on both robots: scaling, IK, fingers, fallback, limits, bad input."""
+
+import mink
+import mujoco
+import numpy as np
+import pytest
+from _retarget_poses import STAND, arms_down, fist, motion, reach, squat, tpose
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from marrs.kinematics import forward_kinematics
+from marrs.skeleton import JOINT_INDEX
+from retarget.errors import RetargetError
+from retarget.filtering import OneEuroFilter
+from retarget.frames import positions_to_human, positions_to_mujoco, rotations_to_mujoco
+from retarget.quality import evaluate, frame_positions, jitter
+from retarget.retargeter import RetargetConfig, Retargeter
+from retarget.robots import load_robot
+from retarget.validate import BadPose
+
+ROBOTS = ("op3", "humanoid")
+
+
+@pytest.fixture(scope="module")
+def robots():
+    return {name: load_robot(name) for name in ROBOTS}
+
+
+def hold(pose, frames=20):
+    return np.repeat(pose[None], frames, axis=0)
+
+
+def test_frame_conversion_is_the_cyclic_permutation():
+    forward_h, left_h, up_h = np.eye(3)[2], np.eye(3)[0], np.eye(3)[1]
+    assert np.allclose(positions_to_mujoco(forward_h), [1, 0, 0])
+    assert np.allclose(positions_to_mujoco(left_h), [0, 1, 0])
+    assert np.allclose(positions_to_mujoco(up_h), [0, 0, 1])
+    p = np.random.default_rng(0).normal(size=(4, 3))
+    assert np.allclose(positions_to_human(positions_to_mujoco(p)), p)
+    # A rotation maps so that it commutes with the point map.
+    r = forward_kinematics(squat(0.4)).rotations[JOINT_INDEX["left_knee"]]
+    assert np.allclose(rotations_to_mujoco(r) @ positions_to_mujoco(p[0]),
+                       positions_to_mujoco(r @ p[0]))
+
+
+@pytest.mark.parametrize("name", ROBOTS)
+def test_tpose_maps_to_the_zero_pose_standing(name, robots):
+    rt = Retargeter(robots[name])
+    out = rt.step(tpose())
+    assert np.abs(out.q).max() < 1e-3
+    assert out.root_pos[2] == pytest.approx(robots[name].model.qpos0[2], abs=0.005)
+
+
+@pytest.mark.parametrize("name", ROBOTS)
+@pytest.mark.parametrize("pose", [arms_down, squat, reach])
+def test_keypoints_follow_the_scaled_human(name, pose, robots):
+    robot = robots[name]
+    traj = Retargeter(robot, RetargetConfig(filter=None)).run(hold(pose()))
+    quality = evaluate(robot, traj)
+    assert quality.limit_violations == 0
+    # Held poses converge; the OP3's 3-DoF arms cannot copy every human arm exactly.
+    assert quality.keypoint_error < (0.03 if name == "op3" else 0.005)
+
+
+def test_humanoid_reach_puts_the_hand_at_the_scaled_wrist(robots):
+    robot = robots["humanoid"]
+    traj = Retargeter(robot).run(hold(reach()))
+    frames = [f.frame for f in robot.body_map.frames]
+    i = frames.index("r_hand")
+    pos = frame_positions(robot, traj.qpos(robot))[-1, i]
+    assert np.linalg.norm(pos - traj.targets[-1, i]) < 0.01
+    assert pos[0] > 0.4  # in front of the body
+
+
+def test_fingers_curl_with_the_human_fingers(robots):
+    robot = robots["humanoid"]
+    rt = Retargeter(robot)
+    open_q = rt.step(arms_down()).q
+    rt.reset()
+    fist_q = rt.step(fist(1.0)).q
+    for j in ("l_index1", "l_index2", "l_fingers1", "l_fingers2", "r_fingers2", "l_thumb_y"):
+        i = robot.joint_index(j)
+        assert open_q[i] == pytest.approx(0, abs=1e-6)
+        assert fist_q[i] > 0.4, j
+
+
+@pytest.mark.parametrize("name", ROBOTS)
+def test_direct_fallback_lowers_the_arms(name, robots):
+    robot = robots[name]
+    out = Retargeter(robot, RetargetConfig(method="direct", filter=None)).step(arms_down())
+    roll = "l_sho_roll" if name == "op3" else "l_shoulder_x"
+    assert out.q[robot.joint_index(roll)] == pytest.approx(1.45, abs=1e-6)
+    assert out.root_pos[2] == pytest.approx(robot.model.qpos0[2], abs=0.005)
+
+
+def test_warm_start_is_deterministic_and_reset_forgets(robots):
+    clip = motion(20)
+    rt = Retargeter(robots["op3"])
+    a = rt.run(clip)
+    b = rt.run(clip)
+    assert np.array_equal(a.q, b.q)
+    rt.reset()
+    rt.step(clip[0])
+    assert rt.frame == 1
+
+
+def test_filter_lowers_jitter_of_noisy_input(robots):
+    rng = np.random.default_rng(1)
+    clip = hold(arms_down(), 40)
+    clip[:, :22] += rng.normal(scale=0.03, size=clip[:, :22].shape)
+    raw = Retargeter(robots["op3"], RetargetConfig(filter=None)).run(clip)
+    smooth = Retargeter(robots["op3"]).run(clip)
+    assert jitter(smooth.q, 30) < 0.5 * jitter(raw.q, 30)
+
+
+def test_one_euro_filter_passes_constants_and_follows_steps():
+    f = OneEuroFilter(1 / 30)
+    assert np.allclose([f(np.ones(3)) for _ in range(5)][-1], 1)
+    for _ in range(60):
+        y = f(np.full(3, 2.0))
+    assert np.allclose(y, 2.0, atol=1e-3)
+    with pytest.raises(ValueError):
+        OneEuroFilter(0.0)
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(seed=st.integers(0, 2**32 - 1), name=st.sampled_from(ROBOTS),
+       method=st.sampled_from(["ik", "direct"]), spread=st.floats(0.0, np.pi))
+def test_targets_never_leave_the_joint_limits(seed, name, method, spread, robots):
+    """Random, often anatomically absurd, poses: every output is inside the ranges."""
+    rng = np.random.default_rng(seed)
+    clip = hold(tpose(), 4)
+    axes = rng.normal(size=(4, 55, 3))
+    axes /= np.linalg.norm(axes, axis=-1, keepdims=True)
+    clip[:, :55] = axes * rng.uniform(0, spread, size=(4, 55, 1))
+    clip[:, 55] += rng.normal(scale=0.3, size=(4, 3))
+    robot = robots[name]
+    traj = Retargeter(robot, RetargetConfig(method=method)).run(clip)
+    lo, hi = robot.joint_limits[:, 0], robot.joint_limits[:, 1]
+    assert np.all(traj.q >= lo) and np.all(traj.q <= hi)
+
+
+def test_nan_pose_is_rejected_naming_the_frame_and_joint(robots):
+    clip = hold(tpose(), 5)
+    clip[3, JOINT_INDEX["left_elbow"], 1] = np.nan
+    rt = Retargeter(robots["op3"])
+    with pytest.raises(BadPose, match=r"frame 3: left_elbow is not finite"):
+        rt.run(clip)
+
+
+@pytest.mark.parametrize("bad,match", [
+    (lambda p: p.__setitem__((JOINT_INDEX["right_knee"],), (0, 9.0, 0)), "'right_knee'.*full turn"),
+    (lambda p: p.__setitem__((55,), (0, -5.0, 0)), "below the ground"),
+    (lambda p: p.__setitem__((55,), (1e4, 1.0, 0)), "from the origin"),
+])
+def test_impossible_pose_is_rejected_before_the_solver(bad, match, robots):
+    pose = tpose()
+    bad(pose)
+    rt = Retargeter(robots["op3"])
+    with pytest.raises(BadPose, match=match) as e:
+        rt.step(pose)
+    assert "frame 0" in str(e.value)
+    assert isinstance(e.value, RetargetError)
+
+
+def test_joint_positions_are_accepted_and_bad_bones_rejected(robots):
+    rt = Retargeter(robots["humanoid"])
+    pos = forward_kinematics(arms_down()).positions
+    out = rt.step(pos)
+    assert out.q[robots["humanoid"].joint_index("l_shoulder_x")] > 1.0
+    pos = pos.copy()
+    pos[JOINT_INDEX["left_wrist"]] += (0.3, 0, 0)
+    with pytest.raises(BadPose, match="frame 1: bone 'left_elbow' -> 'left_wrist'"):
+        rt.step(pos)
+    with pytest.raises(RetargetError, match="shape"):
+        rt.step(np.zeros((10, 3)))
+
+
+def test_standing_human_gives_the_robot_its_standing_height(robots):
+    for name, robot in robots.items():
+        out = Retargeter(robot).step(tpose())
+        assert out.root_pos[2] == pytest.approx(robot.model.qpos0[2], abs=0.005), name
+        assert STAND > out.root_pos[2] or name == "humanoid"
+
+
+def test_frame_jacobian_matches_finite_differences(robots):
+    """mink's frame Jacobian on the real OP3 model against central differences of qpos."""
+    robot = robots["op3"]
+    m = robot.model
+    rng = np.random.default_rng(3)
+    q = m.qpos0.copy()
+    q[robot.qpos_index] = rng.uniform(robot.joint_limits[:, 0], robot.joint_limits[:, 1]) * 0.5
+    cfg = mink.Configuration(m, q)
+    # mink's frame Jacobian is the body twist (local axes): rotate it to the world.
+    rot = cfg.data.site("l_hand_site").xmat.reshape(3, 3)
+    jac = rot @ cfg.get_frame_jacobian("l_hand_site", "site")[:3]  # (3, nv)
+    d = mujoco.MjData(m)
+    eps = 1e-6
+    for k, (qa, va) in enumerate(zip(robot.qpos_index, robot.dof_index, strict=True)):
+        col = []
+        for s in (1, -1):
+            d.qpos[:] = q
+            d.qpos[qa] += s * eps
+            mujoco.mj_kinematics(m, d)
+            col.append(d.site("l_hand_site").xpos.copy())
+        fd = (col[0] - col[1]) / (2 * eps)
+        assert np.allclose(jac[:, va], fd, atol=1e-6), robot.joint_names[k]
+
+
+def test_ik_converges_on_the_real_model_from_a_random_start(robots):
+    """From a random in-range start, the IK reaches a reachable target pose (FK of a
+    random robot configuration)."""
+    robot = robots["op3"]
+    rng = np.random.default_rng(5)
+    m = robot.model
+    goal = m.qpos0.copy()
+    goal[robot.qpos_index] = rng.uniform(robot.joint_limits[:, 0], robot.joint_limits[:, 1]) * 0.4
+    targets = frame_positions(robot, goal[None])[0]
+    d = mujoco.MjData(m)
+    d.qpos[:] = goal
+    mujoco.mj_kinematics(m, d)
+    rots = np.array([(d.body(f.frame).xmat if f.type == "body" else d.site(f.frame).xmat)
+                     .reshape(3, 3) for f in robot.body_map.frames])
+    rt = Retargeter(robot, RetargetConfig(filter=None))
+    rt.ik.set_targets(targets, rots)
+    q = rt.ik.solve(1 / 30, first=True)
+    for _ in range(20):
+        q = rt.ik.solve(1 / 30)
+    reached = frame_positions(robot, q[None])[0]
+    assert np.abs(reached - targets).max() < 0.01
