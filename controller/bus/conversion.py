@@ -47,7 +47,7 @@ class Converter:
         bad = ~np.isfinite(q)
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
-            raise BusConfigError(f"goal for {self.table[i].label} is {q[i]!r}; goals must be finite [rad]. "
+            raise BusConfigError(f"goal for {self.table[i].label} is {float(q[i])!r}; goals must be finite [rad]. "
                                  "Nothing was sent.")
         return q
 

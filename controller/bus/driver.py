@@ -347,12 +347,29 @@ class DynamixelBus(AbstractContextManager):
                             "broadcast torque off")
 
     def _torque_off_best_effort(self) -> str:
+        """Broadcast torque off, then ask each servo once to confirm; never raises."""
         try:
             self._broadcast_torque_off()
-            self.torque_is_on = False
-            return "torque off sent to all servos"
         except BusError as e:
             return f"torque off could NOT be sent ({e}); the servos' bus watchdog stops them"
+        self.torque_is_on = False
+        unconfirmed = []
+        for i in self.ids:
+            try:
+                self._write_once(i, Reg.TORQUE_ENABLE, 0)
+            except PortLostError:
+                return "torque off broadcast sent; the port failed before servos confirmed"
+            except BusError:
+                unconfirmed.append(self._label(i))
+        if unconfirmed:
+            return f"torque off broadcast sent; not confirmed by {', '.join(unconfirmed)}"
+        return "torque off confirmed by every servo"
+
+    def _write_once(self, dxl_id: int, name: Reg, value: int) -> None:
+        reg = self.reg(name)
+        data = list(reg.encode(int(value)))
+        self._unicast("write", dxl_id, reg,
+                      lambda p, ph: (None, *ph.writeTxRx(p, dxl_id, reg.address, reg.size, data)), tries=1)
 
     def safe_stop(self, reason: str) -> str:
         """Stop the robot: torque off (best effort); later cycles raise SafeStopError."""

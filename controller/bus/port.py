@@ -9,6 +9,7 @@ pyserial raises (every later call would otherwise answer PORT_BUSY).
 
 from __future__ import annotations
 
+import select
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from typing import TypeVar
@@ -37,6 +38,17 @@ class TunedPortHandler(PortHandler):
     def __init__(self, port_name: str, latency_ms: float = SDK_LATENCY_MS):
         super().__init__(port_name)
         self.latency_ms = latency_ms
+
+    poll_s = 5e-4  # [s] longest wait in the kernel for a byte before the SDK rechecks its timeout
+
+    def readPort(self, length):  # noqa: N802 - SDK name
+        # The SDK spins on non-blocking reads until its timeout; waiting in select()
+        # instead frees the CPU and the interpreter lock for the rest of the controller.
+        data = self.ser.read(length)
+        if not data:
+            select.select([self.ser.fileno()], [], [], self.poll_s)
+            data = self.ser.read(length)
+        return data
 
     def setPacketTimeout(self, packet_length):  # noqa: N802 - SDK name
         self.packet_start_time = self.getCurrentTime()
