@@ -444,7 +444,7 @@ class DynamixelBus(AbstractContextManager):
             state = self.read_state()
         except PortLostError as e:
             self.safe_stop(f"serial port {self._port.path} lost")
-            raise SafeStopError(f"serial port {self._port.path} lost mid-run; robot stopped: {e}") from e
+            raise SafeStopError(f"serial port {self._port.path} lost mid-run; robot stopped ({e})") from e
         except CommunicationError as e:
             self.stats["failed_cycles"] += 1
             if self.budget.fail(now):

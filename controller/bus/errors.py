@@ -30,6 +30,10 @@ class CommunicationError(BusError):
 class PortLostError(CommunicationError):
     """The serial port itself failed (unplugged adapter, closed pty)."""
 
+    def __init__(self, what: str, path: str, detail: str):
+        self.servo, self.register, self.tries, self.detail, self.path = "every servo", "-", 1, detail, path
+        BusError.__init__(self, f"{what}: serial port {path} failed: {detail}")
+
 
 class ServoStatusError(BusError):
     """A servo answered with an error in its status packet."""

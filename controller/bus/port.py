@@ -10,6 +10,7 @@ pyserial raises (every later call would otherwise answer PORT_BUSY).
 from __future__ import annotations
 
 import select
+import termios
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from typing import TypeVar
@@ -111,19 +112,18 @@ class PortThread:
     def call(self, job: Callable[[PortHandler, PacketHandler], T], what: str = "I/O on the bus") -> T:
         """Run `job(port, packet_handler)` on the port thread and return its result."""
         if self._pool is None:
-            raise PortLostError(what, "the bus", self.path, 0, "port is not open")
+            raise PortLostError(what, self.path, "port is not open")
         if self.lost is not None:
-            raise PortLostError(what, "the bus", self.path, 0, f"port was lost earlier: {self.lost}")
+            raise PortLostError(what, self.path, f"lost earlier ({self.lost})")
         return self._pool.submit(self._run, job, what).result()
 
     def _run(self, job, what):
         try:
             return job(self.port, self.packet)
-        except (serial.SerialException, OSError, TypeError) as e:
-            # TypeError: pyserial reading a closed fd; all mean the device is gone
+        except (serial.SerialException, OSError, termios.error, TypeError) as e:
+            # termios.error: tcflush on a hung-up pty; TypeError: pyserial on a closed fd
             self.lost = e
-            raise PortLostError(what, "the bus", self.path, 1,
-                                f"serial port lost ({type(e).__name__}: {e}); adapter unplugged?") from e
+            raise PortLostError(what, self.path, f"{type(e).__name__}: {e} (adapter unplugged?)") from e
         finally:
             self.port.is_using = False
 
@@ -136,7 +136,7 @@ class PortThread:
             try:
                 if port.is_open:
                     port.closePort()
-            except (serial.SerialException, OSError):
+            except (serial.SerialException, OSError, termios.error):
                 pass
 
         try:

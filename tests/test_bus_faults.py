@@ -1,0 +1,127 @@
+"""Every fault type through the driver: documented behaviour, and never a goal
+outside the joint limits."""
+
+import time
+
+import numpy as np
+import pytest
+
+from controller.bus import HardwareFaultError, SafeStopError
+from controller.bus.testing import demo_table, virtual_robot
+from sim.dxl.protocol import HardwareError
+
+GOAL = np.array([0.4, -0.4, 0.2, 2.0])  # the last is beyond the +-1.5 rad limit
+
+
+@pytest.fixture
+def live():
+    table = demo_table(range(1, 5))
+    logs = []
+    with virtual_robot(table, error_budget_s=0.15, log=logs.append) as (chain, link, bus):
+        bus.configure()
+        bus.torque_on()
+        yield chain, link, bus, logs
+        assert_goals_within_limits(chain, bus)
+
+
+def assert_goals_within_limits(chain, bus):
+    for k, i in enumerate(bus.ids):
+        seen = list(chain.servos[i].goal_writes)
+        assert all(bus.conv.tick_min[k] <= g <= bus.conv.tick_max[k] for g in seen), (i, min(seen), max(seen))
+
+
+def torque(chain):
+    return [s.torque_on for _, s in sorted(chain.servos.items())]
+
+
+@pytest.mark.parametrize("fault", ["drop", "corrupt"])
+def test_a_lost_or_corrupt_reply_is_retried(live, fault):
+    chain, link, bus, logs = live
+    getattr(chain.faults, fault)(3)
+    state = bus.cycle(GOAL)
+    assert state.fresh and bus.stats["retries"] >= 1 and bus.stats["failed_cycles"] == 0
+    assert (3, fault) in [(i, k.value) for i, k in chain.faults.log]
+
+
+def test_a_short_delay_is_only_latency(live):
+    chain, link, bus, logs = live
+    chain.faults.delay(2, 0.002)
+    t0 = time.perf_counter()
+    assert bus.cycle(GOAL).fresh
+    assert time.perf_counter() - t0 >= 0.002 and bus.stats["retries"] == 0
+
+
+def test_a_delay_past_the_timeout_is_retried(live):
+    chain, link, bus, logs = live
+    chain.faults.delay(2, 0.010)  # > 2 x 2 ms latency + 2 ms: the first try times out
+    assert bus.cycle(GOAL).fresh
+    assert bus.stats["retries"] >= 1
+
+
+def test_a_delay_past_every_retry_is_a_stale_cycle_then_recovers(live):
+    chain, link, bus, logs = live
+    bus.cycle(GOAL)
+    chain.faults.delay(2, 0.05)  # longer than three timeouts
+    assert not bus.cycle(GOAL).fresh
+    assert "servo 2 (j2)" in logs[-1]
+    time.sleep(0.06)
+    assert bus.cycle(GOAL).fresh
+
+
+def test_an_offline_servo_is_tolerated_within_the_budget_then_stops_the_robot(live):
+    chain, link, bus, logs = live
+    bus.cycle(GOAL)
+    chain.faults.set_offline(4)
+    state = bus.cycle(GOAL)
+    assert not state.fresh  # last good values, flagged stale
+    assert "servo 4 (j4)" in logs[-1] and "present_current..present_position" in logs[-1]
+    with pytest.raises(SafeStopError, match=r"longer than the 0.150 s error budget.*servo 4 \(j4\).*3 tries"):
+        for _ in range(100):
+            bus.cycle(GOAL)
+    assert torque(chain)[:3] == [False, False, False]
+    # the unreachable servo keeps torque on, but its own bus watchdog stops it
+    time.sleep(0.12)
+    chain.update(time.perf_counter())
+    assert chain.servos[4].watchdog_expired
+    with pytest.raises(SafeStopError, match="is stopped"):
+        bus.cycle(GOAL)
+
+
+@pytest.mark.parametrize(("bits", "text"), [(HardwareError.OVERLOAD, "overload"),
+                                             (HardwareError.OVERHEATING, "overheating")])
+def test_hardware_error_stops_the_robot_and_reboot_recovers(live, bits, text):
+    chain, link, bus, logs = live
+    bus.cycle(GOAL)
+    chain.inject(2, bits, time.perf_counter())
+    with pytest.raises(HardwareFaultError, match=rf"servo 2 \(j2\): {text}"):
+        bus.cycle(GOAL)
+    assert torque(chain) == [False] * 4
+    assert bus.reboot_faulted() == [2]
+    bus.torque_on()
+    assert bus.cycle(GOAL).fresh and torque(chain) == [True] * 4
+
+
+def test_unplugging_mid_run_ends_in_a_clean_stop(live):
+    chain, link, bus, logs = live
+    for _ in range(3):
+        bus.cycle(GOAL)
+    link.unplug()
+    with pytest.raises(SafeStopError, match=r"serial port .* lost mid-run; robot stopped"):
+        for _ in range(10):
+            bus.cycle(GOAL)
+    assert "safe stop (serial port" in logs[-1] and "watchdog" in logs[-1]
+    bus.close()  # no hang, no second error
+
+
+def test_paused_host_rearms_the_watchdog(live):
+    chain, link, bus, logs = live
+    bus.cycle(GOAL)
+    time.sleep(0.15)  # > 100 ms watchdog: the servos stopped and refuse goals
+    assert any(s.watchdog_expired for s in chain.servos.values())
+    deadline = time.monotonic() + 2.0
+    while time.monotonic() < deadline:
+        state = bus.cycle(GOAL)
+        if np.allclose(state.position[:3], GOAL[:3], atol=0.01):
+            break
+    assert not any(s.watchdog_expired for s in chain.servos.values())
+    assert np.allclose(state.position[:3], GOAL[:3], atol=0.01)
