@@ -1,0 +1,81 @@
+"""Offscreen rendering of a simulated scene to MP4 (or GIF / PNG), headless by EGL.
+
+Set MUJOCO_GL=osmesa before the first mujoco import to use OSMesa instead.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+from sim.errors import SimError  # noqa: E402
+from sim.physics import Physics  # noqa: E402
+from sim.scene import Scene  # noqa: E402
+
+
+def camera_for(points: np.ndarray, azimuth: float = 125.0, elevation: float = -12.0
+               ) -> mujoco.MjvCamera:
+    """A free camera framing every point of `points (..., 3)` [m], MuJoCo world."""
+    pts = np.asarray(points).reshape(-1, 3)
+    lo, hi = pts.min(0), pts.max(0)
+    cam = mujoco.MjvCamera()
+    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+    cam.lookat[:] = (lo + hi) / 2
+    cam.azimuth, cam.elevation = azimuth, elevation
+    cam.distance = 1.5 * float(np.max(hi - lo)) + 0.3
+    return cam
+
+
+def scene_points(scene: Scene, qpos: np.ndarray, actor: np.ndarray | None) -> np.ndarray:
+    """Points the camera must see: robot root and head over time, and the actor."""
+    root = qpos[:, :3]
+    top = root + np.array([0, 0, 0.6 * scene.robot.height])
+    low = root - np.array([0, 0, 0.6 * scene.robot.height])
+    pts = [root, top, low]
+    if actor is not None:
+        pts.append(actor.reshape(-1, 3))
+    return np.concatenate(pts)
+
+
+def frames(scene: Scene, qpos: np.ndarray, actor: np.ndarray | None = None,
+           width: int = 960, height: int = 540, camera: mujoco.MjvCamera | None = None
+           ) -> Iterator[np.ndarray]:
+    """RGB frames (H, W, 3) uint8 of configurations (T, nq) and actor positions (T, 55, 3)."""
+    physics = Physics(scene.model, scene.robot)
+    cam = camera or camera_for(scene_points(scene, qpos, actor))
+    try:
+        renderer = mujoco.Renderer(scene.model, height, width)
+    except Exception as e:  # no GL context: name the fix
+        raise SimError(f"offscreen rendering failed ({e}); install Mesa EGL (make sysdeps) "
+                       "or set MUJOCO_GL=osmesa") from None
+    with renderer:
+        for t in range(len(qpos)):
+            physics.data.qpos[:] = qpos[t]
+            if actor is not None and scene.has_actor:
+                physics.set_mocap(*scene.actor_mocap(actor[t]))
+            physics.forward()
+            renderer.update_scene(physics.data, camera=cam)
+            yield renderer.render().copy()
+
+
+def write_video(path: str | os.PathLike, images, fps: float = 30.0) -> str:
+    """MP4 (H.264), GIF or a single PNG by the suffix; returns the path."""
+    import imageio.v2 as imageio
+
+    path = str(path)
+    low = path.lower()
+    if low.endswith(".png"):
+        imageio.imwrite(path, next(iter(images)))
+    elif low.endswith(".gif"):
+        imageio.mimsave(path, list(images), duration=1000.0 / fps, loop=0)
+    else:
+        with imageio.get_writer(path, fps=fps, codec="libx264", quality=7,
+                                macro_block_size=8, ffmpeg_log_level="error") as w:
+            for f in images:
+                w.append_data(f)
+    return path

@@ -1,0 +1,108 @@
+"""The scene: a robot on a floor and the actor as a skeleton of mocap bodies, facing it.
+
+The actor is built from the human skeleton: one mocap capsule per bone (fixed length),
+one sphere for the head, none of them colliding. Its bones are posed every frame from
+joint positions (`Scene.actor_mocap`). A small robot's actor may be scaled to the
+robot's size so the interaction's geometry (a handshake's reach) stays consistent.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from marrs.skeleton import BONES, HAND_JOINTS, JOINT_INDEX, Skeleton
+from retarget.robots import Robot
+
+ACTOR_RGBA = (0.20, 0.40, 0.95, 1.0)  # the paper's colours: actor blue
+_SKIP = {JOINT_INDEX[n] for n in ("jaw", "left_eye", "right_eye")}
+_THIN = set(HAND_JOINTS)
+
+
+@dataclass(frozen=True, eq=False)
+class Scene:
+    model: mujoco.MjModel
+    robot: Robot
+    actor_bones: tuple[tuple[int, int], ...]  # (child, parent) per mocap bone
+    actor_scale: float  # actor drawn at this fraction of its size
+    head_mocap: int  # mocap index of the head sphere, -1 when no actor
+    floor_geom: int
+    robot_geoms: np.ndarray  # (G,) geom ids of the robot
+
+    @property
+    def has_actor(self) -> bool:
+        return bool(self.actor_bones)
+
+    def actor_mocap(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Mocap (pos (M, 3), quat (M, 4)) for actor joint positions (55, 3), MuJoCo world,
+        already scaled and placed."""
+        child = np.array([c for c, _ in self.actor_bones])
+        parent = np.array([p for _, p in self.actor_bones])
+        a, b = positions[parent], positions[child]
+        mid = 0.5 * (a + b)
+        quat = np.empty((len(child) + 1, 4))
+        for i, v in enumerate(b - a):
+            _quat_z_to(quat[i], v)
+        head = positions[JOINT_INDEX["head"]] + np.array([0, 0, 0.07 * self.actor_scale])
+        quat[-1] = (1, 0, 0, 0)
+        return np.vstack([mid, head]), quat
+
+
+def _quat_z_to(out: np.ndarray, v: np.ndarray) -> None:
+    n = np.linalg.norm(v)
+    if n < 1e-9:
+        out[:] = (1, 0, 0, 0)
+        return
+    mujoco.mju_quatZ2Vec(out, v / n)
+
+
+def build_scene(robot: Robot, actor: bool = True, actor_scale: float = 1.0,
+                skeleton: Skeleton | None = None, width: int = 960, height: int = 540) -> Scene:
+    """Compile the robot's MJCF with a floor, lights and (optionally) the actor's bones."""
+    spec = mujoco.MjSpec.from_file(str(robot.mjcf_path))
+    spec.visual.global_.offwidth = max(width, 640)
+    spec.visual.global_.offheight = max(height, 480)
+    spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
+    spec.visual.headlight.diffuse = [0.5, 0.5, 0.5]
+    spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D,
+                     builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, rgb1=[0.82, 0.82, 0.80],
+                     rgb2=[0.72, 0.72, 0.70], width=256, height=256)
+    mat = spec.add_material(name="grid", texrepeat=[8, 8], reflectance=0.02)
+    spec.add_texture(name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
+                     builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT, rgb1=[0.55, 0.65, 0.8],
+                     rgb2=[0.95, 0.95, 0.97], width=256, height=256)
+    mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "grid"
+    spec.worldbody.add_light(pos=[0, 0, 4], dir=[0, 0, -1], diffuse=[0.6, 0.6, 0.6])
+    spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[8, 8, 0.1],
+                            material="grid", rgba=[1, 1, 1, 1], contype=1, conaffinity=1)
+    bones: list[tuple[int, int]] = []
+    if actor:
+        skeleton = skeleton or Skeleton.default()
+        lengths = np.linalg.norm(skeleton.offsets, axis=1) * actor_scale
+        for child, parent in BONES:
+            if child in _SKIP or lengths[child] < 1e-6:
+                continue
+            radius = (0.006 if child in _THIN else 0.028) * actor_scale
+            body = spec.worldbody.add_body(name=f"actor_{child}", mocap=True)
+            body.add_geom(type=mujoco.mjtGeom.mjGEOM_CAPSULE, size=[radius, lengths[child] / 2, 0],
+                          contype=0, conaffinity=0, group=1, rgba=list(ACTOR_RGBA))
+            bones.append((child, parent))
+        head = spec.worldbody.add_body(name="actor_head", mocap=True)
+        head.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.095 * actor_scale, 0, 0],
+                      contype=0, conaffinity=0, group=1, rgba=list(ACTOR_RGBA))
+    model = spec.compile()
+    floor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+    root = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, robot.body_map.root)
+    # Robot geoms: those of bodies in the root's subtree.
+    in_robot = np.zeros(model.nbody, dtype=bool)
+    for b in range(model.nbody):
+        k = b
+        while k > 0 and k != root:
+            k = model.body_parentid[k]
+        in_robot[b] = k == root
+    robot_geoms = np.flatnonzero(in_robot[model.geom_bodyid])
+    return Scene(model=model, robot=robot, actor_bones=tuple(bones), actor_scale=actor_scale,
+                 head_mocap=len(bones) if actor else -1, floor_geom=floor,
+                 robot_geoms=robot_geoms)
