@@ -1,0 +1,108 @@
+"""The per-unit diffusion head (MAR's DiffLoss, paper Eq. 11): a small adaLN residual MLP
+that predicts the noise in a token given the timestep and the transformer's output z.
+
+    c = MLP(sinusoid(t)) + Linear(z)
+    h = Linear(x_t);  depth x [h += gate * MLP(LN(h) * (1 + scale) + shift)];  eps = Final(h, c)
+adaLN modulations and the final layer start at zero. Training repeats each token's z
+`batch_mul` times with independent (t, noise) draws: only this cheap MLP runs k times.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from marrs.model.diffusion import Schedule, sample
+
+
+def timestep_embedding(t: torch.Tensor, dim: int, max_period: float = 10000.0) -> torch.Tensor:
+    half = dim // 2
+    freqs = torch.exp(-math.log(max_period) * torch.arange(half, device=t.device) / half)
+    args = t.float()[:, None] * freqs[None]
+    return torch.cat([torch.cos(args), torch.sin(args)], -1)
+
+
+def modulate(x: torch.Tensor, shift: torch.Tensor, scale: torch.Tensor) -> torch.Tensor:
+    return x * (1 + scale) + shift
+
+
+class ResBlock(nn.Module):
+    def __init__(self, width: int):
+        super().__init__()
+        self.norm = nn.LayerNorm(width, eps=1e-6)
+        self.mlp = nn.Sequential(nn.Linear(width, width), nn.SiLU(), nn.Linear(width, width))
+        self.ada = nn.Sequential(nn.SiLU(), nn.Linear(width, 3 * width))
+
+    def forward(self, h: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
+        shift, scale, gate = self.ada(c).chunk(3, -1)
+        return h + gate * self.mlp(modulate(self.norm(h), shift, scale))
+
+
+class FinalLayer(nn.Module):
+    def __init__(self, width: int, out: int):
+        super().__init__()
+        self.norm = nn.LayerNorm(width, elementwise_affine=False, eps=1e-6)
+        self.ada = nn.Sequential(nn.SiLU(), nn.Linear(width, 2 * width))
+        self.linear = nn.Linear(width, out)
+
+    def forward(self, h: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
+        shift, scale = self.ada(c).chunk(2, -1)
+        return self.linear(modulate(self.norm(h), shift, scale))
+
+
+class DiffusionHead(nn.Module):
+    def __init__(self, token_dim: int, cond_dim: int, width: int, depth: int, steps: int,
+                 freq_dim: int = 256):
+        super().__init__()
+        self.token_dim, self.freq_dim = token_dim, freq_dim
+        self.time_embed = nn.Sequential(nn.Linear(freq_dim, width), nn.SiLU(), nn.Linear(width, width))
+        self.cond_embed = nn.Linear(cond_dim, width)
+        self.input_proj = nn.Linear(token_dim, width)
+        self.blocks = nn.ModuleList(ResBlock(width) for _ in range(depth))
+        self.final = FinalLayer(width, token_dim)
+        self.schedule = Schedule(steps)
+        self._init()
+
+    def _init(self) -> None:
+        for m in self.modules():
+            if isinstance(m, nn.Linear):
+                nn.init.xavier_uniform_(m.weight)
+                nn.init.zeros_(m.bias)
+        for m in self.time_embed:
+            if isinstance(m, nn.Linear):
+                nn.init.normal_(m.weight, std=0.02)
+        for b in self.blocks:
+            nn.init.zeros_(b.ada[-1].weight)
+            nn.init.zeros_(b.ada[-1].bias)
+        for m in (self.final.ada[-1], self.final.linear):
+            nn.init.zeros_(m.weight)
+            nn.init.zeros_(m.bias)
+
+    def forward(self, x_t: torch.Tensor, t: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
+        """Predicted noise (N, d) for noisy tokens x_t (N, d) at timesteps t (N,)."""
+        c = self.time_embed(timestep_embedding(t, self.freq_dim).to(z.dtype)) + self.cond_embed(z)
+        h = self.input_proj(x_t)
+        for b in self.blocks:
+            h = b(h, c)
+        return self.final(h, c)
+
+    def loss(self, target: torch.Tensor, z: torch.Tensor, batch_mul: int,
+             generator: torch.Generator | None) -> torch.Tensor:
+        """Mean epsilon-MSE over tokens (N, d) given conditions z (N, c)."""
+        target = target.repeat(batch_mul, 1)
+        z = z.repeat(batch_mul, 1)
+        n = target.shape[0]
+        t = torch.randint(0, self.schedule.steps, (n,), generator=generator, device=z.device)
+        noise = torch.randn(target.shape, generator=generator, device=z.device, dtype=z.dtype)
+        x_t = self.schedule.q_sample(target, t, noise)
+        return F.mse_loss(self(x_t, t, z), noise)
+
+    def sample(self, z: torch.Tensor, *, method: str, steps: int, temperature: float,
+               generator: torch.Generator | None) -> torch.Tensor:
+        """Tokens (N, d) for conditions z (N, c)."""
+        return sample(lambda x, t: self(x, t, z), self.schedule, (z.shape[0], self.token_dim),
+                      method=method, steps=steps, temperature=temperature, generator=generator,
+                      device=z.device, dtype=z.dtype)

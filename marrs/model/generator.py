@@ -1,0 +1,90 @@
+"""The masked autoregressive reaction generator (paper Fig. 2b), in named stages:
+
+    embed -> mask -> ACF per unit (Eq. 3-5) -> AUM (Eq. 6-9) -> diffusion loss per unit (Eq. 11)
+
+Tokens in and out are the UD-VAE's normalised latents, (B, L, d) per unit. `forward`
+returns (output, loss) like nanoGPT; `step` is the streaming form of `fuse` for one new
+token against cached keys/values.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import torch
+from torch import nn
+
+from marrs.model.acf import ACF, KVCache
+from marrs.model.aum import AUM
+from marrs.model.config import UNITS, GeneratorConfig
+from marrs.model.diffloss import DiffusionHead
+from marrs.model.masking import training_mask
+
+Tokens = dict[str, torch.Tensor]  # unit -> (B, L, d)
+
+
+class GeneratorOutput(NamedTuple):
+    z: Tokens  # unit -> (B, L, w): conditions for the diffusion heads
+    mask: torch.Tensor  # (B, L) bool, True = masked
+    losses: dict[str, torch.Tensor]  # unit -> diffusion loss on the masked tokens
+
+
+class Generator(nn.Module):
+    def __init__(self, cfg: GeneratorConfig):
+        super().__init__()
+        self.cfg = cfg
+        d, w = cfg.token_dim, cfg.width
+        self.actor_in = nn.ModuleDict({u: nn.Linear(d, w) for u in UNITS})
+        self.reactor_in = nn.ModuleDict({u: nn.Linear(d, w) for u in UNITS})
+        self.mask_token = nn.ParameterDict({u: nn.Parameter(torch.zeros(w)) for u in UNITS})
+        self.acf = nn.ModuleDict({u: ACF(cfg) for u in UNITS})
+        for m in [*self.actor_in.values(), *self.reactor_in.values(), *self.acf.modules()]:
+            if isinstance(m, nn.Linear):
+                nn.init.xavier_uniform_(m.weight)
+                nn.init.zeros_(m.bias)
+        for p in self.mask_token.values():
+            nn.init.normal_(p, std=0.02)
+        self.aum = AUM(w, cfg.aum)
+        self.heads = nn.ModuleDict({u: DiffusionHead(d, w, cfg.head_width, cfg.head_depth,
+                                                     cfg.diffusion_steps) for u in UNITS})
+
+    def _reactor_embed(self, unit: str, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        h = self.reactor_in[unit](x)
+        return torch.where(mask[..., None], self.mask_token[unit].to(h.dtype), h)
+
+    def fuse(self, actor: Tokens, reactor: Tokens, mask: torch.Tensor) -> Tokens:
+        """Conditions z (B, L, w) for every reactor position; masked tokens' values unused."""
+        length = mask.shape[1]
+        pos = torch.arange(length, device=mask.device)
+        fused = {u: self.acf[u](self.actor_in[u](actor[u]), self._reactor_embed(u, reactor[u], mask), pos)
+                 for u in UNITS}
+        body, hands = self.aum(fused["body"], fused["hands"])
+        return {"body": body, "hands": hands}
+
+    def forward(self, actor: Tokens, reactor: Tokens, mask: torch.Tensor | None = None,
+                generator: torch.Generator | None = None) -> tuple[GeneratorOutput, torch.Tensor]:
+        b, length, _ = actor["body"].shape
+        if mask is None:
+            mask = training_mask(b, length, self.cfg, generator, actor["body"].device)
+        z = self.fuse(actor, reactor, mask)
+        losses = {u: self.heads[u].loss(reactor[u][mask], z[u][mask], self.cfg.batch_mul, generator)
+                  for u in UNITS}
+        return GeneratorOutput(z, mask, losses), losses["body"] + losses["hands"]
+
+    # -- streaming -------------------------------------------------------------------------
+    def new_cache(self) -> dict[str, list[dict[str, KVCache]]]:
+        return {u: self.acf[u].new_cache() for u in UNITS}
+
+    def step(self, cache: dict, actor: Tokens, pos: int, reactor_prev: Tokens | None) -> Tokens:
+        """Conditions (B, w) for the masked reactor token at `pos`, given the actor's token
+        at `pos` (B, d) and the reactor's now-known token at pos - 1 (B, d) or None."""
+        y_pos = torch.tensor([pos], device=actor["body"].device)
+        x_pos = torch.arange(pos - (reactor_prev is not None), pos + 1, device=y_pos.device)
+        fused = {}
+        for u in UNITS:
+            y = self.actor_in[u](actor[u][:, None])
+            m = self.mask_token[u].to(y.dtype).expand(y.shape[0], 1, -1)
+            x = m if reactor_prev is None else torch.cat([self.reactor_in[u](reactor_prev[u][:, None]), m], 1)
+            fused[u] = self.acf[u].step(y, y_pos, x, x_pos, x.shape[1] - 1, cache[u])[:, -1]
+        body, hands = self.aum(fused["body"], fused["hands"])
+        return {"body": body, "hands": hands}

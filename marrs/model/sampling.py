@@ -1,0 +1,127 @@
+"""Offline sampling of whole clips.
+
+- `sample_offline`: MAR's loop (the paper's Inference section): all reactor tokens start
+  masked; over T iterations, in a random order fixed per sample, the number still masked
+  after iteration k is floor(L cos(pi/2 (k+1)/T)) (at least one revealed per iteration).
+- `sample_causal`: left to right, one token per step, each with its past known and itself
+  masked: what the streaming reactor computes, evaluated on the whole clip.
+`generate` wraps either for poses in the ReGenNet layout.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+
+from marrs.model.config import UNITS, SamplingConfig
+from marrs.model.errors import InputError
+from marrs.model.model import MARRS
+from marrs.skeleton import N_ROWS, TRANSL_ROW
+
+Tokens = dict[str, torch.Tensor]
+
+
+def _opts(model: MARRS, **kw) -> SamplingConfig:
+    base = model.cfg.sampling
+    return SamplingConfig(**{k: (kw[k] if kw.get(k) is not None else getattr(base, k))
+                             for k in ("method", "steps", "temperature", "iterations")})
+
+
+def _draw(model: MARRS, z: Tokens, o: SamplingConfig, generator: torch.Generator | None) -> Tokens:
+    """One token per condition row: z[u] (N, w) -> (N, d), body first, then hands."""
+    return {u: model.generator.heads[u].sample(z[u], method=o.method, steps=o.steps,
+                                               temperature=o.temperature, generator=generator)
+            for u in UNITS}
+
+
+@torch.inference_mode()
+def sample_causal(model: MARRS, actor: Tokens, generator: torch.Generator | None = None,
+                  **overrides) -> Tokens:
+    """Reactor tokens (B, L, d) for actor tokens (B, L, d), left to right."""
+    o = _opts(model, **overrides)
+    b, length, d = actor["body"].shape
+    reactor = {u: actor[u].new_zeros(b, length, d) for u in UNITS}
+    pos = torch.arange(length, device=actor["body"].device)
+    for i in range(length):
+        # Causal attention: positions after i cannot change position i, so leave them out.
+        mask = (pos[: i + 1] >= i)[None].expand(b, -1)
+        z = model.generator.fuse({u: actor[u][:, : i + 1] for u in UNITS},
+                                 {u: reactor[u][:, : i + 1] for u in UNITS}, mask)
+        tok = _draw(model, {u: z[u][:, i] for u in UNITS}, o, generator)
+        for u in UNITS:
+            reactor[u][:, i] = tok[u]
+    return reactor
+
+
+@torch.inference_mode()
+def sample_offline(model: MARRS, actor: Tokens, generator: torch.Generator | None = None,
+                   **overrides) -> Tokens:
+    """Reactor tokens (B, L, d) by MAR's iterative masked decoding in random order."""
+    o = _opts(model, **overrides)
+    b, length, d = actor["body"].shape
+    dev = actor["body"].device
+    reactor = {u: actor[u].new_zeros(b, length, d) for u in UNITS}
+    rank = torch.rand(b, length, generator=generator, device=dev).argsort(1).argsort(1)
+    n_masked = length
+    iterations = max(1, min(o.iterations, length))
+    for k in range(iterations):
+        n_next = int(math.floor(length * math.cos(math.pi / 2 * (k + 1) / iterations)))
+        n_next = 0 if k == iterations - 1 else max(0, min(n_next, n_masked - 1))
+        masked = rank < n_masked
+        z = model.generator.fuse(actor, reactor, masked)
+        reveal = masked & (rank >= n_next)
+        tok = _draw(model, {u: z[u][reveal] for u in UNITS}, o, generator)
+        for u in UNITS:
+            reactor[u][reveal] = tok[u]
+        n_masked = n_next
+    return reactor
+
+
+def check_actor(actor: np.ndarray, field: str = "actor") -> np.ndarray:
+    """Validate actor poses (..., T, 56, 3); the error names the field and the frame."""
+    a = np.asarray(actor)
+    if a.ndim < 2 or a.shape[-2:] != (N_ROWS, 3):
+        raise InputError(f"{field}: expected frames of shape ({N_ROWS}, 3) (55 axis-angle rows + "
+                         f"root translation [m]), got array of shape {a.shape}")
+    bad = ~np.isfinite(a)
+    if bad.any():
+        idx = np.argwhere(bad)[0]
+        raise InputError(f"{field}: frame {int(idx[-3]) if a.ndim >= 3 else 0} has a non-finite "
+                         f"value at row {int(idx[-2])}; every value must be finite")
+    return a
+
+
+@torch.inference_mode()
+def generate(model: MARRS, actor: np.ndarray, mode: str = "causal", seed: int = 0,
+             generator: torch.Generator | None = None, **overrides) -> np.ndarray:
+    """Reactor poses (B, T, 56, 3) for actor poses (B, T, 56, 3) (or unbatched (T, 56, 3)).
+
+    The clip is padded to whole tokens by repeating its last frame; the anchor is the
+    actor's frame-0 root, as in training.
+    """
+    a = check_actor(actor).astype(np.float32)
+    single = a.ndim == 3
+    if single:
+        a = a[None]
+    t = a.shape[1]
+    r = model.r
+    pad = (-t) % r
+    if pad:
+        a = np.concatenate([a, np.repeat(a[:, -1:], pad, 1)], 1)
+    p = next(model.parameters())
+    if generator is None:
+        generator = torch.Generator(device=p.device).manual_seed(seed)
+    anchor = a[:, 0, TRANSL_ROW]
+    feats = {u: torch.as_tensor(f, device=p.device, dtype=p.dtype)
+             for u, f in model.pose_features(a, anchor).items()}
+    tokens = model.encode(feats)
+    if mode == "causal":
+        out = sample_causal(model, tokens, generator, **overrides)
+    elif mode == "offline":
+        out = sample_offline(model, tokens, generator, **overrides)
+    else:
+        raise InputError(f"sampling mode {mode!r} is not one of: causal, offline")
+    pose = model.features_to_pose(model.decode(out), anchor)[:, :t]
+    return pose[0] if single else pose

@@ -1,0 +1,144 @@
+"""The streaming reactor: push actor frames as they arrive, get reactor frames back.
+
+Every r = 4 actor frames make one token; for it the reactor's next r frames come out, so
+a frame leaves at most r - 1 frames after the actor frame it answers (plus compute):
+r / fps = 133 ms per token at 30 fps. Nothing waits on later frames.
+
+State is bounded: per-conv caches of the causal VAE (`StreamState`), per-layer key/value
+caches of the last `context_tokens` tokens, and a raw-frame history long enough to rebuild
+both. Without re-anchoring the output equals `sample_causal` over the whole clip with the
+same seed (a test holds it to that).
+
+Re-anchoring: features carry translation relative to an anchor (in training the actor's
+root at the window's first frame). When the actor or the reactor wanders more than
+`reanchor_distance` [m] (horizontally) from the anchor, the anchor moves to the actor's
+root at the start of the current context window and every cache is rebuilt from the raw
+history in the new frame; the emitted reactor frames are in world coordinates, so the
+reactor's root stays continuous.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from marrs.model.config import UNITS
+from marrs.model.conv import StreamState
+from marrs.model.model import MARRS
+from marrs.model.sampling import _draw, _opts, check_actor
+from marrs.model.vae import decoder_history_tokens, encoder_history_frames
+from marrs.skeleton import N_ROWS, TRANSL_ROW
+
+HORIZONTAL = [0, 2]  # x and z; y is up
+
+
+class StreamingReactor:
+    def __init__(self, model: MARRS, seed: int = 0, reanchor_distance: float | None = 1.5,
+                 **overrides):
+        if not model.cfg.generator.causal:
+            raise ValueError(f"model {model.cfg.name!r} is offline (non-causal); streaming "
+                             "needs a causal model")
+        self.model = model.eval()
+        self.opts = _opts(model, **overrides)
+        self.seed = seed
+        self.reanchor_distance = reanchor_distance
+        self.r = model.r
+        self.window = model.cfg.generator.context_tokens
+        vcfg = model.cfg.vae
+        hist_tokens = self.window + 1 + decoder_history_tokens(vcfg)
+        self.history_frames = self.r * hist_tokens + encoder_history_frames(vcfg)
+        self.history_frames += (-self.history_frames) % self.r
+        p = next(model.parameters())
+        self.device, self.dtype = p.device, p.dtype
+        self.reset()
+
+    def reset(self) -> None:
+        self.generator = torch.Generator(device=self.device).manual_seed(self.seed)
+        self.pending: list[np.ndarray] = []
+        self.actor_hist = np.zeros((0, N_ROWS, 3), np.float32)
+        self.reactor_hist = np.zeros((0, N_ROWS, 3), np.float32)
+        self.enc_state, self.dec_state = StreamState(), StreamState()
+        self.cache = self.model.generator.new_cache()
+        self.prev: dict[str, torch.Tensor] | None = None
+        self.token = 0  # index of the next token
+        self.frames_in = 0
+        self.anchor: np.ndarray | None = None
+        self.reanchors = 0
+
+    # -- public ----------------------------------------------------------------------------
+    @torch.inference_mode()
+    def push(self, frames: np.ndarray) -> np.ndarray:
+        """Actor frames (n, 56, 3) or one frame (56, 3) -> the reactor frames completed by
+        them, (m, 56, 3) float32 with m a multiple of r (often 0)."""
+        f = np.asarray(frames)
+        if f.ndim == 2:
+            f = f[None]
+        try:
+            check_actor(f, "actor frames")
+        except ValueError as e:  # re-raise with the stream's frame number
+            bad = np.argwhere(~np.isfinite(f)) if f.ndim == 3 else []
+            if len(bad):
+                e.args = (f"actor frames: stream frame {self.frames_in + int(bad[0][0])} has a "
+                          f"non-finite value at row {int(bad[0][1])}; every value must be finite",)
+            raise
+        out = []
+        for frame in f.astype(np.float32):
+            self.pending.append(frame)
+            self.frames_in += 1
+            if len(self.pending) == self.r:
+                out.append(self._token_step(np.stack(self.pending)))
+                self.pending = []
+        return np.concatenate(out) if out else np.zeros((0, N_ROWS, 3), np.float32)
+
+    def state_nbytes(self) -> int:
+        kv = sum(c.nbytes() for caches in self.cache.values() for layer in caches for c in layer.values())
+        return (kv + self.enc_state.nbytes() + self.dec_state.nbytes()
+                + self.actor_hist.nbytes + self.reactor_hist.nbytes)
+
+    # -- internals -------------------------------------------------------------------------
+    def _feats(self, pose: np.ndarray) -> dict[str, torch.Tensor]:
+        f = self.model.pose_features(pose[None], self.anchor[None])
+        return {u: torch.as_tensor(f[u], device=self.device, dtype=self.dtype) for u in UNITS}
+
+    def _token_step(self, chunk: np.ndarray) -> np.ndarray:
+        m = self.model
+        if self.anchor is None:
+            self.anchor = chunk[0, TRANSL_ROW].astype(np.float64)
+        elif self._drifted(chunk):
+            self._reanchor()
+        self.actor_hist = np.concatenate([self.actor_hist, chunk])[-self.history_frames:]
+        actor = {u: t[:, -1] for u, t in m.encode(self._feats(chunk), self.enc_state).items()}
+        z = m.generator.step(self.cache, actor, self.token, self.prev)
+        tok = _draw(m, z, self.opts, self.generator)  # (1, d) per unit
+        feats = m.decode({u: tok[u][:, None] for u in UNITS}, self.dec_state)
+        pose = m.features_to_pose(feats, self.anchor[None])[0]  # (r, 56, 3)
+        self.reactor_hist = np.concatenate([self.reactor_hist, pose])[-self.history_frames:]
+        self.prev = tok
+        self.token += 1
+        return pose
+
+    def _drifted(self, chunk: np.ndarray) -> bool:
+        if self.reanchor_distance is None:
+            return False
+        roots = np.stack([chunk[-1, TRANSL_ROW], self.reactor_hist[-1, TRANSL_ROW]])
+        d = np.linalg.norm(roots[:, HORIZONTAL] - self.anchor[HORIZONTAL], axis=-1)
+        return bool(d.max() > self.reanchor_distance)
+
+    def _reanchor(self) -> None:
+        """Move the anchor to the actor's root at the start of the context window and
+        rebuild every cache from the raw history (both histories end at the same frame)."""
+        m, w = self.model, self.window
+        n_tok = self.actor_hist.shape[0] // self.r
+        start = max(0, n_tok - w)
+        self.anchor = self.actor_hist[start * self.r, TRANSL_ROW].astype(np.float64)
+        self.enc_state, self.dec_state = StreamState(), StreamState()
+        actor = m.encode(self._feats(self.actor_hist), self.enc_state)  # (1, n_tok, d)
+        reactor = m.encode(self._feats(self.reactor_hist))
+        m.decode(reactor, self.dec_state)  # fills the decoder caches; frames already out
+        self.cache = m.generator.new_cache()
+        first = self.token - n_tok  # absolute index of the history's first token
+        for j in range(start, n_tok):
+            prev = None if j == start else {u: reactor[u][:, j - 1] for u in UNITS}
+            m.generator.step(self.cache, {u: actor[u][:, j] for u in UNITS}, first + j, prev)
+        self.prev = {u: reactor[u][:, n_tok - 1] for u in UNITS}
+        self.reanchors += 1
