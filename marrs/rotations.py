@@ -132,10 +132,17 @@ def rot_z(angle) -> np.ndarray:
 
 
 def _axis_rot(angle, axis: int) -> np.ndarray:
+    """Rotation by `angle (...)` [rad] about a coordinate axis, (..., 3, 3)."""
     angle = np.asarray(angle, dtype=np.float64)
-    aa = np.zeros(angle.shape + (3,))
-    aa[..., axis] = angle
-    return axis_angle_to_matrix(aa)
+    c, s = np.cos(angle), np.sin(angle)
+    m = np.zeros(angle.shape + (3, 3))
+    i, j = [(1, 2), (2, 0), (0, 1)][axis]
+    m[..., axis, axis] = 1.0
+    m[..., i, i] = c
+    m[..., j, j] = c
+    m[..., i, j] = -s
+    m[..., j, i] = s
+    return m
 
 
 def geodesic_angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -1,0 +1,116 @@
+"""Human skeletons drawn into a MuJoCo scene as capsules, and a video of people.
+
+Positions come in MuJoCo's z-up world (`marrs.kinematics.y_up_to_z_up`). The paper's
+colours: the actor blue, the reactor red.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable, Iterator
+
+import numpy as np
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+import mujoco  # noqa: E402
+
+from marrs.skeleton import BONES, HAND_JOINTS, JOINT_INDEX  # noqa: E402
+
+ACTOR_RGBA = (0.20, 0.40, 0.95, 1.0)
+REACTOR_RGBA = (0.92, 0.22, 0.20, 1.0)
+
+_THIN = {j for j in HAND_JOINTS} | {JOINT_INDEX[n] for n in ("jaw", "left_eye", "right_eye")}
+
+FLOOR_XML = """
+<mujoco>
+  <visual><headlight ambient="0.35 0.35 0.35" diffuse="0.5 0.5 0.5"/>
+    <global offwidth="1920" offheight="1080"/></visual>
+  <asset>
+    <texture name="grid" type="2d" builtin="checker" rgb1=".82 .82 .80" rgb2=".72 .72 .70"
+      width="256" height="256"/>
+    <material name="grid" texture="grid" texrepeat="8 8" reflectance="0.05"/>
+  </asset>
+  <worldbody>
+    <light pos="0 0 4" dir="0 0 -1" diffuse="0.6 0.6 0.6"/>
+    <geom name="floor" type="plane" size="6 6 0.1" material="grid"/>
+  </worldbody>
+</mujoco>
+"""
+
+
+def add_skeleton_geoms(scene: mujoco.MjvScene, positions: np.ndarray, rgba) -> None:
+    """Append capsules for the bones and a sphere for the head of one skeleton (55, 3)."""
+    rgba = np.asarray(rgba, dtype=np.float32)
+    for child, parent in BONES:
+        if child in (JOINT_INDEX["left_eye"], JOINT_INDEX["right_eye"], JOINT_INDEX["jaw"]):
+            continue
+        radius = 0.006 if child in _THIN else 0.028
+        _connector(scene, mujoco.mjtGeom.mjGEOM_CAPSULE, radius, positions[parent], positions[child], rgba)
+    head = positions[JOINT_INDEX["head"]] + np.array([0.0, 0.0, 0.07]) * _scale(positions)
+    _sphere(scene, head, 0.095 * _scale(positions), rgba)
+
+
+def _scale(positions: np.ndarray) -> float:
+    return float(np.linalg.norm(positions[JOINT_INDEX["left_knee"]] - positions[JOINT_INDEX["left_hip"]]) / 0.40)
+
+
+def _connector(scene, kind, radius, a, b, rgba) -> None:
+    if scene.ngeom >= scene.maxgeom:
+        return
+    g = scene.geoms[scene.ngeom]
+    mujoco.mjv_initGeom(g, kind, np.zeros(3), np.zeros(3), np.eye(3).ravel(), rgba)
+    mujoco.mjv_connector(g, kind, radius, np.asarray(a, np.float64), np.asarray(b, np.float64))
+    scene.ngeom += 1
+
+
+def _sphere(scene, center, radius, rgba) -> None:
+    if scene.ngeom >= scene.maxgeom:
+        return
+    g = scene.geoms[scene.ngeom]
+    mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_SPHERE, np.array([radius, 0, 0]),
+                        np.asarray(center, np.float64), np.eye(3).ravel(), rgba)
+    scene.ngeom += 1
+
+
+def frame_camera(points: np.ndarray, azimuth: float = 90.0, elevation: float = -15.0,
+                 distance: float | None = None) -> mujoco.MjvCamera:
+    """A free camera looking at the centre of `points (..., 3)` from the given angles [deg]."""
+    pts = np.asarray(points).reshape(-1, 3)
+    lo, hi = pts.min(0), pts.max(0)
+    cam = mujoco.MjvCamera()
+    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+    cam.lookat[:] = (lo + hi) / 2
+    cam.azimuth, cam.elevation = azimuth, elevation
+    cam.distance = distance or max(2.2, 1.6 * float(np.max(hi - lo)))
+    return cam
+
+
+def render_people(people: list[tuple[np.ndarray, tuple]], width: int = 640, height: int = 480,
+                  camera: mujoco.MjvCamera | None = None, **camera_kw) -> Iterator[np.ndarray]:
+    """RGB frames (H, W, 3) of skeleton sequences [(positions (T, 55, 3) z-up, rgba), ...]."""
+    model = mujoco.MjModel.from_xml_string(FLOOR_XML)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    cam = camera or frame_camera(np.concatenate([p for p, _ in people], 0), **camera_kw)
+    frames = min(len(p) for p, _ in people)
+    with mujoco.Renderer(model, height, width) as renderer:
+        for t in range(frames):
+            renderer.update_scene(data, camera=cam)
+            for positions, rgba in people:
+                add_skeleton_geoms(renderer.scene, positions[t], rgba)
+            yield renderer.render().copy()
+
+
+def write_video(path: str | os.PathLike, frames: Iterable[np.ndarray], fps: float = 30.0) -> str:
+    """Write frames to MP4 (H.264) or GIF by the file's suffix; returns the path."""
+    import imageio.v2 as imageio
+
+    path = str(path)
+    if path.lower().endswith(".gif"):
+        imageio.mimsave(path, list(frames), duration=1000.0 / fps, loop=0)
+    else:
+        with imageio.get_writer(path, fps=fps, codec="libx264", quality=7,
+                                macro_block_size=8, ffmpeg_log_level="error") as w:
+            for f in frames:
+                w.append_data(f)
+    return path
