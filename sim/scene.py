@@ -106,3 +106,14 @@ def build_scene(robot: Robot, actor: bool = True, actor_scale: float = 1.0,
     return Scene(model=model, robot=robot, actor_bones=tuple(bones), actor_scale=actor_scale,
                  head_mocap=len(bones) if actor else -1, floor_geom=floor,
                  robot_geoms=robot_geoms)
+
+
+def place_actor(poses: np.ndarray, scale: float = 1.0,
+                skeleton: Skeleton | None = None) -> np.ndarray:
+    """Actor poses (T, 56, 3), human y-up world -> joint positions (T, 55, 3) in MuJoCo's
+    world, scaled about the origin by `scale` (the robot's root scale keeps the two
+    persons' relative placement consistent with the scaled reactor)."""
+    from marrs.kinematics import forward_kinematics
+    from retarget.frames import positions_to_mujoco
+
+    return positions_to_mujoco(forward_kinematics(poses, skeleton).positions) * scale

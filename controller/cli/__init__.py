@@ -16,6 +16,8 @@ GROUPS = [
     "controller.cli.dataset",
     "controller.cli.view",
     "controller.cli.demo",
+    "controller.cli.retarget",
+    "controller.cli.bench",
 ]
 
 

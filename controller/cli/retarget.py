@@ -1,0 +1,115 @@
+"""`reactor retarget CLIP --robot op3|humanoid`: a clip's reactor (or actor) on a robot.
+
+Writes the joint trajectory (NPZ and CSV), a video of the robot facing the actor in
+simulation, and prints a JSON summary of retargeting quality and simulation metrics.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "retarget", help="retarget a clip's reactor onto a robot, simulate it, write a video",
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("clip", help="ReGenNet HDF5 file (.h5, with --key) or a .npy [T,56,6|3] array")
+    p.add_argument("--robot", default="op3", help="robot name (op3, humanoid)")
+    p.add_argument("--key", help="clip key in the HDF5 file (default: the first)")
+    p.add_argument("--person", choices=("reactor", "actor"), default="reactor",
+                   help="whom to put on the robot; the other one is drawn as the actor")
+    p.add_argument("--out", default="runs/retarget", help="output folder")
+    p.add_argument("--method", choices=("ik", "direct"), default="ik")
+    p.add_argument("--no-filter", action="store_true", help="no One-Euro filter on the output")
+    p.add_argument("--collisions", action="store_true", help="self-collision avoidance in IK")
+    p.add_argument("--mode", choices=("pinned", "free"), default="pinned",
+                   help="pinned: root follows the retargeted root; free: balance is the robot's")
+    p.add_argument("--no-video", action="store_true")
+    p.add_argument("--width", type=int, default=960)
+    p.add_argument("--height", type=int, default=540)
+    p.add_argument("--fps", type=float, default=30.0, help="clip frame rate [Hz]")
+    p.set_defaults(func=run)
+
+
+def load_people(path: str, key: str | None):
+    """(name, person (T,56,3), other (T,56,3) | None) from an HDF5 clip or a .npy array."""
+    import numpy as np
+
+    from controller.errors import ControllerError
+
+    p = Path(path)
+    if p.suffix in (".h5", ".hdf5"):
+        from marrs.data.regennet import list_keys, read_clip
+
+        key = key or list_keys(p)[0]
+        clip = read_clip(p, key)
+        return key, clip.actor, clip.reactor
+    if p.suffix == ".npy":
+        a = np.load(p)
+        if a.ndim == 3 and a.shape[1:] == (56, 6):
+            return p.stem, a[..., 0:3], a[..., 3:6]
+        if a.ndim == 3 and a.shape[1:] == (56, 3):
+            return p.stem, None, a
+        raise ControllerError(f"{p}: array of shape {a.shape}; expected [T, 56, 6] or [T, 56, 3]")
+    raise ControllerError(f"{p}: unknown clip format {p.suffix!r}; use .h5 or .npy")
+
+
+def write_trajectory(stem: Path, robot, traj) -> tuple[Path, Path]:
+    import numpy as np
+
+    npz = Path(f"{stem}.npz")
+    np.savez(npz, q=traj.q.astype(np.float32), root_pos=traj.root_pos.astype(np.float32),
+             root_quat=traj.root_quat.astype(np.float32), joint_names=np.array(robot.joint_names),
+             fps=traj.fps, robot=robot.name)
+    csv = Path(f"{stem}.csv")
+    t = np.arange(len(traj.q)) / traj.fps
+    cols = ["time", *robot.joint_names, "root_x", "root_y", "root_z",
+            "root_qw", "root_qx", "root_qy", "root_qz"]
+    data = np.column_stack([t, traj.q, traj.root_pos, traj.root_quat])
+    np.savetxt(csv, data, delimiter=",", header=",".join(cols), comments="", fmt="%.6f")
+    return npz, csv
+
+
+def run(args) -> int:
+    import os
+
+    os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering unless told otherwise
+    from retarget.filtering import OneEuroConfig
+    from retarget.ik import IKConfig
+    from retarget.quality import evaluate
+    from retarget.retargeter import RetargetConfig, Retargeter
+    from retarget.robots import load_robot
+    from sim import render
+    from sim.scene import build_scene, place_actor
+    from sim.simulate import SimConfig, simulate
+
+    name, actor, reactor = load_people(args.clip, args.key)
+    person, other = (reactor, actor) if args.person == "reactor" else (actor, reactor)
+    robot = load_robot(args.robot)
+    config = RetargetConfig(method=args.method, fps=args.fps,
+                            ik=IKConfig(collision_avoidance=args.collisions),
+                            filter=None if args.no_filter else OneEuroConfig())
+    rt = Retargeter(robot, config)
+    traj = rt.run(person)
+    quality = evaluate(robot, traj)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    stem = out / f"{name}.{robot.name}"
+    npz, csv = write_trajectory(stem, robot, traj)
+    scale = rt.scaled.root_scale
+    scene = build_scene(robot, actor=other is not None, actor_scale=scale,
+                        width=args.width, height=args.height)
+    actor_pos = place_actor(other, scale) if other is not None else None
+    sim = simulate(scene, traj, actor_pos, SimConfig(mode=args.mode))
+    summary = {"clip": name, "robot": robot.name, "frames": len(traj.q),
+               "npz": str(npz), "csv": str(csv),
+               "quality": quality.as_dict(), "sim": sim.metrics.as_dict()}
+    if not args.no_video:
+        video = Path(f"{stem}.mp4")
+        render.write_video(video, render.frames(scene, sim.qpos, actor_pos, args.width,
+                                                args.height), fps=args.fps)
+        summary["video"] = str(video)
+    print(json.dumps(summary, indent=1, default=float))
+    return 0

@@ -1,0 +1,53 @@
+"""`reactor retarget` and `reactor bench retarget`, driven through their own parsers."""
+
+import argparse
+import csv
+import json
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np  # noqa: E402
+from _retarget_poses import motion  # noqa: E402
+
+from controller.cli import bench, retarget  # noqa: E402
+
+
+def parse(argv):
+    p = argparse.ArgumentParser(prog="reactor")
+    sub = p.add_subparsers(dest="command")
+    retarget.register(sub)
+    bench.register(sub)
+    return p.parse_args(argv)
+
+
+def test_retarget_writes_npz_csv_and_a_video(tmp_path, capsys):
+    reactor = motion(12)
+    actor = reactor.copy()
+    actor[:, 0] = (0, np.pi, 0)
+    actor[:, 55, 2] = 1.3
+    clip = tmp_path / "wave.npy"
+    np.save(clip, np.concatenate([actor, reactor], axis=-1).astype(np.float32))
+    args = parse(["retarget", str(clip), "--robot", "op3", "--out", str(tmp_path / "out"),
+                  "--width", "160", "--height", "120"])
+    assert args.func(args) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["quality"]["limit_violations"] == 0
+    data = np.load(summary["npz"])
+    assert data["q"].shape == (12, 20)
+    assert list(data["joint_names"])[0] == "r_sho_pitch"
+    with open(summary["csv"]) as f:
+        rows = list(csv.reader(f))
+    assert rows[0][:2] == ["time", "r_sho_pitch"] and len(rows) == 13
+    assert (tmp_path / "out" / "wave.op3.mp4").stat().st_size > 1000
+
+
+def test_bench_retarget_prints_timing_and_quality(capsys):
+    args = parse(["bench", "retarget", "--robots", "op3", "--timing-frames", "20",
+                  "--sim-seconds", "0.5", "--all-cores"])
+    assert args.func(args) == 0
+    report = json.loads(capsys.readouterr().out)
+    op3 = report["robots"]["op3"]
+    assert op3["timing"]["ik"]["ik_ms_p50"] > 0
+    assert op3["quality"]["limit_violations"] == 0
+    assert op3["sim"]["pinned"]["realtime_factor"] > 0
