@@ -47,17 +47,18 @@ def test_mujoco_backed_chain_tracks_goals_through_the_sdk():
             assert ph.write1ByteTxRx(port, i, T[Reg.TORQUE_ENABLE].address, 1) == (COMM_SUCCESS, 0)
         assert ph.write4ByteTxRx(port, 1, goal_pos.address, 2048 + 256)[1] == 0  # +22.5 deg
         assert ph.write4ByteTxRx(port, 2, goal_pos.address, 2048 - 256)[1] == 0
-        deadline = time.perf_counter() + 3.0
-        while time.perf_counter() < deadline:
+        deadline, settled = time.perf_counter() + 3.0, 0
+        while time.perf_counter() < deadline and settled < 5:
             p1 = ph.read4ByteTxRx(port, 1, T[Reg.PRESENT_POSITION].address)[0]
-            if abs(p1 - 2304) <= 8:
-                break
+            settled = settled + 1 if abs(p1 - 2304) <= 10 else 0
             time.sleep(0.02)
         p2 = ph.read4ByteTxRx(port, 2, T[Reg.PRESENT_POSITION].address)[0]
         port.closePort()
-    assert abs(p1 - 2304) <= 8, p1
-    # the simulated joints moved: shoulder +256 ticks; elbow = -1 * (-256 ticks) + 0.1 rad
-    assert data.time > 0
-    assert np.isclose(data.qpos[0], 256 * tick, atol=10 * tick)
+    assert settled == 5, p1
     assert abs(p2 - (2048 - 256)) <= 12
-    assert np.isclose(data.qpos[1], 256 * tick + 0.1, atol=12 * tick)
+    # present positions are the simulated joints (read after the link stopped stepping):
+    # shoulder q = shaft angle; elbow q = -1 * shaft + 0.1 rad
+    s1, s2 = (chain.servos[i].get(Reg.PRESENT_POSITION) for i in (1, 2))
+    assert data.time > 0
+    assert np.isclose(data.qpos[0], (s1 - 2048) * tick, atol=tick)
+    assert np.isclose(data.qpos[1], -(s2 - 2048) * tick + 0.1, atol=tick)

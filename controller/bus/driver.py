@@ -70,6 +70,25 @@ class _Reply(NamedTuple):
     error: int
 
 
+def scan_port(path: str, baud: int, ids: Iterable[int] | None = None, latency_ms: float = SDK_LATENCY_MS,
+              ) -> dict[int, int]:
+    """{id: model number} on a port, without a servo table. ids=None: one broadcast ping."""
+    port = PortThread(path, baud, latency_ms)
+    port.open()
+    try:
+        if ids is None:
+            found, result = port.call(lambda p, ph: ph.broadcastPing(p), "broadcast ping")
+            return {i: v[0] for i, v in sorted(found.items())}
+        out = {}
+        for i in ids:
+            model, result, _ = port.call(lambda p, ph, i=i: ph.ping(p, i), f"ping servo {i}")
+            if result == COMM_SUCCESS:
+                out[i] = model
+        return out
+    finally:
+        port.close()
+
+
 class DynamixelBus(AbstractContextManager):
     def __init__(
         self,
@@ -186,25 +205,34 @@ class DynamixelBus(AbstractContextManager):
 
         self._unicast("write", dxl_id, reg, op)
 
-    def _sync_write(self, name: Reg, values: dict[int, int]) -> None:
+    def _sync_write_job(self, name: Reg, values: dict[int, int]):
+        """A port job sending SYNC_WRITE of `name`; raises CommunicationError if the SDK fails."""
         reg = self.reg(name)
+        params = {dxl_id: list(reg.encode(int(v))) for dxl_id, v in values.items()}
 
-        def op(p, ph):
+        def job(p, ph):
             group = GroupSyncWrite(p, ph, reg.address, reg.size)
-            for dxl_id, v in values.items():
-                group.addParam(dxl_id, list(reg.encode(int(v))))
-            return group.txPacket()
+            for dxl_id, data in params.items():
+                group.addParam(dxl_id, data)
+            result = group.txPacket()
+            if result != COMM_SUCCESS:
+                raise CommunicationError("sync write", "all servos", name.value, 1, ph.getTxRxResult(result))
+            job.sent = True
 
-        result = self._port.call(op, f"sync write {name.value}")
-        if result != COMM_SUCCESS:
-            raise CommunicationError("sync write", "all servos", name.value, 1,
-                                     self._port.packet.getTxRxResult(result))
+        job.sent = False
+        return job
 
-    def _sync_read_raw(self, address: int, length: int, ids: Sequence[int]):
+    def _sync_write(self, name: Reg, values: dict[int, int]) -> None:
+        self._port.call(self._sync_write_job(name, values), f"sync write {name.value}")
+
+    def _sync_read_raw(self, address: int, length: int, ids: Sequence[int], before=None):
         """SYNC_READ through the SDK's packet handler, one readRx per servo so that each
-        servo's error byte is kept (GroupSyncRead discards it). -> {id: _Reply}."""
+        servo's error byte is kept (GroupSyncRead discards it). `before` runs first in the
+        same port job (the cycle's sync write: one thread hand-off per cycle). -> {id: _Reply}."""
 
         def op(p, ph):
+            if before is not None:
+                before(p, ph)
             out = {}
             result = ph.syncReadTx(p, address, length, list(ids), len(ids), False)
             if result != COMM_SUCCESS:
@@ -217,11 +245,11 @@ class DynamixelBus(AbstractContextManager):
 
         return self._port.call(op, f"sync read at {address}")
 
-    def _sync_read(self, what: str, address: int, length: int, ids: Sequence[int], regname: str):
+    def _sync_read(self, what: str, address: int, length: int, ids: Sequence[int], regname: str, before=None):
         """Sync read with retries of the servos that failed; -> ({id: bytes}, alert ids)."""
         todo, got, alerts, detail = list(ids), {}, set(), {}
         for attempt in range(1, self.retries + 1):
-            replies = self._sync_read_raw(address, length, todo)
+            replies = self._sync_read_raw(address, length, todo, before if attempt == 1 else None)
             failed = []
             for i in todo:
                 r = replies[i]
@@ -385,11 +413,14 @@ class DynamixelBus(AbstractContextManager):
             raise SafeStopError(f"bus on {self._port.path} is stopped: {self.stopped}")
 
     # -- the control cycle -------------------------------------------------------------------
-    def read_state(self) -> BusState:
-        """Sync read of Present Current, Velocity and Position of every servo."""
+    def read_state(self, before=None, stop_on_alert: bool = True) -> BusState:
+        """Sync read of Present Current, Velocity and Position of every servo. A servo
+        flagging a hardware error stops the robot (HardwareFaultError) unless not
+        `stop_on_alert` (read-only monitoring: see read_hardware_errors)."""
         address, length = self._state_span
-        got, alerts = self._sync_read("sync read", address, length, self.ids, "present_current..present_position")
-        if alerts:
+        got, alerts = self._sync_read("sync read", address, length, self.ids, "present_current..present_position",
+                                      before)
+        if alerts and stop_on_alert:
             self._hardware_fault(sorted(alerts))
         cur, vel, pos = self.reg(Reg.PRESENT_CURRENT), self.reg(Reg.PRESENT_VELOCITY), self.reg(Reg.PRESENT_POSITION)
 
@@ -410,19 +441,24 @@ class DynamixelBus(AbstractContextManager):
 
     def write_goals(self, q) -> np.ndarray:
         """Check, clamp, cap and sync-write goals [rad]; returns the ticks sent."""
+        job, ticks = self._goal_job(q)
+        self._port.call(job, "sync write goal_position")
+        self.limiter.commit(self.conv.to_radians(ticks))
+        return ticks
+
+    def _goal_job(self, q):
+        """(port job writing the goals, their ticks): checked, clamped, step-capped."""
         self._check_running()
         q = self.conv.check(q)  # NaN / shape -> BusConfigError, nothing sent
         if not self.torque_is_on:
-            raise BusError("write_goals before torque_on(): the goal would not move anything safely")
+            raise BusError("goals before torque_on(): nothing would hold the robot safely")
         clamped = self.conv.clamp(q)
         self.stats["clamped"] += int(np.count_nonzero(clamped != q))
         capped = self.limiter.limit(clamped)
         self.stats["capped"] += int(np.count_nonzero(capped != clamped))
         ticks = self.conv.to_ticks(capped)
         self._rearm_watchdog_if_stale()
-        self._sync_write(Reg.GOAL_POSITION, dict(zip(self.ids, ticks.tolist(), strict=True)))
-        self.limiter.commit(self.conv.to_radians(ticks))
-        return ticks
+        return self._sync_write_job(Reg.GOAL_POSITION, dict(zip(self.ids, ticks.tolist(), strict=True))), ticks
 
     def _rearm_watchdog_if_stale(self) -> None:
         """After a pause longer than the servo watchdog, its goals would be refused
@@ -439,9 +475,13 @@ class DynamixelBus(AbstractContextManager):
         q = self.conv.check(q)
         self._check_running()
         now = time.monotonic()
+        job, ticks = self._goal_job(q)
         try:
-            self.write_goals(q)
-            state = self.read_state()
+            try:
+                state = self.read_state(before=job)  # one port job: sync write, then sync read
+            finally:
+                if job.sent:
+                    self.limiter.commit(self.conv.to_radians(ticks))
         except PortLostError as e:
             self.safe_stop(f"serial port {self._port.path} lost")
             raise SafeStopError(f"serial port {self._port.path} lost mid-run; robot stopped ({e})") from e

@@ -16,6 +16,7 @@ GROUPS = [
     "controller.cli.dataset",
     "controller.cli.view",
     "controller.cli.demo",
+    "controller.cli.bus",
     "controller.cli.retarget",
     "controller.cli.bench",
 ]

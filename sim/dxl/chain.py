@@ -1,14 +1,16 @@
 """A chain of virtual servos answering Protocol 2.0 instruction packets.
 
-`VirtualChain.handle` takes one decoded instruction and returns the status
+`VirtualChain.handle` takes one decoded instruction and yields the status
 packets the chain puts on the wire, in order, each with its return delay and
-any injected fault applied. Wire timing and the pty live in `link.py`.
+any injected fault applied. It is lazy so that, like a real chain, the next
+servo's answer is prepared while the previous one is on the wire. Wire timing
+and the pty live in `link.py`.
 """
 
 from __future__ import annotations
 
 import threading
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from typing import NamedTuple
 
 from sim.dxl.backend import MotionBackend
@@ -80,21 +82,22 @@ class VirtualChain:
                         self.servos[i]._refresh_present()
 
     # -- dispatch ------------------------------------------------------------------
-    def handle(self, packet: Packet, now: float) -> list[Reply]:
+    def handle(self, packet: Packet, now: float) -> Iterator[Reply]:
+        """The replies to one instruction, produced one at a time (consume them in order)."""
         with self.lock:
             self.instructions += 1
             self.update(now)
             if not packet.crc_ok:
                 self.crc_errors += 1
                 s = self._live(packet.id)
-                if s is None:
-                    return []
-                return self._status(s, StatusError.CRC)
+                return iter(self._status(s, StatusError.CRC) if s else [])
             handler = _HANDLERS.get(packet.instruction)
             if handler is None:
                 s = self._live(packet.id)
-                return self._status(s, StatusError.INSTRUCTION) if s else []
-            return handler(self, packet, now)
+                return iter(self._status(s, StatusError.INSTRUCTION) if s else [])
+            if packet.instruction in (Instruction.SYNC_READ, Instruction.BULK_READ):
+                return handler(self, packet, now)  # a generator: takes the lock per reply
+            return iter(handler(self, packet, now))
 
     def _live(self, dxl_id: int) -> VirtualServo | None:
         s = self.servos.get(dxl_id)
@@ -192,19 +195,19 @@ class VirtualChain:
             s.reboot(now)
         return out
 
-    def _sync_read(self, p: Packet, now: float) -> list[Reply]:
+    def _sync_read(self, p: Packet, now: float) -> Iterator[Reply]:
         if len(p.params) < 5:
-            return []
+            return
         address, length = _u16(p.params, 0), _u16(p.params, 2)
-        out = []
         for dxl_id in p.params[4:]:
-            s = self._live(dxl_id)
-            if s is None:
-                continue  # the next servo answers after its own return delay
-            s.heard(now)
-            error, data = s.read(address, length)
-            out += self._reply(s, error, data, level=1)
-        return out
+            with self.lock:
+                s = self._live(dxl_id)
+                if s is None:
+                    continue  # the next servo answers after its own return delay
+                s.heard(now)
+                error, data = s.read(address, length)
+                replies = self._reply(s, error, data, level=1)
+            yield from replies
 
     def _sync_write(self, p: Packet, now: float) -> list[Reply]:
         if len(p.params) < 5:
@@ -218,16 +221,16 @@ class VirtualChain:
                 s.write(address, body[k + 1 : k + 1 + length], now)
         return []
 
-    def _bulk_read(self, p: Packet, now: float) -> list[Reply]:
-        out = []
+    def _bulk_read(self, p: Packet, now: float) -> Iterator[Reply]:
         for k in range(0, len(p.params) - 4, 5):
-            s = self._live(p.params[k])
-            if s is None:
-                continue
-            s.heard(now)
-            error, data = s.read(_u16(p.params, k + 1), _u16(p.params, k + 3))
-            out += self._reply(s, error, data, level=1)
-        return out
+            with self.lock:
+                s = self._live(p.params[k])
+                if s is None:
+                    continue
+                s.heard(now)
+                error, data = s.read(_u16(p.params, k + 1), _u16(p.params, k + 3))
+                replies = self._reply(s, error, data, level=1)
+            yield from replies
 
     def _bulk_write(self, p: Packet, now: float) -> list[Reply]:
         k, n = 0, len(p.params)

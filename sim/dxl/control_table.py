@@ -8,7 +8,7 @@ through this module, so no address is written anywhere else.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from enum import StrEnum
 from functools import cache
 from pathlib import Path
@@ -88,10 +88,10 @@ class Register:
     min: int | None = None
     max: int | None = None
     choices: tuple[int, ...] | None = None
+    end: int = field(init=False)  # first address after this register
 
-    @property
-    def end(self) -> int:
-        return self.address + self.size
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "end", self.address + self.size)
 
     def encode(self, value: int) -> bytes:
         return int(value).to_bytes(self.size, "little", signed=self.signed)
@@ -129,6 +129,7 @@ class ControlTable:
     watchdog_unit_s: float  # Bus Watchdog [s] per unit
     registers: dict[Reg, Register]
     source: Path
+    _overlap_cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     def __getitem__(self, name: Reg) -> Register:
         return self.registers[name]
@@ -145,8 +146,14 @@ class ControlTable:
             raise SimError(f"register span {first}..{last} is empty in {self.source.name}")
         return a.address, b.end - a.address
 
-    def overlapping(self, address: int, length: int) -> list[Register]:
-        return [r for r in self.registers.values() if r.address < address + length and r.end > address]
+    def overlapping(self, address: int, length: int) -> tuple[Register, ...]:
+        """Registers touched by the byte range [address, address + length)."""
+        key = (address, length)
+        hit = self._overlap_cache.get(key)
+        if hit is None:
+            hit = tuple(r for r in self.registers.values() if r.address < address + length and r.end > address)
+            self._overlap_cache[key] = hit
+        return hit
 
 
 @cache

@@ -21,6 +21,10 @@ from sim.dxl.control_table import ControlTable, Reg, Register, load_control_tabl
 from sim.dxl.protocol import ALERT_BIT, HardwareError, StatusError
 
 POSITION_MODE = 3
+# registers the motion model writes; reading one first brings them up to date
+_PRESENT = frozenset({Reg.PRESENT_POSITION, Reg.PRESENT_VELOCITY, Reg.PRESENT_CURRENT, Reg.MOVING,
+                      Reg.POSITION_TRAJECTORY, Reg.VELOCITY_TRAJECTORY, Reg.HARDWARE_ERROR_STATUS,
+                      Reg.TORQUE_ENABLE})
 AMBIENT_TEMPERATURE = 30  # [degC]
 
 
@@ -38,6 +42,8 @@ class VirtualServo:
 
     def __init__(self, dxl_id: int, table: ControlTable | None = None, position: int | None = None):
         self.table = table or load_control_table()
+        self._regs = self.table.registers
+        self._dirty = True  # present-value registers need a refresh before the next read
         self.memory = bytearray(self.table.size)
         for reg in self.table.registers.values():
             self.memory[reg.address : reg.end] = reg.encode(reg.default)
@@ -60,12 +66,14 @@ class VirtualServo:
         return self.get(Reg.ID)
 
     def get(self, name: Reg) -> int:
-        reg = self.table[name]
-        return reg.decode(self.memory[reg.address : reg.end])
+        if self._dirty and name in _PRESENT:
+            self._refresh_present()
+        reg = self._regs[name]
+        return int.from_bytes(self.memory[reg.address : reg.end], "little", signed=reg.signed)
 
     def _set(self, name: Reg, value: int) -> None:
-        reg = self.table[name]
-        self.memory[reg.address : reg.end] = reg.encode(value)
+        reg = self._regs[name]
+        self.memory[reg.address : reg.end] = int(value).to_bytes(reg.size, "little", signed=reg.signed)
 
     @property
     def torque_on(self) -> bool:
@@ -77,6 +85,8 @@ class VirtualServo:
     def read(self, address: int, length: int) -> tuple[StatusError, bytes]:
         if length < 1 or address + length > len(self.memory):
             return StatusError.ACCESS, b""
+        if self._dirty:
+            self._refresh_present()
         return StatusError.NONE, bytes(self.memory[address : address + length])
 
     def check_write(self, address: int, data: bytes) -> StatusError:
@@ -185,7 +195,7 @@ class VirtualServo:
         self.last_update = now
         self._check_watchdog(now)
         self._advance_profile(dt)
-        self._refresh_present()
+        self._dirty = True
 
     def _check_watchdog(self, now: float) -> None:
         limit = self.get(Reg.BUS_WATCHDOG)
@@ -243,6 +253,7 @@ class VirtualServo:
     backed = False  # set by the chain when a backend supplies the motion
 
     def _refresh_present(self) -> None:
+        self._dirty = False
         ticks = self.table.ticks_per_revolution
         vel_unit = self.table.velocity_unit_rpm * ticks / 60.0  # [tick/s] per register unit
         self._set(Reg.PRESENT_POSITION, round(self.motion.position))

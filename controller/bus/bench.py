@@ -1,0 +1,163 @@
+"""Benchmark: sustained control rate of the driver against a virtual OP3-sized chain.
+
+Each cycle is what the controller does: sync write of Goal Position to every
+servo, then sync read of Present Current..Present Position (10 bytes) back.
+The chain runs in its own process (python -m sim.dxl) with wire timing at the
+baud rate, so host and emulator do not share one interpreter lock. The bound
+is the wire time of one cycle's packets plus the servos' return delays.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+
+from controller.bus.control_table import Reg
+from controller.bus.driver import DynamixelBus
+from controller.bus.errors import BusError
+from controller.bus.testing import demo_table
+from sim.dxl.protocol import BITS_PER_BYTE, INSTRUCTION_OVERHEAD, STATUS_OVERHEAD
+
+SYNC_HEADER = 4  # start address (2) + data length (2) in SYNC_READ / SYNC_WRITE
+
+
+def cycle_bytes(n: int, write_len: int, read_len: int) -> dict[str, int]:
+    """Bytes on the wire for one cycle of n servos (no stuffing assumed)."""
+    sync_write = INSTRUCTION_OVERHEAD + SYNC_HEADER + n * (1 + write_len)
+    sync_read = INSTRUCTION_OVERHEAD + SYNC_HEADER + n
+    status = n * (STATUS_OVERHEAD + read_len)
+    return {"sync_write": sync_write, "sync_read": sync_read, "status_packets": status,
+            "total": sync_write + sync_read + status}
+
+
+def _cpu_name() -> str:
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+class Emulator:
+    """`python -m sim.dxl` in a child process; `.path` is its pty."""
+
+    def __init__(self, ids: str, baud: int, return_delay: int, wire_timing: bool = True):
+        cmd = [sys.executable, "-m", "sim.dxl", "--ids", ids, "--baud", str(baud),
+               "--return-delay", str(return_delay), "--watch-stdin"]
+        if not wire_timing:
+            cmd.append("--no-wire-timing")
+        self.proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        line = self.proc.stdout.readline()
+        if not line.startswith("port "):
+            self.close()
+            raise BusError(f"virtual chain did not start (said {line!r})")
+        self.path = line.split()[1]
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.stdin.close()  # --watch-stdin: exits when stdin closes
+            try:
+                self.proc.wait(timeout=3)
+            except subprocess.TimeoutExpired:
+                self.proc.terminate()
+                self.proc.wait(timeout=3)
+
+
+def bench_one(baud: int, n: int, seconds: float, runs: int, return_delay: int, latency_ms: float) -> dict:
+    table = demo_table(range(1, n + 1), lower=-1.0, upper=1.0)
+    emu = Emulator(f"1-{n}", baud, return_delay)
+    try:
+        with DynamixelBus(emu.path, baud, table, return_delay=return_delay, latency_ms=latency_ms,
+                          max_step=0.05, log=lambda _m: None) as bus:
+            bus.check_models()
+            bus.configure()
+            bus.torque_on()
+            threads = threading.active_count()
+            phase = np.linspace(0, np.pi, n)
+            t_start = time.perf_counter()
+
+            def goal():
+                return 0.5 * np.sin(2 * np.pi * 0.5 * (time.perf_counter() - t_start) + phase)
+
+            for _ in range(50):  # warm-up
+                bus.cycle(goal())
+            rates, cycles = [], []
+            for _ in range(runs):
+                count, t0 = 0, time.perf_counter()
+                while True:
+                    c0 = time.perf_counter()
+                    bus.cycle(goal())
+                    c1 = time.perf_counter()
+                    cycles.append(c1 - c0)
+                    count += 1
+                    if c1 - t0 >= seconds:
+                        break
+                rates.append(count / (c1 - t0))
+            stats = dict(bus.stats)
+    finally:
+        emu.close()
+    ct = bus.ct
+    b = cycle_bytes(n, ct[Reg.GOAL_POSITION].size, bus._state_span[1])
+    wire_s = b["total"] * BITS_PER_BYTE / baud + n * return_delay * ct.return_delay_unit_s
+    hz = statistics.median(rates)
+    ms = np.array(cycles) * 1e3
+    return {
+        "baud": baud,
+        "servos": n,
+        "sustained_hz_median": round(hz, 1),
+        "sustained_hz_per_run": [round(r, 1) for r in rates],
+        "cycle_ms_median": round(float(np.median(ms)), 3),
+        "cycle_ms_p99": round(float(np.percentile(ms, 99)), 3),
+        "cycles_measured": len(cycles),
+        "wire_bytes_per_cycle": b,
+        "wire_bound_ms": round(wire_s * 1e3, 3),
+        "wire_bound_hz": round(1 / wire_s, 1),
+        "fraction_of_bound": round(hz * wire_s, 3),
+        "retries": stats["retries"],
+        "failed_cycles": stats["failed_cycles"],
+        "host_threads": threads,
+    }
+
+
+def run_bench(bauds=(1_000_000, 2_000_000), n: int = 20, seconds: float = 1.0, runs: int = 5,
+              return_delay: int = 1, latency_ms: float = 2.0) -> dict:
+    results = [bench_one(b, n, seconds, runs, return_delay, latency_ms) for b in bauds]
+    at2m = next((r for r in results if r["baud"] == 2_000_000), None)
+    return {
+        "benchmark": "reactor bus bench",
+        "cycle": "sync write goal_position (4 B) + sync read present_current..present_position (10 B), "
+                 "through DynamixelBus.cycle (checks, clamp, step cap, retries)",
+        "hardware": {"cpu": _cpu_name(), "cores": os.cpu_count(), "machine": platform.machine(),
+                     "os": f"{platform.system()} {platform.release()}"},
+        "python": platform.python_version(),
+        "dynamixel_sdk": _sdk_version(),
+        "emulator": "sim.dxl in a child process on a pty, wire timing at the baud rate, "
+                    f"return delay {return_delay} x 2 us",
+        "reply_timeout_latency_ms": latency_ms,
+        "runs": runs,
+        "seconds_per_run": seconds,
+        "results": results,
+        "targets": None if at2m is None else {
+            "hz_at_2mbps": at2m["sustained_hz_median"], "meets_125hz": at2m["sustained_hz_median"] >= 125,
+            "fraction_of_bound_at_2mbps": at2m["fraction_of_bound"],
+            "meets_80pct_of_bound": at2m["fraction_of_bound"] >= 0.8,
+        },
+    }
+
+
+def _sdk_version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("dynamixel-sdk")
+    except PackageNotFoundError:
+        return "unknown"

@@ -1,0 +1,176 @@
+"""`reactor bus ...`: scan a port, monitor a robot, emulate one, benchmark the driver."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+DEFAULT_BAUD = 2_000_000
+
+
+def register(subparsers) -> None:
+    bus = subparsers.add_parser(
+        "bus",
+        help="Dynamixel servo bus: scan, monitor, emulate, bench",
+        description="Talk to a Dynamixel Protocol 2.0 bus through dynamixel-sdk, or run a virtual "
+                    "chain of XM430-W350 servos on a pseudo-terminal that behaves like one.",
+    )
+    sub = bus.add_subparsers(dest="bus_command", metavar="ACTION")
+    sub.required = True
+
+    p = sub.add_parser("scan", help="list the servos that answer on a port",
+                       description="Ping the bus (one broadcast ping, or each id given) and list id and model.")
+    _port_args(p)
+    p.add_argument("--ids", default=None,
+                   help="ping these ids one by one, e.g. '1-20' or '1,3,7' (default: one broadcast ping, ~0.8 s)")
+    p.add_argument("--robot", default=None, help="name the joints of this robot's servo table (e.g. op3)")
+    p.set_defaults(func=_scan)
+
+    p = sub.add_parser("monitor", help="print a robot's joint state (read-only, torque untouched)",
+                       description="Check every servo of the robot's table (id and model), then print present "
+                                   "position [deg], velocity [deg/s], current [A] and hardware error status. "
+                                   "Never writes: nothing moves.")
+    _port_args(p)
+    p.add_argument("--robot", default="op3", help="robot whose servo table to use (default op3)")
+    p.add_argument("--rate", type=float, default=5.0, help="readings per second (default 5)")
+    p.add_argument("--count", type=int, default=0, help="stop after this many readings (default 0: until Ctrl-C)")
+    p.add_argument("--json", action="store_true", help="one JSON object per reading instead of a table")
+    p.set_defaults(func=_monitor)
+
+    p = sub.add_parser("emulate", help="run a virtual servo chain on a pty until stopped",
+                       description="Start virtual XM430-W350 servos with the robot's ids on a pseudo-terminal, "
+                                   "print 'port <path>' and serve until Ctrl-C. Point scan, monitor or your own "
+                                   "code at that path.")
+    p.add_argument("--robot", default="op3", help="robot whose servo ids to emulate (default op3)")
+    p.add_argument("--ids", default=None, help="emulate these ids instead, e.g. '1-20'")
+    p.add_argument("--baud", type=int, default=DEFAULT_BAUD,
+                   help=f"baud rate the wire timing models (default {DEFAULT_BAUD})")
+    p.add_argument("--no-wire-timing", action="store_true",
+                   help="answer as fast as the pty allows instead of at the baud rate")
+    p.add_argument("--return-delay", type=int, default=None,
+                   help="Return Delay Time register of every servo, 2 us units (default: factory 250)")
+    p.add_argument("--fault", action="append", default=[], metavar="SPEC",
+                   help="inject a fault (repeatable): drop:ID[:COUNT], corrupt:ID[:COUNT], "
+                        "delay:ID:SECONDS[:COUNT], offline:ID, overload:ID, overheat:ID")
+    p.set_defaults(func=_emulate)
+
+    p = sub.add_parser("bench", help="measure the sustained control rate against the virtual chain (JSON)",
+                       description="Sync write of 20 goal positions + sync read back, through the driver, "
+                                   "against the virtual chain in a child process with wire timing; prints JSON "
+                                   "with rates, cycle times and the wire-time bound.")
+    p.add_argument("--bauds", default="1000000,2000000", help="comma-separated baud rates (default 1000000,2000000)")
+    p.add_argument("--servos", type=int, default=20, help="servos on the chain (default 20, an OP3)")
+    p.add_argument("--seconds", type=float, default=1.0, help="length of each run [s] (default 1)")
+    p.add_argument("--runs", type=int, default=5, help="runs per baud rate (default 5)")
+    p.add_argument("--return-delay", type=int, default=1, help="Return Delay Time, 2 us units (default 1, as OP3)")
+    p.add_argument("--latency-ms", type=float, default=2.0,
+                   help="latency timer the reply timeouts assume [ms] (default 2; the SDK's own is 16)")
+    p.add_argument("--out", default=None, help="also write the JSON to this file")
+    p.set_defaults(func=_bench)
+
+
+def _port_args(p) -> None:
+    p.add_argument("--port", required=True, help="serial device, e.g. /dev/ttyUSB0 or a pty from 'emulate'")
+    p.add_argument("--baud", type=int, default=DEFAULT_BAUD, help=f"baud rate (default {DEFAULT_BAUD})")
+    p.add_argument("--latency-ms", type=float, default=16.0,
+                   help="the adapter's USB latency timer [ms], sets reply timeouts (default 16, the SDK's)")
+
+
+def _scan(a) -> int:
+    from controller.bus.control_table import known_models
+    from controller.bus.driver import scan_port
+    from sim.dxl.link import ids_from_text
+
+    ids = ids_from_text(a.ids) if a.ids else None
+    found = scan_port(a.port, a.baud, ids, a.latency_ms)
+    names = {v: k for k, v in known_models().items()}
+    joints = {}
+    if a.robot:
+        from controller.bus.servo_table import load_servo_table
+
+        joints = {r.id: r.joint for r in load_servo_table(a.robot)}
+    print(f"{len(found)} servo(s) on {a.port} at {a.baud} baud")
+    for i, model in found.items():
+        print(f"  id {i:3d}  model {model:5d} {names.get(model, '(unknown model)'):12s} {joints.get(i, '')}")
+    return 0 if found else 1
+
+
+def _monitor(a) -> int:
+    import time
+
+    import numpy as np
+
+    from controller.bus.driver import DynamixelBus
+    from controller.bus.servo_table import load_servo_table
+
+    table = load_servo_table(a.robot)
+    with DynamixelBus(a.port, a.baud, table, latency_ms=a.latency_ms) as bus:  # read-only: no torque writes
+        bus.check_models()
+        k = 0
+        while a.count <= 0 or k < a.count:
+            t0 = time.monotonic()
+            s = bus.read_state(stop_on_alert=False)
+            hw = bus.read_hardware_errors()
+            if a.json:
+                print(json.dumps({"t": round(s.stamp, 4), "joints": list(table.joints),
+                                  "position_rad": np.round(s.position, 4).tolist(),
+                                  "velocity_rad_s": np.round(s.velocity, 4).tolist(),
+                                  "current_a": np.round(s.current, 4).tolist(),
+                                  "hardware_error": [hw[i] for i in table.ids]}), flush=True)
+            else:
+                print(f"-- reading {k + 1} ({len(table)} servos)")
+                for j, r in enumerate(table):
+                    print(f"  {r.id:3d} {r.joint:14s} {np.degrees(s.position[j]):8.2f} deg "
+                          f"{np.degrees(s.velocity[j]):8.2f} deg/s {s.current[j]:6.3f} A  hw={hw[r.id]:#04x}")
+                sys.stdout.flush()
+            k += 1
+            time.sleep(max(0.0, 1.0 / a.rate - (time.monotonic() - t0)))
+    return 0
+
+
+def _emulate(a) -> int:
+    from sim.dxl.__main__ import serve
+    from sim.dxl.link import ids_from_text
+
+    if a.ids:
+        ids = ids_from_text(a.ids)
+    else:
+        from controller.bus.servo_table import load_servo_table
+
+        ids = list(load_servo_table(a.robot).ids)
+    try:
+        return serve(ids, a.baud, not a.no_wire_timing, a.return_delay, a.fault)
+    except KeyboardInterrupt:
+        return 0
+
+
+def _bench(a) -> int:
+    from controller.bus.bench import run_bench
+
+    bauds = tuple(int(b) for b in a.bauds.split(",") if b.strip())
+    report = run_bench(bauds, a.servos, a.seconds, a.runs, a.return_delay, a.latency_ms)
+    text = json.dumps(report, indent=2)
+    print(text)
+    if a.out:
+        with open(a.out, "w") as f:
+            f.write(text + "\n")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """`python -m controller.cli.bus ...`: this group alone (same as `reactor bus ...`)."""
+    from marrs.errors import ReactorError
+
+    parser = argparse.ArgumentParser(prog="reactor")
+    register(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(["bus", *(sys.argv[1:] if argv is None else argv)])
+    try:
+        return int(args.func(args) or 0)
+    except ReactorError as e:
+        print(f"reactor bus: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
