@@ -25,6 +25,11 @@ def register(bench_subparsers) -> None:
     p.add_argument("--clips", type=int, default=0, help="use only the first N clips (0: all)")
     p.add_argument("--timing-frames", type=int, default=600, help="frames timed per robot")
     p.add_argument("--sim-seconds", type=float, default=4.0)
+    p.add_argument("--noise", type=float, default=0.0,
+                   help="add Gaussian noise of this std [rad] to the body joint rotations "
+                        "(pose-estimator-like input); errors are then also reported against "
+                        "the clean motion")
+    p.add_argument("--seed", type=int, default=0, help="seed of the noise")
     p.add_argument("--all-cores", action="store_true", help="do not pin to one core")
     p.add_argument("--out", help="also write the JSON here")
     p.set_defaults(func=run)
@@ -103,20 +108,29 @@ def _timing(robot, motion, frames: int) -> dict:
     return out
 
 
-def _quality(robot, clips) -> dict:
+def _quality(robot, clips, noise: float = 0.0, seed: int = 0) -> dict:
     import numpy as np
 
     from marrs.data.labels import parse_label
-    from retarget.quality import evaluate, jitter
+    from retarget.quality import evaluate, jitter, keypoint_error
     from retarget.retargeter import RetargetConfig, Retargeter
 
     filt = Retargeter(robot)
     raw = Retargeter(robot, RetargetConfig(filter=None))
     direct = Retargeter(robot, RetargetConfig(method="direct"))
-    rows, per_class = [], {}
-    for key, motion in clips:
-        qf, qr = evaluate(robot, filt.run(motion)), raw.run(motion)
-        qr_eval = evaluate(robot, qr)
+    rng = np.random.default_rng(seed)
+    rows, per_class, clean_err = [], {}, []
+    for key, clean in clips:
+        motion = clean
+        if noise > 0:
+            motion = clean.copy()
+            motion[:, :22] += rng.normal(scale=noise, size=motion[:, :22].shape)
+        tf, qr = filt.run(motion), raw.run(motion)
+        qf, qr_eval = evaluate(robot, tf), evaluate(robot, qr)
+        if noise > 0:
+            truth = raw.scaled.targets(clean)[0]
+            clean_err.append((keypoint_error(robot, tf._replace(targets=truth))[0],
+                              keypoint_error(robot, qr._replace(targets=truth))[0]))
         qd = evaluate(robot, direct.run(motion))
         rows.append((qf.keypoint_error, qr_eval.keypoint_error, qf.jitter,
                      jitter(qr.q, qr.fps), qf.limit_violations + qr_eval.limit_violations
@@ -130,7 +144,12 @@ def _quality(robot, clips) -> dict:
     w = a[:, 6] / a[:, 6].sum()  # frame-weighted means
     kp_f, kp_r = float(w @ a[:, 0]), float(w @ a[:, 1])
     j_f, j_r = float(w @ a[:, 2]), float(w @ a[:, 3])
-    return {
+    extra = {}
+    if clean_err:
+        c = np.array(clean_err)
+        extra = {"noise_rad": noise, "keypoint_error_vs_clean": float(w @ c[:, 0]),
+                 "keypoint_error_vs_clean_unfiltered": float(w @ c[:, 1])}
+    return extra | {
         "clips": len(clips), "frames": int(a[:, 6].sum()),
         "keypoint_error": kp_f, "keypoint_error_m": kp_f * robot.height,
         "keypoint_error_unfiltered": kp_r, "keypoint_error_direct": float(w @ a[:, 5]),
@@ -172,7 +191,7 @@ def run(args) -> int:
         robot = load_robot(name)
         report["robots"][name] = {
             "timing": _timing(robot, timing_motion, args.timing_frames),
-            "quality": _quality(robot, clips),
+            "quality": _quality(robot, clips, args.noise, args.seed),
             "sim": _sim_speed(robot, timing_motion, args.sim_seconds),
         }
     text = json.dumps(report, indent=1)

@@ -8,19 +8,14 @@ array of joint values in retarget/, sim/ and the bus uses that order.
 from __future__ import annotations
 
 import json
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
-# MuJoCo picks its GL backend at import: default to headless EGL (as the Makefile does),
-# so rendering later in the same process works without a display.
-os.environ.setdefault("MUJOCO_GL", "egl")
+import mujoco
+import numpy as np
 
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-
-from retarget.body_map import BodyMap, load_body_map  # noqa: E402
-from retarget.errors import RetargetError  # noqa: E402
+from retarget.body_map import BodyMap, load_body_map
+from retarget.errors import RetargetError
 
 ROBOTS_DIR = Path(__file__).resolve().parent
 
