@@ -10,14 +10,16 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 from _retarget_poses import motion  # noqa: E402
 
-from controller.cli import bench, retarget  # noqa: E402
+from controller.cli import bench_retarget, retarget  # noqa: E402
 
 
 def parse(argv):
     p = argparse.ArgumentParser(prog="reactor")
     sub = p.add_subparsers(dest="command")
     retarget.register(sub)
-    bench.register(sub)
+    # The bench group as controller/cli/bench.py builds it, with this module alone.
+    bench = sub.add_parser("bench").add_subparsers(dest="bench")
+    bench_retarget.register(bench)
     return p.parse_args(argv)
 
 
