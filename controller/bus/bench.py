@@ -121,7 +121,8 @@ def bench_one(baud: int, n: int, seconds: float, runs: int, return_delay: int, l
         "wire_bytes_per_cycle": b,
         "wire_bound_ms": round(wire_s * 1e3, 3),
         "wire_bound_hz": round(1 / wire_s, 1),
-        "fraction_of_bound": round(hz * wire_s, 3),
+        "fraction_of_bound": round(hz * wire_s, 3),  # sustained rate / bound rate
+        "fraction_of_bound_at_median_cycle": round(wire_s / float(np.median(cycles)), 3),
         "retries": stats["retries"],
         "failed_cycles": stats["failed_cycles"],
         "host_threads": threads,
@@ -130,18 +131,22 @@ def bench_one(baud: int, n: int, seconds: float, runs: int, return_delay: int, l
 
 def run_bench(bauds=(1_000_000, 2_000_000), n: int = 20, seconds: float = 1.0, runs: int = 5,
               return_delay: int = 1, latency_ms: float = 2.0) -> dict:
+    load_before = os.getloadavg()
     results = [bench_one(b, n, seconds, runs, return_delay, latency_ms) for b in bauds]
+    load_after = os.getloadavg()
     at2m = next((r for r in results if r["baud"] == 2_000_000), None)
     return {
         "benchmark": "reactor bus bench",
         "cycle": "sync write goal_position (4 B) + sync read present_current..present_position (10 B), "
                  "through DynamixelBus.cycle (checks, clamp, step cap, retries)",
         "hardware": {"cpu": _cpu_name(), "cores": os.cpu_count(), "machine": platform.machine(),
-                     "os": f"{platform.system()} {platform.release()}"},
+                     "os": f"{platform.system()} {platform.release()}",
+                     "load_average_1min_before_after": [round(load_before[0], 2), round(load_after[0], 2)]},
         "python": platform.python_version(),
         "dynamixel_sdk": _sdk_version(),
         "emulator": "sim.dxl in a child process on a pty, wire timing at the baud rate, "
                     f"return delay {return_delay} x 2 us",
+        "processes": "benchmark (main thread + the port thread) and the emulator (one thread)",
         "reply_timeout_latency_ms": latency_ms,
         "runs": runs,
         "seconds_per_run": seconds,

@@ -19,14 +19,19 @@ def byte_time(baud: int) -> float:
     return BITS_PER_BYTE / baud
 
 
-def wait_until(deadline: float) -> None:
-    """Sleep, then spin the last stretch: time.sleep alone overshoots by ~0.1 ms."""
+SPIN_S = 0.0  # [s] busy-wait this last stretch (0: sleep only; costs CPU, buys ~0.05 ms precision)
+
+
+def wait_until(deadline: float, spin: float | None = None) -> None:
+    """Sleep until `deadline` (time.perf_counter() seconds); time.sleep overshoots by
+    ~0.05-0.1 ms, which a shared CPU affords better than a spinning core."""
+    spin = SPIN_S if spin is None else spin
     while True:
         left = deadline - time.perf_counter()
         if left <= 0:
             return
-        if left > 3e-4:
-            time.sleep(left - 2.5e-4)
+        if left > spin:
+            time.sleep(left - spin)
 
 
 class WireClock:
