@@ -2,6 +2,7 @@
 
 import os
 import signal
+import time
 
 import numpy as np
 import pytest
@@ -163,3 +164,15 @@ def test_a_virtual_op3_scans_configures_moves_and_reads():
         for _ in range(100):
             state = bus.cycle(goal)
         assert np.allclose(state.position, goal, atol=2e-3)
+
+
+def test_port_is_exclusive_and_busy_flag_is_cleared(robot):
+    table, chain, bus = robot
+    with pytest.raises(BusConfigError, match="another program or DynamixelBus holds it"):
+        DynamixelBus(bus.port_path, 2_000_000, table).open()
+    # SDK pitfall: a Tx-only call leaves is_using set, and every later call would be PORT_BUSY
+    address = chain.servos[1].table[Reg.LED].address
+    bus._port.call(lambda p, ph: ph.syncReadTx(p, address, 1, [1], 1, False))
+    assert not bus._port.port.is_using
+    time.sleep(0.01)  # its unread reply lands, and the next transmission flushes it
+    assert bus.ping(1) == 1020

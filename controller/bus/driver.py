@@ -20,6 +20,7 @@ goes off on close(), on SIGINT/SIGTERM (stop_on_signals) and on fatal errors.
 
 from __future__ import annotations
 
+import atexit
 import sys
 import time
 from collections.abc import Iterable, Sequence
@@ -139,6 +140,7 @@ class DynamixelBus(AbstractContextManager):
 
     def open(self) -> DynamixelBus:
         self._port.open()
+        atexit.register(self.close)  # torque off even if the program forgets to close
         return self
 
     def __enter__(self) -> DynamixelBus:
@@ -149,6 +151,7 @@ class DynamixelBus(AbstractContextManager):
 
     def close(self) -> None:
         """Torque off (when the port still works), then close the port."""
+        atexit.unregister(self.close)
         try:
             if self._port.is_open and self.torque_is_on:
                 self._torque_off_best_effort()

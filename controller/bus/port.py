@@ -40,6 +40,18 @@ class TunedPortHandler(PortHandler):
         super().__init__(port_name)
         self.latency_ms = latency_ms
 
+    def setupPort(self, cflag_baud):  # noqa: N802 - SDK name
+        # As the SDK's, plus an exclusive lock: nothing in the SDK stops a second
+        # PortHandler (another process, or a stray thread) from opening the same device.
+        if self.is_open:
+            self.closePort()
+        self.ser = serial.Serial(port=self.port_name, baudrate=self.baudrate, bytesize=serial.EIGHTBITS,
+                                 timeout=0, exclusive=True)
+        self.is_open = True
+        self.ser.reset_input_buffer()
+        self.tx_time_per_byte = (1000.0 / self.baudrate) * 10.0
+        return True
+
     poll_s = 5e-4  # [s] longest wait in the kernel for a byte before the SDK rechecks its timeout
 
     def readPort(self, length):  # noqa: N802 - SDK name
@@ -100,7 +112,9 @@ class PortThread:
         try:
             ok = self.port.openPort()
         except (serial.SerialException, OSError) as e:
-            raise BusConfigError(f"cannot open port {self.path!r}: {e}") from None
+            busy = "Resource temporarily unavailable" in str(e) or "lock" in str(e).lower()
+            hint = " (another program or DynamixelBus holds it)" if busy else ""
+            raise BusConfigError(f"cannot open port {self.path!r}{hint}: {e}") from None
         if not ok:
             raise BusConfigError(f"cannot open port {self.path!r} at {self.baud} baud")
         try:
