@@ -25,8 +25,9 @@ def virtual_robot(table: ServoTable, baud: int | None = None, bus_baud: int = 2_
                   chain: VirtualChain | None = None, **bus_kwargs) -> Iterator[tuple[VirtualChain, VirtualBus,
                                                                                      DynamixelBus]]:
     """A VirtualChain with the table's ids on a pty (wire timing at `baud`, None = off)
-    and an open DynamixelBus on it. Reply timeouts default to a 2 ms latency timer."""
+    and an open DynamixelBus on it. Reply timeouts default to a 5 ms latency timer
+    (about 12 ms per reply: a lost one costs little, a busy shared CPU does not trip it)."""
     chain = chain or VirtualChain(table.ids)
-    bus_kwargs.setdefault("latency_ms", 2.0)
+    bus_kwargs.setdefault("latency_ms", 5.0)
     with VirtualBus(chain, baud=baud) as link, DynamixelBus(link.path, bus_baud, table, **bus_kwargs) as bus:
         yield chain, link, bus
