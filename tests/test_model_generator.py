@@ -81,7 +81,7 @@ def test_diffusion_schedule_and_samplers():
     ts, _ = s.respaced(25)
     assert len(ts) == 25 and ts[0] == 0 and ts[-1] == 999
     # A perfect noise predictor for data at 0.5: samples land on 0.5.
-    def eps(x, t):
+    def eps(x, t, k):
         a = torch.as_tensor(ab, dtype=x.dtype)[t][:, None]
         return (x - a.sqrt() * 0.5) / (1 - a).sqrt()
     for method in ("ddpm", "ddim"):
@@ -95,3 +95,15 @@ def test_diffusion_schedule_and_samplers():
     x2 = sample(eps, s, (2, 4), method="ddim", steps=10, temperature=1.0, generator=g(),
                 device=torch.device("cpu"), dtype=torch.double)
     assert torch.equal(x1, x2)
+
+
+def test_head_sampling_matches_the_plain_forward():
+    """The batched-modulation sampler computes the same thing as calling forward per step."""
+    m = random_model()
+    head = m.generator.heads["body"]
+    z = torch.randn(3, 16, dtype=torch.double)
+    fast = head.sample(z, method="ddpm", steps=7, temperature=1.0, generator=torch.Generator().manual_seed(0))
+    slow = sample(lambda x, t, k: head(x, t, z), head.schedule, (3, 8), method="ddpm", steps=7,
+                  temperature=1.0, generator=torch.Generator().manual_seed(0),
+                  device=torch.device("cpu"), dtype=torch.double)
+    torch.testing.assert_close(fast, slow)

@@ -19,6 +19,8 @@ GROUPS = [
     "controller.cli.bus",
     "controller.cli.retarget",
     "controller.cli.bench",
+    "controller.cli.train",
+    "controller.cli.generate",
 ]
 
 

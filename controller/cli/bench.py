@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import importlib
 
-BENCHES = ["controller.cli.bench_retarget"]
+BENCHES = ["controller.cli.bench_retarget", "controller.cli.bench_model"]
 
 
 def register(subparsers) -> None:

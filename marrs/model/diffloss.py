@@ -37,7 +37,10 @@ class ResBlock(nn.Module):
         self.ada = nn.Sequential(nn.SiLU(), nn.Linear(width, 3 * width))
 
     def forward(self, h: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
-        shift, scale, gate = self.ada(c).chunk(3, -1)
+        return self.modulated(h, self.ada(c).chunk(3, -1))
+
+    def modulated(self, h: torch.Tensor, mod: tuple[torch.Tensor, ...]) -> torch.Tensor:
+        shift, scale, gate = mod
         return h + gate * self.mlp(modulate(self.norm(h), shift, scale))
 
 
@@ -49,7 +52,10 @@ class FinalLayer(nn.Module):
         self.linear = nn.Linear(width, out)
 
     def forward(self, h: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
-        shift, scale = self.ada(c).chunk(2, -1)
+        return self.modulated(h, self.ada(c).chunk(2, -1))
+
+    def modulated(self, h: torch.Tensor, mod: tuple[torch.Tensor, ...]) -> torch.Tensor:
+        shift, scale = mod
         return self.linear(modulate(self.norm(h), shift, scale))
 
 
@@ -81,9 +87,12 @@ class DiffusionHead(nn.Module):
             nn.init.zeros_(m.weight)
             nn.init.zeros_(m.bias)
 
+    def condition(self, t: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
+        return self.time_embed(timestep_embedding(t, self.freq_dim).to(z.dtype)) + self.cond_embed(z)
+
     def forward(self, x_t: torch.Tensor, t: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
         """Predicted noise (N, d) for noisy tokens x_t (N, d) at timesteps t (N,)."""
-        c = self.time_embed(timestep_embedding(t, self.freq_dim).to(z.dtype)) + self.cond_embed(z)
+        c = self.condition(t, z)
         h = self.input_proj(x_t)
         for b in self.blocks:
             h = b(h, c)
@@ -102,7 +111,22 @@ class DiffusionHead(nn.Module):
 
     def sample(self, z: torch.Tensor, *, method: str, steps: int, temperature: float,
                generator: torch.Generator | None) -> torch.Tensor:
-        """Tokens (N, d) for conditions z (N, c)."""
-        return sample(lambda x, t: self(x, t, z), self.schedule, (z.shape[0], self.token_dim),
-                      method=method, steps=steps, temperature=temperature, generator=generator,
-                      device=z.device, dtype=z.dtype)
+        """Tokens (N, d) for conditions z (N, c).
+
+        The condition of every step depends on (t, z) only, so the adaLN modulations of all
+        steps are computed up front in a few batched matmuls; the loop runs the rest."""
+        ts, _ = self.schedule.respaced(steps)
+        t = torch.as_tensor(ts, device=z.device)
+        c = self.time_embed(timestep_embedding(t, self.freq_dim).to(z.dtype))[:, None] \
+            + self.cond_embed(z)[None]  # (S, N, w)
+        mods = [b.ada(c).chunk(3, -1) for b in self.blocks]
+        fmod = self.final.ada(c).chunk(2, -1)
+
+        def eps(x: torch.Tensor, _t: torch.Tensor, k: int) -> torch.Tensor:
+            h = self.input_proj(x)
+            for b, m in zip(self.blocks, mods, strict=True):
+                h = b.modulated(h, tuple(part[k] for part in m))
+            return self.final.modulated(h, tuple(part[k] for part in fmod))
+
+        return sample(eps, self.schedule, (z.shape[0], self.token_dim), method=method, steps=steps,
+                      temperature=temperature, generator=generator, device=z.device, dtype=z.dtype)

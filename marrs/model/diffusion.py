@@ -16,7 +16,8 @@ import torch
 from marrs.model.config import SAMPLERS
 from marrs.model.errors import ConfigError
 
-EpsFn = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]  # (x_t, t) -> predicted noise
+# (x_t, t (N,), k = index of t among the respaced steps) -> predicted noise
+EpsFn = Callable[[torch.Tensor, torch.Tensor, int], torch.Tensor]
 
 
 def cosine_alphas_cumprod(steps: int, s: float = 0.008, max_beta: float = 0.999) -> np.ndarray:
@@ -47,7 +48,7 @@ class Schedule:
 def sample(eps_fn: EpsFn, schedule: Schedule, shape: tuple[int, ...], *, method: str,
            steps: int, temperature: float, generator: torch.Generator | None,
            device: torch.device, dtype: torch.dtype) -> torch.Tensor:
-    """Draw x_0 of `shape` from noise in `steps` respaced steps."""
+    """Draw x_0 of `shape` from noise in `steps` respaced steps (`schedule.respaced`)."""
     if method not in SAMPLERS:
         raise ConfigError(f"sampler {method!r} is not one of: {', '.join(SAMPLERS)}")
     ts, ab = schedule.respaced(steps)
@@ -58,7 +59,7 @@ def sample(eps_fn: EpsFn, schedule: Schedule, shape: tuple[int, ...], *, method:
         x = x * temperature
     for k in range(len(ts) - 1, -1, -1):
         t = torch.full((shape[0],), int(ts[k]), device=device, dtype=torch.long)
-        eps = eps_fn(x, t)
+        eps = eps_fn(x, t, k)
         a, ap = float(ab[k]), float(ab_prev[k])
         x0 = (x - math.sqrt(1 - a) * eps) / math.sqrt(a)
         if method == "ddim":

@@ -1,0 +1,129 @@
+"""`reactor bench model`: MARRS speed per size, printed as JSON.
+
+Per size: streaming latency per token and per pushed frame (p50, p99), offline samples
+per second at batch 1 and 64 (60-frame clips), FLOPs per streamed token (torch's flop
+counter) and the achieved fraction of the machine's measured fp32 matmul throughput.
+Weights are random unless --model points at a checkpoint (speed does not depend on them).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("model", help="MARRS streaming latency, offline throughput, FLOPs",
+                       description=__doc__.split("\n\n")[1])
+    p.add_argument("--sizes", default="nano", help="comma-separated sizes (default: nano)")
+    p.add_argument("--model", default=None, help="checkpoint folder to time instead of --sizes")
+    p.add_argument("--threads", type=int, default=2, help="torch threads (default: 2)")
+    p.add_argument("--tokens", type=int, default=120, help="streamed tokens to time (default: 120)")
+    p.add_argument("--repeats", type=int, default=5, help="offline repetitions (default: 5)")
+    p.add_argument("--batches", default="1,64", help="offline batch sizes (default: 1,64)")
+    p.add_argument("--frames", type=int, default=60, help="offline clip length (default: 60)")
+    p.add_argument("--device", default="cpu")
+    p.set_defaults(func=run)
+
+
+def matmul_gflops(device, n: int = 1024, seconds: float = 0.5) -> float:
+    import torch
+
+    a = torch.randn(n, n, device=device)
+    b = torch.randn(n, n, device=device)
+    a @ b
+    reps, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        a @ b
+        reps += 1
+    if device.type == "cuda":
+        torch.cuda.synchronize()
+    return 2 * n ** 3 * reps / (time.perf_counter() - t0) / 1e9
+
+
+def _pct(xs, q):
+    import numpy as np
+
+    return round(float(np.percentile(np.asarray(xs) * 1e3, q)), 3)
+
+
+def bench_one(model, args, peak: float) -> dict:
+    import numpy as np
+    from torch.utils.flop_counter import FlopCounterMode
+
+    from marrs.model import count_parameters
+    from marrs.model.sampling import generate
+    from marrs.model.streaming import StreamingReactor
+
+    rng = np.random.default_rng(0)
+    r = model.r
+    frames = args.tokens * r + 8 * r
+    actor = (rng.normal(size=(frames, 56, 3)) * 0.05).astype(np.float32)
+    actor[:, 55] = [0.0, 0.9, 0.0]
+    s = StreamingReactor(model, seed=0, reanchor_distance=None)
+    for f in actor[: 8 * r]:  # warm-up
+        s.push(f)
+    per_frame, per_token = [], []
+    for f in actor[8 * r:]:
+        t0 = time.perf_counter()
+        out = s.push(f)
+        dt = time.perf_counter() - t0
+        per_frame.append(dt)
+        if len(out):
+            per_token.append(dt)
+    with FlopCounterMode(display=False) as fc:
+        for f in actor[:r]:
+            s.push(f)
+    flops = fc.get_total_flops()
+    p50 = float(np.percentile(per_token, 50))
+    offline = {}
+    clip = actor[: args.frames]
+    for b in [int(x) for x in args.batches.split(",") if x]:
+        batch = np.repeat(clip[None], b, 0)
+        generate(model, batch, "offline", seed=0)
+        times = []
+        for k in range(args.repeats):
+            t0 = time.perf_counter()
+            generate(model, batch, "offline", seed=k)
+            times.append(time.perf_counter() - t0)
+        offline[f"batch_{b}"] = {"samples_per_s": round(b / float(np.median(times)), 2),
+                                 "clip_ms_p50": round(float(np.median(times)) * 1e3, 2)}
+    o = model.cfg.sampling
+    return {
+        "size": model.cfg.name,
+        "parameters": {"total": count_parameters(model), "generator": count_parameters(model.generator),
+                       "vae": count_parameters(model.vae)},
+        "sampling": {"method": o.method, "steps": o.steps, "iterations": o.iterations},
+        "stream_token_ms": {"p50": _pct(per_token, 50), "p99": _pct(per_token, 99),
+                            "budget": round(1e3 * r / model.cfg.fps, 1)},
+        "stream_frame_ms": {"p50": _pct(per_frame, 50), "p99": _pct(per_frame, 99)},
+        "offline": offline,
+        "flops_per_token": int(flops),
+        "achieved_gflops": round(flops / p50 / 1e9, 3),
+        "matmul_fraction": round(flops / p50 / 1e9 / peak, 4),
+    }
+
+
+def run(args: argparse.Namespace) -> int:
+    import torch
+
+    from marrs.model import MARRS, checkpoint, model_config
+
+    torch.set_num_threads(args.threads)
+    device = torch.device(args.device)
+    peak = matmul_gflops(device)
+    models = []
+    if args.model:
+        models.append(checkpoint.load(args.model, device=device)[0])
+    else:
+        for name in args.sizes.split(","):
+            torch.manual_seed(0)
+            models.append(MARRS(model_config(name.strip())).to(device).eval())
+    results = []
+    with torch.inference_mode():
+        for m in models:
+            results.append(bench_one(m, args, peak))
+    print(json.dumps({"threads": torch.get_num_threads(), "device": str(device),
+                      "matmul_gflops": round(peak, 2), "results": results}, indent=2))
+    return 0

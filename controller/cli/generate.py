@@ -1,0 +1,95 @@
+"""`reactor generate --actor CLIP`: a reactor for an actor, written in the ReGenNet layout."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+DEFAULT_MODEL = str(Path(__file__).resolve().parents[2] / "marrs" / "weights" / "nano")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("generate", help="generate a reactor for an actor clip with a MARRS model",
+                       description="Read the actor of a clip (a ReGenNet-layout HDF5: actor channels "
+                                   "0:3, or a .npy of shape [T, 56, 3]), generate the reactor, write "
+                                   "both persons as one clip [T, 56, 6] to --out, and optionally a video.")
+    p.add_argument("--actor", required=True, help="HDF5 file (ReGenNet layout) or .npy [T, 56, 3]")
+    which = p.add_mutually_exclusive_group()
+    which.add_argument("--key", help="clip key in the HDF5 file")
+    which.add_argument("--index", type=int, default=0, help="clip index in key order (default: 0)")
+    p.add_argument("--model", default=DEFAULT_MODEL, help="checkpoint folder (default: the shipped nano)")
+    p.add_argument("--mode", default="stream", choices=["stream", "causal", "offline"],
+                   help="stream: the streaming reactor, frame by frame (default); causal: the same, "
+                        "whole clip at once; offline: MAR's iterative random-order decoding")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--method", choices=["ddpm", "ddim"], default=None, help="diffusion sampler")
+    p.add_argument("--steps", type=int, default=None, help="diffusion steps")
+    p.add_argument("--temperature", type=float, default=None)
+    p.add_argument("--iterations", type=int, default=None, help="offline MAR iterations")
+    p.add_argument("--out", default=None, help="output .h5 (default: generated_KEY.h5)")
+    p.add_argument("--video", default=None, help="also render an .mp4/.gif through `reactor view`")
+    p.add_argument("--device", default="cpu")
+    p.set_defaults(func=run)
+
+
+def _read_actor(args: argparse.Namespace):
+    import numpy as np
+
+    from marrs.data.regennet import list_keys, read_clip
+    from marrs.errors import DataError
+
+    path = Path(args.actor)
+    if path.suffix == ".npy":
+        return path.stem, np.load(path)
+    keys = list_keys(path)
+    key = args.key
+    if key is None:
+        if not 0 <= args.index < len(keys):
+            raise DataError(f"{path}: --index {args.index} out of range; the file has {len(keys)} clips")
+        key = keys[args.index]
+    return key, read_clip(path, key).actor
+
+
+def run(args: argparse.Namespace) -> int:
+    import numpy as np
+    import torch
+
+    from marrs.data.regennet import Clip, write_clips
+    from marrs.model import checkpoint
+    from marrs.model.sampling import generate
+    from marrs.model.streaming import StreamingReactor
+
+    key, actor = _read_actor(args)
+    model, _ = checkpoint.load(args.model, device=args.device)
+    over = dict(method=args.method, steps=args.steps, temperature=args.temperature)
+    if args.mode == "stream":
+        s = StreamingReactor(model, seed=args.seed, **over)
+        reactor = s.push(actor)
+        pad = (-len(actor)) % model.r  # finish the last token by repeating the last frame
+        if pad:
+            reactor = np.concatenate([reactor, s.push(np.repeat(actor[-1:], pad, 0))])
+        reactor = reactor[: len(actor)]
+    else:
+        with torch.inference_mode():
+            reactor = generate(model, actor, args.mode, seed=args.seed, iterations=args.iterations, **over)
+    out = Path(args.out or f"generated_{key}.h5")
+    clip = Clip(key, actor.astype(np.float32), reactor.astype(np.float32))
+    write_clips(out, [clip], attrs={"model": str(args.model), "mode": args.mode, "seed": str(args.seed)})
+    print(f"wrote {out} ({len(actor)} frames, {key}, model {model.cfg.name}, {args.mode})")
+    if args.video:
+        render = _renderer()
+        render(clip, Path(args.actor).parent, Path(args.video))
+        print(f"wrote {args.video}")
+    return 0
+
+
+def _renderer():
+    from marrs.errors import ReactorError
+
+    try:
+        from controller.cli.view import render_clip
+    except ImportError as e:
+        raise ReactorError(f"--video needs the `reactor view` renderer (controller.cli.view), which "
+                           f"cannot be imported here ({e}); write the clip without --video and "
+                           f"render it later with `reactor view FILE`") from None
+    return render_clip
