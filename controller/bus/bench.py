@@ -47,6 +47,15 @@ def _cpu_name() -> str:
     return platform.processor() or platform.machine()
 
 
+def _proc_cpu_s(pid: int) -> float | None:
+    """CPU time [s] (user + system) of a process, from /proc (Linux); None elsewhere."""
+    try:
+        fields = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError):
+        return None
+
+
 class Emulator:
     """`python -m sim.dxl` in a child process; `.path` is its pty."""
 
@@ -91,6 +100,7 @@ def bench_one(baud: int, n: int, seconds: float, runs: int, return_delay: int, l
             for _ in range(50):  # warm-up
                 bus.cycle(goal())
             rates, cycles = [], []
+            host_cpu0, emu_cpu0 = time.process_time(), _proc_cpu_s(emu.proc.pid)
             for _ in range(runs):
                 count, t0 = 0, time.perf_counter()
                 while True:
@@ -102,6 +112,9 @@ def bench_one(baud: int, n: int, seconds: float, runs: int, return_delay: int, l
                     if c1 - t0 >= seconds:
                         break
                 rates.append(count / (c1 - t0))
+            host_cpu = (time.process_time() - host_cpu0) / len(cycles)
+            emu_cpu1 = _proc_cpu_s(emu.proc.pid)
+            emu_cpu = None if emu_cpu0 is None or emu_cpu1 is None else (emu_cpu1 - emu_cpu0) / len(cycles)
             stats = dict(bus.stats)
     finally:
         emu.close()
@@ -123,6 +136,10 @@ def bench_one(baud: int, n: int, seconds: float, runs: int, return_delay: int, l
         "wire_bound_hz": round(1 / wire_s, 1),
         "fraction_of_bound": round(hz * wire_s, 3),  # sustained rate / bound rate
         "fraction_of_bound_at_median_cycle": round(wire_s / float(np.median(cycles)), 3),
+        # CPU per cycle does not depend on how busy the machine is: below the wire time,
+        # an idle core would let the cycle approach the bound
+        "cpu_ms_per_cycle_host": round(host_cpu * 1e3, 3),
+        "cpu_ms_per_cycle_emulator": None if emu_cpu is None else round(emu_cpu * 1e3, 3),
         "retries": stats["retries"],
         "failed_cycles": stats["failed_cycles"],
         "host_threads": threads,

@@ -86,7 +86,9 @@ class VirtualChain:
         """The replies to one instruction, produced one at a time (consume them in order)."""
         with self.lock:
             self.instructions += 1
-            self.update(now)
+            if self.backend is not None:
+                self.update(now)  # physics for every joint; the servos' own model is lazy:
+            # each servo brings itself up to `now` when an instruction reaches it
             if not packet.crc_ok:
                 self.crc_errors += 1
                 s = self._live(packet.id)

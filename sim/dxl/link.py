@@ -101,20 +101,30 @@ class VirtualBus:
                     landed = self.wire.instruction(first_at, len(packet.raw))
                     if self.wire.baud:
                         wait_until(landed)  # the servos act when the last byte is in
-                    replies = self.chain.handle(packet, time.perf_counter())
-                    for reply in replies:
-                        self._send(reply.data, reply.delay)
+                    self._send_all(self.chain.handle(packet, time.perf_counter()))
         except BaseException as e:  # noqa: BLE001 - kept for the test that owns the bus
             self.error = e
             raise
 
-    def _send(self, data: bytes, delay: float) -> None:
-        if self.wire.baud:
-            wait_until(self.wire.status(delay, len(data)))
-        elif delay > 0:
-            wait_until(time.perf_counter() + delay)
+    def _send_all(self, replies) -> None:
+        """Write each status packet when its last byte would have arrived; packets that
+        are already due go out together in one write (fewer wake-ups when running late)."""
+        pending = bytearray()
+        for reply in replies:
+            if self.wire.baud:
+                due = self.wire.status(reply.delay, len(reply.data))
+            else:
+                due = time.perf_counter() + reply.delay if reply.delay > 0 else 0.0
+            if due > time.perf_counter():
+                self._write(pending)
+                pending = bytearray()
+                wait_until(due)
+            pending += reply.data
+        self._write(pending)
+
+    def _write(self, data: bytes | bytearray) -> None:
         fd = self._master
-        if fd is None:
+        if fd is None or not data:
             return
         try:
             os.write(fd, data)

@@ -23,8 +23,7 @@ from sim.dxl.protocol import ALERT_BIT, HardwareError, StatusError
 POSITION_MODE = 3
 # registers the motion model writes; reading one first brings them up to date
 _PRESENT = frozenset({Reg.PRESENT_POSITION, Reg.PRESENT_VELOCITY, Reg.PRESENT_CURRENT, Reg.MOVING,
-                      Reg.POSITION_TRAJECTORY, Reg.VELOCITY_TRAJECTORY, Reg.HARDWARE_ERROR_STATUS,
-                      Reg.TORQUE_ENABLE})
+                      Reg.POSITION_TRAJECTORY, Reg.VELOCITY_TRAJECTORY})
 AMBIENT_TEMPERATURE = 30  # [degC]
 
 
@@ -138,6 +137,8 @@ class VirtualServo:
             self._set(reg.name, value)
             if reg.name is Reg.BUS_WATCHDOG and value == 0:
                 self.watchdog_expired = False
+            if reg.name is Reg.TEMPERATURE_LIMIT:
+                self._check_temperature()
         if self.torque_on and not was_on:
             # torque on holds the present position until a new goal arrives
             self.setpoint = self.motion.position
@@ -165,6 +166,7 @@ class VirtualServo:
             self.motion.current = self.get(Reg.CURRENT_LIMIT) * self.table.current_unit_a
         if self.get(Reg.SHUTDOWN) & int(bits):
             self._set(Reg.TORQUE_ENABLE, 0)
+        self._check_temperature()
         self._refresh_present()
 
     def reboot(self, now: float) -> None:
@@ -218,6 +220,8 @@ class VirtualServo:
 
     def _advance_profile(self, dt: float) -> None:
         goal = self.goal_ticks()
+        if goal == self.setpoint and self.setpoint_velocity == 0.0:
+            return  # holding: nothing to integrate
         if goal is None or self.watchdog_expired:
             self.setpoint_velocity = 0.0
             if goal is None:
@@ -267,6 +271,9 @@ class VirtualServo:
             abs(goal - self.motion.position) > self.get(Reg.MOVING_THRESHOLD) or self.setpoint_velocity != 0
         )
         self._set(Reg.MOVING, int(moving))
+
+    def _check_temperature(self) -> None:
+        """Present Temperature above Temperature Limit: the overheating error (and shutdown)."""
         if self.get(Reg.PRESENT_TEMPERATURE) > self.get(Reg.TEMPERATURE_LIMIT):
             bits = self.get(Reg.HARDWARE_ERROR_STATUS) | HardwareError.OVERHEATING
             self._set(Reg.HARDWARE_ERROR_STATUS, bits)
