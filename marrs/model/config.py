@@ -159,8 +159,8 @@ def _size(name: str, vae: dict, gen: dict, **top: Any) -> ModelConfig:
 
 
 def nano() -> ModelConfig:
-    return _size("nano", dict(width=96, depth=2, latent=32),
-                 dict(width=128, layers=3, heads=4, head_width=256, head_depth=3),
+    return _size("nano", dict(width=64, depth=2, latent=32),
+                 dict(width=128, layers=3, heads=4, head_width=192, head_depth=3),
                  sampling=SamplingConfig(method="ddim", steps=10, iterations=4))
 
 
