@@ -9,6 +9,7 @@ pyserial raises (every later call would otherwise answer PORT_BUSY).
 
 from __future__ import annotations
 
+import os
 import select
 import termios
 from collections.abc import Callable
@@ -57,10 +58,24 @@ class TunedPortHandler(PortHandler):
     def readPort(self, length):  # noqa: N802 - SDK name
         # The SDK spins on non-blocking reads until its timeout; waiting in select()
         # instead frees the CPU and the interpreter lock for the rest of the controller.
-        data = self.ser.read(length)
-        if not data:
-            select.select([self.ser.fileno()], [], [], self.poll_s)
-            data = self.ser.read(length)
+        # os.read on pyserial's O_NONBLOCK descriptor: one syscall where pyserial makes two.
+        fd = self.ser.fd
+        try:
+            data = os.read(fd, length)  # raw mode, VMIN 0: b"" when nothing is waiting
+        except BlockingIOError:
+            data = b""
+        if data:
+            return data
+        ready, _, _ = select.select([fd], [], [], self.poll_s)
+        if not ready:
+            return b""
+        try:
+            data = os.read(fd, length)
+        except BlockingIOError:
+            return b""
+        if not data:  # readable yet empty: the device went away
+            raise serial.SerialException("device reports readiness to read but returned no data "
+                                         "(device disconnected?)")
         return data
 
     def setPacketTimeout(self, packet_length):  # noqa: N802 - SDK name
