@@ -147,7 +147,7 @@ def bench_one(baud: int, n: int, seconds: float, runs: int, return_delay: int, l
 
 
 def run_bench(bauds=(1_000_000, 2_000_000), n: int = 20, seconds: float = 1.0, runs: int = 5,
-              return_delay: int = 1, latency_ms: float = 2.0) -> dict:
+              return_delay: int = 1, latency_ms: float = 5.0) -> dict:
     load_before = os.getloadavg()
     results = [bench_one(b, n, seconds, runs, return_delay, latency_ms) for b in bauds]
     load_after = os.getloadavg()

@@ -64,8 +64,9 @@ def register(subparsers) -> None:
     p.add_argument("--seconds", type=float, default=1.0, help="length of each run [s] (default 1)")
     p.add_argument("--runs", type=int, default=5, help="runs per baud rate (default 5)")
     p.add_argument("--return-delay", type=int, default=1, help="Return Delay Time, 2 us units (default 1, as OP3)")
-    p.add_argument("--latency-ms", type=float, default=2.0,
-                   help="latency timer the reply timeouts assume [ms] (default 2; the SDK's own is 16)")
+    p.add_argument("--latency-ms", type=float, default=5.0,
+                   help="latency timer the reply timeouts assume [ms] (default 5: about 12 ms per reply, "
+                        "so a busy shared CPU does not trip it; the SDK's own is 16)")
     p.add_argument("--out", default=None, help="also write the JSON to this file")
     p.set_defaults(func=_bench)
 
