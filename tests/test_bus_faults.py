@@ -85,6 +85,10 @@ def test_an_offline_servo_is_tolerated_within_the_budget_then_stops_the_robot(li
     assert chain.servos[4].watchdog_expired
     with pytest.raises(SafeStopError, match="is stopped"):
         bus.cycle(GOAL)
+    chain.faults.set_offline(4, False)  # reconnected: resume, torque on, carry on
+    bus.resume()
+    bus.torque_on()
+    assert bus.cycle(GOAL).fresh and all(torque(chain))
 
 
 @pytest.mark.parametrize(("bits", "text"), [(HardwareError.OVERLOAD, "overload"),

@@ -411,6 +411,11 @@ class DynamixelBus(AbstractContextManager):
         self.log(f"safe stop ({reason}): {outcome}")
         return outcome
 
+    def resume(self) -> None:
+        """Clear a safe stop once its cause is fixed; torque stays off until torque_on()."""
+        self.stopped = None
+        self.budget = ErrorBudget(self.budget.budget_s)
+
     def _check_running(self) -> None:
         if self.stopped is not None:
             raise SafeStopError(f"bus on {self._port.path} is stopped: {self.stopped}")
