@@ -50,6 +50,19 @@ def register(sub: argparse._SubParsersAction) -> None:
     a.add_argument("--vae-batch", type=int, default=64)
     a.add_argument("--generator-batch", type=int, default=64)
     a.set_defaults(func=run)
+    sh = st.add_parser("ship", help="package a finished run as shipped weights with a model card")
+    sh.add_argument("--run", default="runs/nano", help="run folder (default: runs/nano)")
+    sh.add_argument("--out", default="marrs/weights/nano", help="target folder (default: marrs/weights/nano)")
+    sh.add_argument("--command", default="", help="the training command, for the card")
+    sh.set_defaults(func=_ship)
+
+
+def _ship(args: argparse.Namespace) -> int:
+    from marrs.train.ship import ship
+
+    out = ship(args.run, args.out, args.command)
+    print(f"wrote {out}/model.safetensors, config.json, MODEL_CARD.md")
+    return 0
 
 
 def _config(args: argparse.Namespace, steps: int, batch: int):

@@ -1,0 +1,108 @@
+"""Package a finished run as shipped weights: the generator's best checkpoint (EMA weights,
+stored in float16 to keep the file small; they load back as float32), its config, and a
+MODEL_CARD.md written from the checkpoints' own records."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from marrs.model import checkpoint
+from marrs.model.errors import CheckpointError
+from marrs.model.model import count_parameters
+
+CARD = """# MARRS {name} — model card
+
+The online (causal) MARRS model shipped with this project: UD-VAE (body and hands units,
+causal 1D ResNets, {r} frames per token) and the masked autoregressive generator (ACF,
+AUM `{aum}`, per-unit diffusion heads). {params_total:,} parameters ({params_gen:,} in the
+generator, {params_vae:,} in the UD-VAE); weights stored as float16 ({size_mb:.1f} MB),
+loaded as float32.
+
+## Data
+- Training file: `{train_file}` (the bundled synthetic interactions, `reactor dataset synth`;
+  manifest: {manifest}).
+- Windows of {window} frames at {fps} fps; translation relative to the actor's root at the
+  window's first frame; features normalised with the file's `feature_stats.npz`.
+
+## Training
+| stage | steps | batch | lr | wall time | final train loss | best val loss |
+| --- | --- | --- | --- | --- | --- | --- |
+| UD-VAE | {vae_step} | {vae_batch} | {vae_lr} | {vae_wall} | {vae_train} | {vae_val} |
+| generator | {gen_step} | {gen_batch} | {gen_lr} | {gen_wall} | {gen_train} | {gen_val} |
+
+Hardware: {hardware}. Seed {seed}. AdamW (beta 0.5 / 0.99), linear warm-up, EMA {ema}.
+
+Reconstruction error of the UD-VAE on the test split (joint positions through forward
+kinematics, both persons, mean over joints and frames): body joints {rec_body} mm,
+finger joints {rec_fingers} mm.
+
+## Use
+```bash
+reactor generate --actor build/synth/xsub.test.h5 --index 0 --out reaction.h5 --video reaction.mp4
+```
+```python
+from marrs.model import checkpoint
+from marrs.model.streaming import StreamingReactor
+model, _ = checkpoint.load("marrs/weights/{name}")
+reactor = StreamingReactor(model, seed=0)
+frames = reactor.push(actor_frames)  # (n, 56, 3) in, (m, 56, 3) out, m a multiple of {r}
+```
+Sampling defaults: {method} with {steps} steps, temperature {temperature}; offline MAR
+iterations {iterations}. Latency the token adds: {r} frames = {latency_ms:.0f} ms at {fps} fps.
+
+## Reproduce
+```bash
+{command}
+reactor train ship --run {run} --out marrs/weights/{name}
+```
+
+## Limits
+Trained on synthetic interactions only (12 NTU-coded classes); real NTU120-AS / Chi3D-AS
+files are a drop-in for `--data`. Reactions are sampled: different seeds give different
+reactions of the same kind.
+"""
+
+
+def _fmt(v: Any, nd: int = 4) -> str:
+    return f"{v:.{nd}f}" if isinstance(v, float) else str(v)
+
+
+def ship(run: str | Path, out: str | Path, command: str = "") -> Path:
+    run, out = Path(run), Path(out)
+    best = run / "generator" / "best"
+    if not best.exists():
+        raise CheckpointError(f"{best}: no generator checkpoint; train the run to the end first")
+    model, gmeta = checkpoint.load(best)
+    _, vmeta = checkpoint.read_config(run / "vae" / "best")
+    checkpoint.save(out, model, {**gmeta, "shipped_from": str(best)}, dtype=torch.float16)
+    size_mb = (out / checkpoint.WEIGHTS).stat().st_size / 1e6
+    c, s = model.cfg, model.cfg.sampling
+    vt, gt = vmeta.get("train", {}), gmeta.get("train", {})
+    rec = vmeta.get("recon_mm") or {}
+    hw = gmeta.get("hardware", {})
+    card = CARD.format(
+        name=c.name, r=c.frames_per_token, aum=c.generator.aum,
+        params_total=count_parameters(model), params_gen=count_parameters(model.generator),
+        params_vae=count_parameters(model.vae), size_mb=size_mb,
+        train_file=gmeta.get("data", {}).get("train_file"),
+        manifest=json.dumps(gmeta.get("data", {}).get("manifest", {})),
+        window=c.window, fps=c.fps,
+        vae_step=vmeta.get("step"), vae_batch=vt.get("batch"), vae_lr=vt.get("lr"),
+        vae_wall=f"{vmeta.get('wall_s', 0) / 60:.1f} min", vae_train=_fmt(vmeta.get("train_loss")),
+        vae_val=_fmt(vmeta.get("val_loss")),
+        gen_step=gmeta.get("step"), gen_batch=gt.get("batch"), gen_lr=gt.get("lr"),
+        gen_wall=f"{gmeta.get('wall_s', 0) / 60:.1f} min", gen_train=_fmt(gmeta.get("train_loss")),
+        gen_val=_fmt(gmeta.get("val_loss")),
+        hardware=f"{hw.get('cpu')} ({hw.get('cpus')} CPUs, shared), {hw.get('threads')} torch "
+                 f"threads, {hw.get('device')}, torch {hw.get('torch')}",
+        seed=gt.get("seed"), ema=gt.get("ema"), rec_body=rec.get("body"),
+        rec_fingers=rec.get("fingers"), method=s.method, steps=s.steps,
+        temperature=s.temperature, iterations=s.iterations,
+        latency_ms=1000.0 * c.frames_per_token / c.fps, run=run,
+        command=command or f"reactor train all --out {run} --size {c.name}")
+    (out / "MODEL_CARD.md").write_text(card)
+    return out
