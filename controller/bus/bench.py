@@ -59,9 +59,9 @@ def _proc_cpu_s(pid: int) -> float | None:
 class Emulator:
     """`python -m sim.dxl` in a child process; `.path` is its pty."""
 
-    def __init__(self, ids: str, baud: int, return_delay: int, wire_timing: bool = True):
+    def __init__(self, ids: str, baud: int, return_delay: int, wire_timing: bool = True, batch_us: float = 0.0):
         cmd = [sys.executable, "-m", "sim.dxl", "--ids", ids, "--baud", str(baud),
-               "--return-delay", str(return_delay), "--watch-stdin"]
+               "--return-delay", str(return_delay), "--watch-stdin", "--batch-us", str(batch_us)]
         if not wire_timing:
             cmd.append("--no-wire-timing")
         self.proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)

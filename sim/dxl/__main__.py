@@ -31,12 +31,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fault", action="append", default=[], metavar="SPEC",
                    help="inject a fault: drop:ID[:COUNT], corrupt:ID[:COUNT], delay:ID:SECONDS[:COUNT], "
                         "offline:ID, overload:ID, overheat:ID (repeatable)")
+    p.add_argument("--batch-us", type=float, default=0.0,
+                   help="least time between writes to the host [us]; replies due meanwhile go out "
+                        "together, late by at most this, never early (default 0)")
     p.add_argument("--watch-stdin", action="store_true", help="exit when stdin closes")
     return p
 
 
 def serve(ids: list[int], baud: int, wire_timing: bool, return_delay: int | None,
-          faults: list[str], watch_stdin: bool = False, out=sys.stdout) -> int:
+          faults: list[str], watch_stdin: bool = False, out=sys.stdout, batch_s: float = 0.0) -> int:
     import time
 
     chain = VirtualChain(ids, return_delay=return_delay)
@@ -53,7 +56,7 @@ def serve(ids: list[int], baud: int, wire_timing: bool, return_delay: int | None
         signal.signal(sig, lambda *_: stop.set())
     if watch_stdin:
         threading.Thread(target=lambda: (sys.stdin.read(), stop.set()), daemon=True).start()
-    with VirtualBus(chain, baud=baud if wire_timing else None) as bus:
+    with VirtualBus(chain, baud=baud if wire_timing else None, batch_s=batch_s) as bus:
         timing = f"wire timing at {baud} baud" if wire_timing else "no wire timing"
         print(f"port {bus.path}", file=out, flush=True)
         print(f"# {len(ids)} virtual XM430-W350 (ids {ids[0]}..{ids[-1]}), {timing}; Ctrl-C to stop",
@@ -66,7 +69,8 @@ def serve(ids: list[int], baud: int, wire_timing: bool, return_delay: int | None
 
 def main(argv: list[str] | None = None) -> int:
     a = build_parser().parse_args(argv)
-    return serve(ids_from_text(a.ids), a.baud, not a.no_wire_timing, a.return_delay, a.fault, a.watch_stdin)
+    return serve(ids_from_text(a.ids), a.baud, not a.no_wire_timing, a.return_delay, a.fault, a.watch_stdin,
+                 batch_s=a.batch_us * 1e-6)
 
 
 if __name__ == "__main__":

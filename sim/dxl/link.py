@@ -25,12 +25,16 @@ SUPPORTED_BAUDS = (9600, 57600, 115200, 1_000_000, 2_000_000, 3_000_000, 4_000_0
 class VirtualBus:
     """Serve `chain` on a fresh pty until `close()`; use as a context manager."""
 
-    def __init__(self, chain: VirtualChain, baud: int | None = None, idle_tick: float = 0.01):
+    def __init__(self, chain: VirtualChain, baud: int | None = None, idle_tick: float = 0.01,
+                 batch_s: float = 0.0):
         if baud is not None and baud not in SUPPORTED_BAUDS:
             raise SimError(f"baud {baud} not modelled; choose one of {SUPPORTED_BAUDS} or None")
         self.chain = chain
         self.wire = WireClock(baud)
         self.idle_tick = idle_tick  # [s] physics keeps stepping this often while the bus is quiet
+        # [s] least time between two writes to the host: replies due meanwhile go out together,
+        # late by at most this, never early (fewer wake-ups on a busy CPU)
+        self.batch_s = batch_s
         self._master, self._slave = os.openpty()
         tty.setraw(self._slave)  # no echo, no line discipline, before anyone opens it
         self.path = os.ttyname(self._slave)
@@ -110,15 +114,18 @@ class VirtualBus:
         """Write each status packet when its last byte would have arrived; packets that
         are already due go out together in one write (fewer wake-ups when running late)."""
         pending = bytearray()
+        last = -1.0
         for reply in replies:
             if self.wire.baud:
                 due = self.wire.status(reply.delay, len(reply.data))
             else:
                 due = time.perf_counter() + reply.delay if reply.delay > 0 else 0.0
             if due > time.perf_counter():
-                self._write(pending)
-                pending = bytearray()
-                wait_until(due)
+                if pending:
+                    self._write(pending)
+                    pending = bytearray()
+                    last = time.perf_counter()
+                wait_until(max(due, last + self.batch_s))
             pending += reply.data
         self._write(pending)
 
