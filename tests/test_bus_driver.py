@@ -129,17 +129,20 @@ def test_close_turns_torque_off():
     assert ticks_of(chain, Reg.TORQUE_ENABLE) == [0] * 3
 
 
-def test_sigterm_turns_torque_off_then_exits(robot):
+@pytest.mark.parametrize(("sig", "exc"), [(signal.SIGTERM, SystemExit), (signal.SIGINT, KeyboardInterrupt)])
+def test_signals_turn_torque_off_then_exit(robot, sig, exc):
     table, chain, bus = robot
     bus.configure()
     bus.torque_on()
-    with pytest.raises(SystemExit) as e, bus.stop_on_signals():
-        os.kill(os.getpid(), signal.SIGTERM)
+    with pytest.raises(exc) as e, bus.stop_on_signals():
+        os.kill(os.getpid(), sig)
         for _ in range(100):
             bus.cycle(np.zeros(4))
-    assert e.value.code == 128 + signal.SIGTERM
+    if exc is SystemExit:
+        assert e.value.code == 128 + sig
     assert ticks_of(chain, Reg.TORQUE_ENABLE) == [0] * 4
-    assert bus.stopped == "received SIGTERM"
+    assert bus.stopped == f"received {signal.Signals(sig).name}"
+    assert signal.getsignal(sig) is not None  # the previous handler is back
 
 
 def test_bad_baud_and_unreachable_port():

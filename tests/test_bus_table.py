@@ -75,8 +75,11 @@ def test_limits_beyond_one_turn_are_refused():
         Converter(ServoTable([rec(1, lower=-4.0, upper=4.0)]))
 
 
-def test_no_register_address_outside_the_data_file():
+def test_the_control_table_data_is_consistent():
     # the driver and the chain both read addresses from sim/dxl/xm430_w350.json
     ct = control_table_for("XM430-W350")
-    assert ct[Reg.GOAL_POSITION].address == 116 and ct.source.name == "xm430_w350.json"
-    assert control_table_for(1020) is ct
+    assert ct.source.name == "xm430_w350.json" and control_table_for(1020) is ct
+    regs = sorted(ct.registers.values(), key=lambda r: r.address)
+    assert all(a.end <= b.address for a, b in zip(regs, regs[1:], strict=False))  # no overlaps
+    assert all(r.size in (1, 2, 4) and r.in_range(r.default) for r in regs)
+    assert ct[Reg.TORQUE_ENABLE].address == ct.eeprom_end and not ct[Reg.TORQUE_ENABLE].eeprom

@@ -58,7 +58,7 @@ def test_decoder_survives_garbage_and_split_reads(bodies, garbage, chunk):
 
 
 def test_corrupt_crc_is_flagged():
-    pkt = bytearray(encode(3, Instruction.READ, bytes((132, 0, 4, 0))))
+    pkt = bytearray(encode(3, Instruction.READ, bytes((10, 0, 4, 0))))
     pkt[-1] ^= 0xFF
     (p,) = PacketDecoder().feed(bytes(pkt))
     assert not p.crc_ok and p.id == 3

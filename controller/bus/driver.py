@@ -53,7 +53,6 @@ from sim.dxl.protocol import (
     describe_status_error,
 )
 
-POSITION_MODE = 3
 RETRYABLE_STATUS = {StatusError.CRC}  # a servo saw a garbled packet: sending again can help
 
 
@@ -332,7 +331,7 @@ class DynamixelBus(AbstractContextManager):
         if live:
             self._sync_write(Reg.TORQUE_ENABLE, {i: 0 for i in self.ids})
         for k, r in enumerate(self.table):
-            self.write_register(r.id, Reg.OPERATING_MODE, POSITION_MODE)
+            self.write_register(r.id, Reg.OPERATING_MODE, self.ct.position_control_mode)
             self.write_register(r.id, Reg.RETURN_DELAY_TIME, self.return_delay)
             self.write_register(r.id, Reg.MIN_POSITION_LIMIT, int(self.conv.tick_min[k]))
             self.write_register(r.id, Reg.MAX_POSITION_LIMIT, int(self.conv.tick_max[k]))

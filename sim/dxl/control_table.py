@@ -127,6 +127,7 @@ class ControlTable:
     current_unit_a: float  # Present/Goal Current [A] per unit
     return_delay_unit_s: float  # Return Delay Time [s] per unit
     watchdog_unit_s: float  # Bus Watchdog [s] per unit
+    position_control_mode: int  # Operating Mode value for position control
     registers: dict[Reg, Register]
     source: Path
     _overlap_cache: dict = field(default_factory=dict, repr=False, compare=False)
@@ -199,6 +200,7 @@ def load_control_table(model: str = "xm430_w350") -> ControlTable:
         current_unit_a=float(raw["current_unit_a"]),
         return_delay_unit_s=float(raw["return_delay_unit_s"]),
         watchdog_unit_s=float(raw["watchdog_unit_s"]),
+        position_control_mode=int(raw["position_control_mode"]),
         registers=regs,
         source=path,
     )

@@ -20,7 +20,6 @@ from dataclasses import dataclass
 from sim.dxl.control_table import ControlTable, Reg, Register, load_control_table
 from sim.dxl.protocol import ALERT_BIT, HardwareError, StatusError
 
-POSITION_MODE = 3
 # registers the motion model writes; reading one first brings them up to date
 _PRESENT = frozenset({Reg.PRESENT_POSITION, Reg.PRESENT_VELOCITY, Reg.PRESENT_CURRENT, Reg.MOVING,
                       Reg.POSITION_TRAJECTORY, Reg.VELOCITY_TRAJECTORY})
@@ -111,7 +110,7 @@ class VirtualServo:
             if self.watchdog_expired:
                 return StatusError.DATA_RANGE
             lo, hi = self.get(Reg.MIN_POSITION_LIMIT), self.get(Reg.MAX_POSITION_LIMIT)
-            if self.get(Reg.OPERATING_MODE) == POSITION_MODE and not lo <= value <= hi:
+            if self.get(Reg.OPERATING_MODE) == self.table.position_control_mode and not lo <= value <= hi:
                 return StatusError.DATA_LIMIT
             return StatusError.NONE
         if reg.name in (Reg.GOAL_VELOCITY, Reg.GOAL_CURRENT, Reg.GOAL_PWM) and self.watchdog_expired:
@@ -210,7 +209,7 @@ class VirtualServo:
 
     def goal_ticks(self) -> float | None:
         """Where the motor is driven [tick], or None when it is limp (torque off)."""
-        if not self.torque_on or self.get(Reg.OPERATING_MODE) != POSITION_MODE:
+        if not self.torque_on or self.get(Reg.OPERATING_MODE) != self.table.position_control_mode:
             return None
         return float(self.get(Reg.GOAL_POSITION))
 
