@@ -114,3 +114,20 @@ def write_video(path: str | os.PathLike, frames: Iterable[np.ndarray], fps: floa
             for f in frames:
                 w.append_data(f)
     return path
+
+
+VIEWS = {"side": (90.0, -12.0), "front": (180.0, -10.0), "behind": (0.0, -12.0), "top": (90.0, -75.0)}
+
+
+def view_angles(actor: np.ndarray, reactor: np.ndarray, view: str) -> tuple[float, float]:
+    """Camera azimuth and elevation [deg] for a named view of a pair (T, 55, 3) z-up.
+
+    'side' looks across the line between them, 'front' at the actor's face, 'behind' over
+    the actor's shoulder, 'top' from above.
+    """
+    if view not in VIEWS:
+        raise ValueError(f"unknown view {view!r}; views are: {', '.join(VIEWS)}")
+    d = reactor[0, 0, :2] - actor[0, 0, :2]
+    base = float(np.degrees(np.arctan2(d[1], d[0]))) if np.linalg.norm(d) > 1e-6 else 0.0
+    az, el = VIEWS[view]
+    return base + az, el

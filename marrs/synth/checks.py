@@ -99,15 +99,15 @@ def hug(b: Bodies) -> CheckResult:
 def punch(b: Bodies) -> CheckResult:
     fist = _palm(b.a, "right")
     sh = b.a[:, J["right_shoulder"]]
-    ext = np.linalg.norm(fist - sh, axis=-1)
-    k = int(np.argmax(ext))
     head = b.r[:, J["head"]]
+    # The moment of impact: the fist nearest to where the reactor's head started.
+    k = int(np.argmin(np.linalg.norm(fist - head[0], axis=-1)))
     path0 = _line_distance(head[:1], sh[k], fist[k])[0]
     path_k = _line_distance(head[k:k + 1], sh[k], fist[k])[0]
     dodge = path_k - path0
     guard = min(np.linalg.norm(b.r[k, J[f"{s}_wrist"]] - head[k]) for s in ("left", "right"))
     ok = dodge > 0.10 or guard < 0.25
-    return CheckResult(bool(ok), float(dodge), "head's move off the punch line at full extension [m]; "
+    return CheckResult(bool(ok), float(dodge), "head's move off the punch line at impact [m]; "
                        "needs > 0.10, or a guarding wrist within 0.25 of the head")
 
 

@@ -56,7 +56,7 @@ def _one(job: tuple[int, str, int, list[Subject], list[int]]) -> tuple[str, np.n
     return key, np.concatenate([s.actor, s.reactor], -1), meta
 
 
-def synthesize(out: str | Path, train: int = 6000, test: int = 2400, seed: int = 0,
+def synthesize(out: str | Path, train: int = 6000, test: int = 2000, seed: int = 0,
                subjects: int = 40, workers: int | None = None, progress: bool = True) -> dict:
     """Generate and write the dataset; returns the manifest."""
     from tqdm import tqdm

@@ -14,6 +14,7 @@ import numpy as np
 
 from marrs.rotations import axis_angle_to_matrix, matrix_to_axis_angle, rot_x, rot_y, rot_z
 from marrs.skeleton import JOINT_INDEX, N_JOINTS, N_ROWS, PARENTS, TRANSL_ROW, Skeleton
+from marrs.synth.curves import smoothstep
 from marrs.synth.hands import finger_rotations
 
 J = JOINT_INDEX
@@ -105,7 +106,7 @@ class Rig:
             c.reach[s] = np.zeros(frames)
             c.palm_local[s] = np.tile([-sg, 0.0, 0.15], (frames, 1))  # palms face the thighs
             c.palm_world[s] = np.zeros((frames, 3))
-            c.elbow_pole[s] = np.tile([sg * 0.4, -0.3, -1.0], (frames, 1))
+            c.elbow_pole[s] = np.tile([sg * 0.45, -1.0, -0.7], (frames, 1))  # down, back, out
             c.wrist_flex[s] = np.zeros(frames)
             foot_body = np.array([sg * (self.hip_width + 0.01 * self.scale), 0.0, 0.0])
             ankle = np.array([position[0], self.ankle_height, position[1]]) + rot_y(yaw) @ foot_body
@@ -175,12 +176,13 @@ class Rig:
         chest = glob[:, J["spine3"]]
         shoulder = pos[:, col] + glob[:, col] @ off[sho]
         w = c.reach[s][:, None]
-        target = (1 - w) * (shoulder + np.einsum("tij,tj->ti", chest, c.wrist_local[s])) \
-            + w * c.wrist_world[s]
+        target = shoulder + _arc_blend(np.einsum("tij,tj->ti", chest, c.wrist_local[s]),
+                                       c.wrist_world[s] - shoulder, w, chest[:, :, 2])
         pole = np.einsum("tij,tj->ti", chest, c.elbow_pole[s])
         l1, l2 = self.arm[s]
         b1, b2 = _unit(off[elb]), _unit(off[wri])
-        g1, g2 = _two_bone(shoulder, target, l1, l2, pole, b1, b2, np.array([0.0, 0.0, 1.0]))
+        outward = sg * chest[:, :, 0] - 0.5 * chest[:, :, 1]
+        g1, g2 = _two_bone(shoulder, target, l1, l2, pole, b1, b2, np.array([0.0, 0.0, 1.0]), outward)
         # Palm: twist the forearm about its axis so the palm normal points as asked.
         palm = (1 - w) * np.einsum("tij,tj->ti", chest, c.palm_local[s]) + w * c.palm_world[s]
         axis = g2 @ b2
@@ -202,7 +204,8 @@ class Rig:
         forward = np.stack([np.sin(c.yaw), np.zeros_like(c.yaw), np.cos(c.yaw)], -1)
         l1, l2 = self.leg[s]
         b1, b2 = _unit(off[knee]), _unit(off[ank])
-        g1, g2 = _two_bone(hip_pos, c.ankle[s], l1, l2, forward, b1, b2, np.array([0.0, 0.0, -1.0]))
+        up = np.broadcast_to([0.0, 1.0, 0.0], forward.shape)
+        g1, g2 = _two_bone(hip_pos, c.ankle[s], l1, l2, forward, b1, b2, np.array([0.0, 0.0, -1.0]), up)
         local[:, hip] = np.swapaxes(glob[:, 0], 1, 2) @ g1
         local[:, knee] = np.swapaxes(g1, 1, 2) @ g2
         local[:, ank] = np.swapaxes(g2, 1, 2) @ rot_y(c.foot_yaw[s])
@@ -210,11 +213,22 @@ class Rig:
         glob[:, hip], pos[:, hip] = g1, hip_pos
 
 
-def _two_bone(root, target, l1, l2, pole, b1, b2, flex):
+def _arc_blend(v0: np.ndarray, v1: np.ndarray, w: np.ndarray, front: np.ndarray) -> np.ndarray:
+    """Blend two vectors from the shoulder by direction and length, the direction bowed
+    toward `front` mid-way, so a reach sweeps in front of the body instead of cutting
+    through the shoulder or flipping behind it; (T, 3)."""
+    d0 = np.linalg.norm(v0, axis=-1, keepdims=True)
+    d1 = np.linalg.norm(v1, axis=-1, keepdims=True)
+    u0, u1 = v0 / np.maximum(d0, 1e-9), v1 / np.maximum(d1, 1e-9)
+    direction = _unit((1 - w) * u0 + w * u1 + 2.0 * w * (1 - w) * front)
+    return direction * ((1 - w) * d0 + w * d1)
+
+
+def _two_bone(root, target, l1, l2, pole, b1, b2, flex, pole2):
     """World frames of two bones from `root` reaching `target`, bending toward `pole`.
 
     `b1`, `b2` are the bones' rest directions, `flex` the rest direction the second bone
-    folds toward. Targets out of reach are approached along the line to them.
+    folds toward; `pole2` takes over where the limb points along `pole`. Targets out of reach are approached along the line to them.
     """
     v = target - root
     d = np.linalg.norm(v, axis=-1)
@@ -223,7 +237,13 @@ def _two_bone(root, target, l1, l2, pole, b1, b2, flex):
     a = (l1 * l1 - l2 * l2 + d * d) / (2 * d)
     h = np.sqrt(np.maximum(l1 * l1 - a * a, 0.0))
     p = pole - np.sum(pole * u, -1, keepdims=True) * u
-    p = _unit(p)
+    # Where the limb points along its pole the bend plane is ill-defined: lean on the
+    # second pole there so the elbow or knee never flips between frames.
+    p2 = _unit(pole2 - np.sum(pole2 * u, -1, keepdims=True) * u)
+    strength = np.linalg.norm(p, axis=-1, keepdims=True) / np.maximum(
+        np.linalg.norm(pole, axis=-1, keepdims=True), 1e-9)
+    keep = smoothstep(strength / 0.3)
+    p = _unit(_unit(p) * keep + (1 - keep) * p2)
     elbow = root + a[:, None] * u + h[:, None] * p
     end = root + d[:, None] * u
     n = _unit(np.cross(p, u))

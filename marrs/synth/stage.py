@@ -159,14 +159,16 @@ class Person:
 
     # -- solve ----------------------------------------------------------------------
     def pose(self) -> np.ndarray:
-        """The pose (T, 56, 3); palm targets met by one correction of the wrist targets."""
+        """The pose (T, 56, 3); palm targets met by offsetting the wrist targets once."""
         for side, target in self.palm_target.items():
             self.c.wrist_world[side] = target.copy()
         pose = self.rig.pose(self.c)
         if self.palm_target:
             pos = forward_kinematics(pose, self.skeleton).positions
             for side, target in self.palm_target.items():
-                self.c.wrist_world[side] += target - palm_point(pos, side)
+                # The palm sits at a near-constant offset from the wrist for a given hand
+                # orientation: aim the wrist that far short of the palm target.
+                self.c.wrist_world[side] = target - (palm_point(pos, side) - pos[:, J[f"{side}_wrist"]])
             pose = self.rig.pose(self.c)
         return pose
 

@@ -51,7 +51,7 @@ def high_five(st: Stage, rng: np.random.Generator) -> tuple[str, float]:
     h = A.subject.height
     both = rng.random() < 0.35
     t0 = rng.uniform(0.2, 0.9)
-    up = A.s(rng.uniform(0.5, 0.8))
+    up = A.s(rng.uniform(0.65, 0.9))
     hit = t0 + up + A.s(rng.uniform(0.3, 0.6))
     fwd = (R.origin - A.origin) / np.linalg.norm(R.origin - A.origin)
     height = rng.uniform(0.9, 1.0) * h
@@ -61,7 +61,7 @@ def high_five(st: Stage, rng: np.random.Generator) -> tuple[str, float]:
         raised = st.between(0.3, height, lat)
         contact = st.between(0.5, height, lat * 0.8)
         path = raised[None] + ramp(t, hit - 0.2, 0.2)[:, None] * (contact - raised) * (1 - ramp(t, hit, 0.3))[:, None]
-        w = ramp(t, t0, up) * (1 - ramp(t, hit + 0.4, A.s(0.6)))
+        w = ramp(t, t0, up) * (1 - ramp(t, hit + 0.4, A.s(0.75)))
         A.reach(side, path, w, palm=fwd, pole=[-0.5 if side == "right" else 0.5, -1, -0.4])
         A.hand(side, [(0, "relaxed"), (t0 + up, "open"), (hit + 0.6, "open"), (hit + 1.0, "relaxed")])
     _, apos = st.actor()
@@ -74,7 +74,7 @@ def high_five(st: Stage, rng: np.random.Generator) -> tuple[str, float]:
         pairs = (("right", "left" if mode == "mirror" else "right"),)
     for a_side, r_side in pairs:
         ap = palm_point(apos, a_side)
-        wr = ramp(t, r0, R.s(0.6)) * (1 - ramp(t, hit + 0.4 + st.delay * 0.5, R.s(0.6)))
+        wr = ramp(t, r0, R.s(0.7)) * (1 - ramp(t, hit + 0.4 + st.delay * 0.5, R.s(0.75)))
         R.reach(r_side, ap + 0.03 * fwd, wr, palm=-fwd, pole=[0.5 if r_side == "left" else -0.5, -1, -0.4])
         R.hand(r_side, [(0, "relaxed"), (r0 + 0.4, "open"), (hit + 0.7, "open"), (hit + 1.1, "relaxed")])
     R.look(A.origin + [0, h * 0.95, 0], ramp(t, r0, 0.4))

@@ -12,10 +12,10 @@ from marrs.synth.stage import Person, Stage, oscillate
 def _wave(P: Person, side: str, t: np.ndarray, start: float, duration: float, freq: float,
           toward: np.ndarray) -> None:
     sg = 1.0 if side == "left" else -1.0
-    w = pulse(t, start, P.s(0.45), duration, P.s(0.5))
+    w = pulse(t, start, P.s(0.7), duration, P.s(0.7))
     hand = P.world((sg * 0.32 * P.scale, 0.97 * P.subject.height, 0.12 * P.scale))
     lateral = P.world((1.0, 0.0, 0.0)) - P.origin
-    path = hand + np.outer(oscillate(t, start + P.s(0.3), duration, freq, 0.09 * P.scale), lateral)
+    path = hand + np.outer(oscillate(t, start + P.s(0.5), duration, freq, 0.09 * P.scale), lateral)
     P.reach(side, path, w, palm=toward - P.origin, pole=[sg * 1.0, -1.0, -0.2])
     P.hand(side, [(0, "relaxed"), (start + 0.2, "flat"), (start + duration + 0.4, "flat"),
                   (start + duration + 0.8, "relaxed")])

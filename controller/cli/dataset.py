@@ -1,0 +1,92 @@
+"""`reactor dataset synth|info|stats`: make, inspect and prepare interaction data."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+DEFAULT_DIR = "build/synth"
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("dataset", help="make, inspect and prepare interaction datasets",
+                       description="Synthetic and real (ReGenNet-layout) interaction datasets.")
+    ds = p.add_subparsers(dest="dataset_command", metavar="ACTION")
+    ds.required = True
+
+    s = ds.add_parser("synth", help="write the bundled synthetic interaction dataset",
+                      description="Generate procedural two-person interactions (12 NTU-coded classes, "
+                                  "several reaction modes each) in the ReGenNet HDF5 layout: "
+                                  "OUT/xsub.train.h5, OUT/xsub.test.h5, OUT/manifest.json, "
+                                  "OUT/feature_stats.npz. Deterministic for a seed.")
+    s.add_argument("--out", default=DEFAULT_DIR, help=f"output directory (default: {DEFAULT_DIR})")
+    s.add_argument("--train", type=int, default=6000, help="training clips (default: 6000)")
+    s.add_argument("--test", type=int, default=2000, help="test clips (default: 2000)")
+    s.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
+    s.add_argument("--subjects", type=int, default=40,
+                   help="performers, split half train / half test (default: 40)")
+    s.add_argument("--workers", type=int, default=None, help="processes (default: one per core)")
+    s.set_defaults(func=_synth)
+
+    i = ds.add_parser("info", help="clips per class and split, lengths and sanity figures",
+                      description="Summarise a dataset directory (ours) or a ReGenNet HDF5 file "
+                                  "(e.g. xsub.train.h5; its test file is found by the pairing rule).")
+    i.add_argument("path", help="dataset directory or .h5 file")
+    i.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    i.set_defaults(func=_info)
+
+    st = ds.add_parser("stats", help="compute normalisation statistics of a training file",
+                       description="Write feature_stats.npz beside TRAIN.h5 (needed to train on real files).")
+    st.add_argument("train", help="training file, e.g. xsub.train.h5")
+    st.set_defaults(func=_stats)
+
+
+def _synth(args: argparse.Namespace) -> int:
+    from marrs.synth.dataset import synthesize
+
+    for name in ("train", "test", "subjects"):
+        if getattr(args, name) < (2 if name == "subjects" else 1):
+            raise SystemExit(f"reactor dataset synth: --{name} must be positive")
+    t0 = time.perf_counter()
+    m = synthesize(args.out, train=args.train, test=args.test, seed=args.seed,
+                   subjects=args.subjects, workers=args.workers)
+    wall = time.perf_counter() - t0
+    print(f"wrote {args.train} train + {args.test} test clips of {len(m['classes'])} classes "
+          f"to {args.out} in {wall:.1f} s")
+    return 0
+
+
+def _info(args: argparse.Namespace) -> int:
+    from marrs.data.info import describe
+
+    report = describe(Path(args.path))
+    if args.json:
+        print(json.dumps(report, indent=1))
+        return 0
+    for split, r in report["splits"].items():
+        print(f"{split}: {r['file']}  {r['clips']} clips, {r['frames_min']}-{r['frames_max']} frames "
+              f"(mean {r['frames_mean']:.0f}) at 30 fps")
+        print(f"  {'label':>5}  {'class':<34} {'clips':>6}")
+        for row in r["per_class"]:
+            print(f"  {row['label']:>5}  {row['name']:<34} {row['clips']:>6}")
+        s = r["sanity"]
+        print(f"  sanity: non-finite values {s['nonfinite']}, max root speed {s['max_root_speed']:.2f} m/s, "
+              f"max joint rotation {s['max_rotation']:.2f} rad, actor-reactor distance "
+              f"{s['distance_min']:.2f}-{s['distance_max']:.2f} m")
+    if report.get("manifest"):
+        m = report["manifest"]
+        print(f"synthetic: seed {m['seed']}, {m['subjects']} subjects "
+              f"({m['train_subjects']} train / {m['test_subjects']} test), modes: "
+              + "; ".join(f"{c['name']}: {'/'.join(c['modes'])}" for c in m["classes"]))
+    return 0
+
+
+def _stats(args: argparse.Namespace) -> int:
+    from marrs.data.stats import STATS_NAME, compute_stats
+
+    out = Path(args.train).with_name(STATS_NAME)
+    compute_stats(args.train).save(out)
+    print(f"wrote {out}")
+    return 0

@@ -1,0 +1,83 @@
+"""`reactor view CLIP`: a video of both persons of a clip (actor blue, reactor red)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "view", help="render a clip's two persons to MP4 or GIF",
+        description="Render one interaction clip of a ReGenNet-layout HDF5 file: the actor in blue, "
+                    "the reactor in red (as in the paper), through forward kinematics on the "
+                    "project's rest skeleton (subject sizes from manifest.json when the file is ours).")
+    p.add_argument("file", help="HDF5 file in the ReGenNet layout")
+    which = p.add_mutually_exclusive_group()
+    which.add_argument("--key", help="clip key, e.g. S001C001P003R001A058")
+    which.add_argument("--index", type=int, default=0, help="clip index in key order (default: 0)")
+    p.add_argument("--out", default=None, help="output .mp4 or .gif (default: KEY.mp4)")
+    p.add_argument("--view", default="side", choices=["side", "front", "behind", "top"],
+                   help="camera: across the pair (side), facing the actor, over its shoulder, or above")
+    p.add_argument("--azimuth", type=float, default=None, help="override the camera azimuth [deg]")
+    p.add_argument("--elevation", type=float, default=None, help="override the camera elevation [deg]")
+    p.add_argument("--size", default="640x480", help="frame size WxH (default: 640x480)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from marrs.data.regennet import list_keys, read_clip
+    from marrs.errors import DataError
+
+    keys = list_keys(args.file)
+    if args.key is None:
+        if not 0 <= args.index < len(keys):
+            raise DataError(f"{args.file}: --index {args.index} out of range; the file has {len(keys)} clips")
+        key = keys[args.index]
+    else:
+        key = args.key
+    clip = read_clip(args.file, key)
+    out = Path(args.out or f"{key}.mp4")
+    w, h = _size(args.size)
+    render_clip(clip, Path(args.file).parent, out, args.view, args.azimuth, args.elevation, w, h)
+    print(f"wrote {out} ({clip.frames} frames, {key})")
+    return 0
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise SystemExit(f"reactor view: --size {text!r} must look like 640x480") from None
+    return w, h
+
+
+def render_clip(clip, data_dir: Path, out: Path, view: str = "side", azimuth=None, elevation=None,
+                width: int = 640, height: int = 480) -> Path:
+    """Render one clip; subject skeletons come from manifest.json in `data_dir` if present."""
+    from marrs.synth.dataset import load_manifest, subject_skeletons
+
+    manifest = load_manifest(data_dir)
+    skels = (subject_skeletons(manifest, clip.key) if manifest and clip.key in manifest["clips"]
+             else (None, None))
+    return render_clip_with([(clip, *skels)], out, view, azimuth, elevation, width, height)
+
+
+def render_clip_with(clips, out: Path, view: str = "side", azimuth=None, elevation=None,
+                     width: int = 640, height: int = 480) -> Path:
+    """Render clips [(clip, actor skeleton or None, reactor skeleton or None), ...] one
+    after another into one video."""
+    from marrs.kinematics import forward_kinematics, y_up_to_z_up
+    from sim.people import ACTOR_RGBA, REACTOR_RGBA, render_people, view_angles, write_video
+
+    def frames():
+        for clip, sa, sr in clips:
+            pa = y_up_to_z_up(forward_kinematics(clip.actor, sa).positions)
+            pr = y_up_to_z_up(forward_kinematics(clip.reactor, sr).positions)
+            az, el = view_angles(pa, pr, view)
+            yield from render_people([(pa, ACTOR_RGBA), (pr, REACTOR_RGBA)], width, height,
+                                     azimuth=az if azimuth is None else azimuth,
+                                     elevation=el if elevation is None else elevation)
+
+    write_video(out, frames())
+    return out
