@@ -15,6 +15,7 @@ import numpy as np
 
 from marrs.skeleton import JOINT_INDEX, JOINT_NAMES
 from retarget.errors import RetargetError
+from retarget.filtering import OneEuroConfig
 
 FRAME_TYPES = ("body", "site")
 
@@ -58,6 +59,7 @@ class BodyMap:
     collision_pairs: tuple[tuple[tuple[str, ...], tuple[str, ...]], ...]
     direct: dict[str, tuple[str, ...]]  # robot joint -> chain of human joints
     fingers: tuple[FingerMap, ...]
+    filter: OneEuroConfig  # the robot's default output filter (tuned per robot)
 
 
 def _human(name: str, where: str) -> str:
@@ -109,6 +111,7 @@ def load_body_map(path: Path, model: mujoco.MjModel) -> BodyMap:
             collision_pairs=tuple((tuple(a), tuple(b)) for a, b in raw.get("collision_pairs", ())),
             direct={k: tuple(v) for k, v in raw.get("direct", {}).items()},
             fingers=fingers,
+            filter=OneEuroConfig(**raw.get("filter", {})),
         )
     except (KeyError, TypeError, ValueError) as e:
         raise RetargetError(f"{where}: malformed body map ({type(e).__name__}: {e})") from None

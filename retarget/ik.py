@@ -61,6 +61,11 @@ class IKSolver:
         self._lo = robot.joint_limits[:, 0]
         self._hi = robot.joint_limits[:, 1]
         self._target = np.zeros(7)
+        # The frame that follows the human pelvis on the root body: its target places the
+        # free joint directly on the first frame of a stream.
+        self._root_task = next((i for i, f in enumerate(bmap.frames)
+                                if f.human == "pelvis" and f.type == "body"
+                                and f.frame == bmap.root), None)
         self.reset()
 
     def reset(self, q: np.ndarray | None = None) -> None:
@@ -96,6 +101,16 @@ class IKSolver:
         not depend on how far the first pose is from the robot's zero pose.
         """
         cfg = self.configuration
+        if first and self._root_task is not None:
+            # Start the root at its target: a subject facing away from the robot's zero
+            # heading (a reactor facing the actor) otherwise makes the solver turn the
+            # whole body half a turn through the joints, and it settles in a contortion.
+            t = self.frame_tasks[self._root_task].transform_target_to_world
+            if t is not None:
+                q0 = cfg.data.qpos.copy()
+                q0[0:3] = t.translation()
+                q0[3:7] = t.rotation().wxyz
+                cfg.update(q0)
         n = self.config.first_iterations if first else self.config.iterations
         limits = self.limits[:1] + self.limits[2:] if first else self.limits
         dt = frame_dt / n

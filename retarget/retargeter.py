@@ -24,6 +24,7 @@ from retarget.scaling import scale_human
 from retarget.validate import check_pose, check_positions
 
 METHODS = ("ik", "direct")
+ROBOT_FILTER = "robot"  # RetargetConfig.filter: the robot's own tuned filter (body_map.json)
 
 
 @dataclass(frozen=True)
@@ -31,7 +32,8 @@ class RetargetConfig:
     method: str = "ik"  # "ik" | "direct"
     fps: float = 30.0  # motion frame rate [Hz]
     ik: IKConfig = field(default_factory=IKConfig)
-    filter: OneEuroConfig | None = field(default_factory=OneEuroConfig)  # None: unfiltered
+    # The output filter: ROBOT_FILTER (the body map's tuned one), a config, or None (off).
+    filter: OneEuroConfig | str | None = ROBOT_FILTER
 
 
 class RobotFrame(NamedTuple):
@@ -73,12 +75,25 @@ class Retargeter:
         self.ik = IKSolver(self.robot, self.config.ik) if self.config.method == "ik" else None
         self.dt = 1.0 / self.config.fps
         n = self.robot.n_joints
-        self._filter = (OneEuroFilter(self.dt, self.config.filter)
-                        if self.config.filter is not None else None)
+        fcfg = self.config.filter
+        if fcfg == ROBOT_FILTER:
+            fcfg = self.robot.body_map.filter
+        elif fcfg is not None and not isinstance(fcfg, OneEuroConfig):
+            raise RetargetError(f"filter must be {ROBOT_FILTER!r}, a OneEuroConfig or None; "
+                                f"got {fcfg!r}")
+        self._filter = OneEuroFilter(self.dt, fcfg) if fcfg is not None else None
         self._root_f = next(i for i, f in enumerate(self.robot.body_map.frames)
                             if f.human == "pelvis")
         self._lo, self._hi = self.robot.joint_limits[:, 0], self.robot.joint_limits[:, 1]
         self._n = n
+        self.reset()
+
+    def set_skeleton(self, skeleton: Skeleton | None) -> None:
+        """Retarget a different subject (their rest skeleton; None: the default one) and
+        start again; the IK problem is kept."""
+        self.skeleton = skeleton or Skeleton.default()
+        extra = self.direct.human_joints if self.direct else ()
+        self.scaled = scale_human(self.robot, self.skeleton, extra_joints=extra)
         self.reset()
 
     def reset(self) -> None:

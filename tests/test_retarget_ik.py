@@ -88,7 +88,7 @@ def test_fingers_curl_with_the_human_fingers(robots):
 def test_direct_fallback_lowers_the_arms(name, robots):
     robot = robots[name]
     out = Retargeter(robot, RetargetConfig(method="direct", filter=None)).step(arms_down())
-    roll = "l_sho_roll" if name == "op3" else "l_shoulder_x"
+    roll = "l_sho_roll" if name == "op3" else "l_shoulder_roll"
     assert out.q[robot.joint_index(roll)] == pytest.approx(1.45, abs=1e-6)
     assert out.root_pos[2] == pytest.approx(robot.model.qpos0[2], abs=0.005)
 
@@ -167,7 +167,7 @@ def test_joint_positions_are_accepted_and_bad_bones_rejected(robots):
     rt = Retargeter(robots["humanoid"])
     pos = forward_kinematics(arms_down()).positions
     out = rt.step(pos)
-    assert out.q[robots["humanoid"].joint_index("l_shoulder_x")] > 1.0
+    assert out.q[robots["humanoid"].joint_index("l_shoulder_roll")] > 1.0
     pos = pos.copy()
     pos[JOINT_INDEX["left_wrist"]] += (0.3, 0, 0)
     with pytest.raises(BadPose, match="frame 1: bone 'left_elbow' -> 'left_wrist'"):

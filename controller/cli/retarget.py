@@ -56,6 +56,21 @@ def load_people(path: str, key: str | None):
     raise ControllerError(f"{p}: unknown clip format {p.suffix!r}; use .h5 or .npy")
 
 
+def subject_skeletons(path: str, key: str):
+    """(actor, reactor) Skeletons of a clip when the dataset's manifest beside `path` knows
+    its subjects (the synthetic dataset); (None, None) otherwise (the default skeleton)."""
+    p = Path(path)
+    if p.suffix not in (".h5", ".hdf5"):
+        return None, None
+    from marrs.synth.dataset import load_manifest
+    from marrs.synth.dataset import subject_skeletons as skeletons
+
+    manifest = load_manifest(p.parent)
+    if not manifest or key not in manifest.get("clips", {}):
+        return None, None
+    return skeletons(manifest, key)
+
+
 def write_trajectory(stem: Path, robot, traj) -> tuple[Path, Path]:
     import numpy as np
 
@@ -76,10 +91,9 @@ def run(args) -> int:
     import os
 
     os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering unless told otherwise
-    from retarget.filtering import OneEuroConfig
     from retarget.ik import IKConfig
     from retarget.quality import evaluate
-    from retarget.retargeter import RetargetConfig, Retargeter
+    from retarget.retargeter import ROBOT_FILTER, RetargetConfig, Retargeter
     from retarget.robots import load_robot
     from sim import render
     from sim.scene import build_scene, place_actor
@@ -87,11 +101,15 @@ def run(args) -> int:
 
     name, actor, reactor = load_people(args.clip, args.key)
     person, other = (reactor, actor) if args.person == "reactor" else (actor, reactor)
+    # The subjects' own skeletons (height, proportions) when the dataset records them:
+    # scaling by the default 1.70 m body floats a tall subject's robot off the floor.
+    skel_a, skel_r = subject_skeletons(args.clip, name)
+    skel_p, skel_o = (skel_r, skel_a) if args.person == "reactor" else (skel_a, skel_r)
     robot = load_robot(args.robot)
     config = RetargetConfig(method=args.method, fps=args.fps,
                             ik=IKConfig(collision_avoidance=args.collisions),
-                            filter=None if args.no_filter else OneEuroConfig())
-    rt = Retargeter(robot, config)
+                            filter=None if args.no_filter else ROBOT_FILTER)
+    rt = Retargeter(robot, config, skeleton=skel_p)
     traj = rt.run(person)
     quality = evaluate(robot, traj)
     out = Path(args.out)
@@ -99,11 +117,12 @@ def run(args) -> int:
     stem = out / f"{name}.{robot.name}"
     npz, csv = write_trajectory(stem, robot, traj)
     scale = rt.scaled.root_scale
-    scene = build_scene(robot, actor=other is not None, actor_scale=scale,
+    scene = build_scene(robot, actor=other is not None, actor_scale=scale, skeleton=skel_o,
                         width=args.width, height=args.height)
-    actor_pos = place_actor(other, scale) if other is not None else None
+    actor_pos = place_actor(other, scale, skel_o) if other is not None else None
     sim = simulate(scene, traj, actor_pos, SimConfig(mode=args.mode))
     summary = {"clip": name, "robot": robot.name, "frames": len(traj.q),
+               "subject_height_m": rt.skeleton.height, "subject_known": skel_p is not None,
                "npz": str(npz), "csv": str(csv),
                "quality": quality.as_dict(), "sim": sim.metrics.as_dict()}
     if not args.no_video:

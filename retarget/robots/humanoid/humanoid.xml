@@ -5,6 +5,13 @@
   every link frame is world-aligned at zero angles, where it stands in a T-pose with the
   proportions of marrs' reference skeleton. Positive angles mean the same motion on both
   sides (flexion, lowering the arm, adduction).
+  Shoulders are pitch (forward flexion, about the lateral axis), then roll (lowering the
+  arm), then yaw (twist about the upper arm): their gimbal singularity is the arm held
+  straight out sideways, a pose people pass through but rarely hold. (A first joint
+  about the vertical axis, as before, put it at arms hanging down: the commonest pose,
+  where the solver then drifted into the mirrored branch and onto the joint limits.)
+  Ranges [rad]: pitch -1.0 (arm back) .. 3.1 (overhead, forward); roll -1.6 (overhead,
+  sideways) .. 2.3 (across the chest, as a handshake on the midline needs); yaw +-1.6.
 -->
 <mujoco model="humanoid">
   <compiler angle="radian" autolimits="true"/>
@@ -47,9 +54,9 @@
       </body>
 
       <body name="l_upper_arm" pos="-0.01 0.1850 0.335">
-        <joint name="l_shoulder_z" axis="0 0 -1" range="-0.8 1.8" class="arm"/>
-        <joint name="l_shoulder_x" axis="-1 0 0" range="-1.5 1.75" class="arm"/>
-        <joint name="l_shoulder_y" axis="0 1 0" range="-1.6 1.6" class="arm"/>
+        <joint name="l_shoulder_pitch" axis="0 -1 0" range="-1.0 3.1" class="arm"/>
+        <joint name="l_shoulder_roll" axis="-1 0 0" range="-1.6 2.3" class="arm"/>
+        <joint name="l_shoulder_yaw" axis="0 1 0" range="-1.6 1.6" class="arm"/>
         <geom name="l_upper_arm" class="skin" type="capsule" fromto="0 0.0300 0 0 0.2350 0" size="0.045" mass="2.0"/>
         <body name="l_forearm" pos="0 0.2650 0">
           <joint name="l_elbow" axis="0 0 -1" range="0 2.5" class="arm"/>
@@ -89,9 +96,9 @@
       </body>
 
       <body name="r_upper_arm" pos="-0.01 -0.1850 0.335">
-        <joint name="r_shoulder_z" axis="0 0 1" range="-0.8 1.8" class="arm"/>
-        <joint name="r_shoulder_x" axis="1 0 0" range="-1.5 1.75" class="arm"/>
-        <joint name="r_shoulder_y" axis="0 -1 0" range="-1.6 1.6" class="arm"/>
+        <joint name="r_shoulder_pitch" axis="0 -1 0" range="-1.0 3.1" class="arm"/>
+        <joint name="r_shoulder_roll" axis="1 0 0" range="-1.6 2.3" class="arm"/>
+        <joint name="r_shoulder_yaw" axis="0 -1 0" range="-1.6 1.6" class="arm"/>
         <geom name="r_upper_arm" class="skin" type="capsule" fromto="0 -0.0300 0 0 -0.2350 0" size="0.045" mass="2.0"/>
         <body name="r_forearm" pos="0 -0.2650 0">
           <joint name="r_elbow" axis="0 0 1" range="0 2.5" class="arm"/>
@@ -191,9 +198,9 @@
     <position name="abdomen_x" joint="abdomen_x" class="spine" inheritrange="1"/>
     <position name="neck_z" joint="neck_z" class="neck" inheritrange="1"/>
     <position name="neck_y" joint="neck_y" class="neck" inheritrange="1"/>
-    <position name="l_shoulder_z" joint="l_shoulder_z" class="arm" inheritrange="1"/>
-    <position name="l_shoulder_x" joint="l_shoulder_x" class="arm" inheritrange="1"/>
-    <position name="l_shoulder_y" joint="l_shoulder_y" class="arm" inheritrange="1"/>
+    <position name="l_shoulder_pitch" joint="l_shoulder_pitch" class="arm" inheritrange="1"/>
+    <position name="l_shoulder_roll" joint="l_shoulder_roll" class="arm" inheritrange="1"/>
+    <position name="l_shoulder_yaw" joint="l_shoulder_yaw" class="arm" inheritrange="1"/>
     <position name="l_elbow" joint="l_elbow" class="arm" inheritrange="1"/>
     <position name="l_wrist_y" joint="l_wrist_y" class="wrist" inheritrange="1"/>
     <position name="l_wrist_x" joint="l_wrist_x" class="wrist" inheritrange="1"/>
@@ -203,9 +210,9 @@
     <position name="l_fingers2" joint="l_fingers2" class="finger" inheritrange="1"/>
     <position name="l_thumb_z" joint="l_thumb_z" class="finger" inheritrange="1"/>
     <position name="l_thumb_y" joint="l_thumb_y" class="finger" inheritrange="1"/>
-    <position name="r_shoulder_z" joint="r_shoulder_z" class="arm" inheritrange="1"/>
-    <position name="r_shoulder_x" joint="r_shoulder_x" class="arm" inheritrange="1"/>
-    <position name="r_shoulder_y" joint="r_shoulder_y" class="arm" inheritrange="1"/>
+    <position name="r_shoulder_pitch" joint="r_shoulder_pitch" class="arm" inheritrange="1"/>
+    <position name="r_shoulder_roll" joint="r_shoulder_roll" class="arm" inheritrange="1"/>
+    <position name="r_shoulder_yaw" joint="r_shoulder_yaw" class="arm" inheritrange="1"/>
     <position name="r_elbow" joint="r_elbow" class="arm" inheritrange="1"/>
     <position name="r_wrist_y" joint="r_wrist_y" class="wrist" inheritrange="1"/>
     <position name="r_wrist_x" joint="r_wrist_x" class="wrist" inheritrange="1"/>
