@@ -20,7 +20,7 @@ from retarget.robots import Robot
 
 @dataclass(frozen=True)
 class IKConfig:
-    iterations: int = 2  # QP solves per motion frame (warm start makes few enough)
+    iterations: int = 1  # QP solves per motion frame (warm-started, one is enough: docs)
     first_iterations: int = 30  # on the first frame after a reset, without velocity limit
     solver: str = "daqp"
     damping: float = 1e-3  # Levenberg-Marquardt damping on every dof
@@ -60,7 +60,6 @@ class IKSolver:
                 collision_detection_distance=0.02))
         self._lo = robot.joint_limits[:, 0]
         self._hi = robot.joint_limits[:, 1]
-        self._target = np.zeros(7)
         # The frame that follows the human pelvis on the root body: its target places the
         # free joint directly on the first frame of a stream.
         self._root_task = next((i for i, f in enumerate(bmap.frames)
@@ -82,16 +81,17 @@ class IKSolver:
 
         Without rotations a frame keeps its current orientation as target.
         """
-        t = self._target
+        t = np.empty((len(self.frame_tasks), 7))  # fresh each frame: the tasks keep views
+        t[:, 4:] = positions
         for i, task in enumerate(self.frame_tasks):
             if rotations is not None:
-                mujoco.mju_mat2Quat(t[:4], rotations[i].reshape(9))
+                mujoco.mju_mat2Quat(t[i, :4], rotations[i].reshape(9))
             else:
                 f = self.robot.body_map.frames[i]
-                t[:4] = self.configuration.get_transform_frame_to_world(
+                t[i, :4] = self.configuration.get_transform_frame_to_world(
                     f.frame, f.type).wxyz_xyz[:4]
-            t[4:] = positions[i]
-            task.set_target(mink.SE3(wxyz_xyz=t.copy()))
+            # Assigned, not set_target(): that would copy the SE3 once more per task.
+            task.transform_target_to_world = mink.SE3(wxyz_xyz=t[i])
 
     def solve(self, frame_dt: float, first: bool = False) -> np.ndarray:
         """Iterate towards the targets for one motion frame of `frame_dt` [s]; returns q.

@@ -12,6 +12,7 @@ a standing human maps to a standing robot and steps shrink with the legs.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import mujoco
 import numpy as np
@@ -61,19 +62,31 @@ class ScaledHuman:
         pose = np.asarray(pose, dtype=float)
         lead = pose.shape[:-2]
         idx = list(self.joints)
-        local = axis_angle_to_matrix(pose[..., idx, :])
+        local = np.zeros(lead + (N_JOINTS, 3, 3))
+        local[..., idx, :, :] = axis_angle_to_matrix(pose[..., idx, :])
         rot = np.zeros(lead + (N_JOINTS, 3, 3))
         pos = np.zeros(lead + (N_JOINTS, 3))
-        off = self.skeleton.offsets
-        for k, j in enumerate(idx):
-            if j == 0:
-                rot[..., 0, :, :] = local[..., k, :, :]
-                pos[..., 0, :] = pose[..., TRANSL_ROW, :] * self.root_scale
-                continue
-            p = PARENTS[j]
-            rot[..., j, :, :] = rot[..., p, :, :] @ local[..., k, :, :]
-            pos[..., j, :] = pos[..., p, :] + rot[..., p, :, :] @ off[j]
+        rot[..., 0, :, :] = local[..., 0, :, :]
+        pos[..., 0, :] = pose[..., TRANSL_ROW, :] * self.root_scale
+        # One batched product per tree depth instead of one per joint (the per-frame cost
+        # is numpy call overhead, not arithmetic).
+        for j, p, off in self._levels:
+            rot[..., j, :, :] = rot[..., p, :, :] @ local[..., j, :, :]
+            pos[..., j, :] = pos[..., p, :] + np.einsum("...jab,jb->...ja", rot[..., p, :, :], off)
         return pos, rot
+
+    @cached_property
+    def _levels(self) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """(joints, parents, offsets (k, 3)) of the needed joints, one entry per depth."""
+        depth = {0: 0}
+        for j in self.joints:
+            if j:
+                depth[j] = depth[PARENTS[j]] + 1
+        out = []
+        for d in range(1, max(depth.values()) + 1):
+            js = np.array([j for j in self.joints if j and depth[j] == d], dtype=int)
+            out.append((js, np.array([PARENTS[j] for j in js]), self.skeleton.offsets[js]))
+        return out
 
     def targets_from_positions(self, positions: np.ndarray) -> np.ndarray:
         """Human joint positions (..., 55, 3) -> frame target positions, MuJoCo world.

@@ -46,10 +46,15 @@ def test_retarget_writes_npz_csv_and_a_video(tmp_path, capsys):
 
 def test_bench_retarget_prints_timing_and_quality(capsys):
     args = parse(["bench", "retarget", "--robots", "op3", "--timing-frames", "20",
-                  "--sim-seconds", "0.5", "--all-cores"])
+                  "--repeats", "2", "--sim-seconds", "0.5", "--all-cores"])
     assert args.func(args) == 0
     report = json.loads(capsys.readouterr().out)
+    assert report["machine"]["cpu"] and report["machine"]["threads"] == 1
     op3 = report["robots"]["op3"]
-    assert op3["timing"]["ik"]["ik_ms_p50"] > 0
+    ik = op3["timing"]["ik"]
+    assert len(ik["runs"]) == 2 and ik["median"]["ik_ms_p50"] > 0
+    assert ik["quietest"]["cpu_ms_p50"] > 0
     assert op3["quality"]["limit_violations"] == 0
+    assert op3["quality_noisy"]["noise_rad"] == 0.02
+    assert op3["quality_noisy"]["jitter_ratio"] > 2  # the filter removes input noise
     assert op3["sim"]["pinned"]["realtime_factor"] > 0
