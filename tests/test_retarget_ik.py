@@ -228,3 +228,83 @@ def test_ik_converges_on_the_real_model_from_a_random_start(robots):
         q = rt.ik.solve(1 / 30)
     reached = frame_positions(robot, q[None])[0]
     assert np.abs(reached - targets).max() < 0.01
+
+
+def hand_shape(shape: str) -> np.ndarray:
+    """Arms down, both hands in one of the synthetic generator's named shapes."""
+    from marrs.synth.hands import finger_rotations, shape_vector
+
+    pose = arms_down()
+    for side in ("left", "right"):
+        for row, aa in finger_rotations(shape_vector(shape)[None], side).items():
+            pose[row] = aa[0]
+    return pose
+
+
+@pytest.mark.parametrize("shape", ["fist", "open", "point", "v"])
+def test_human_hand_shapes_show_on_the_humanoid_fingers(shape, robots):
+    """The generator's fist, open palm, point and V (marrs/synth/hands.py: fingers flex
+    about local z, -z on the left hand, +z on the right; the thumb folds about x)."""
+    robot = robots["humanoid"]
+    q = Retargeter(robot, RetargetConfig(filter=None)).step(hand_shape(shape)).q
+    hi = robot.joint_limits[:, 1]
+    for side in ("l", "r"):
+        def closed(j, side=side):
+            i = robot.joint_index(f"{side}_{j}")
+            return q[i] / hi[i]  # 0 open .. 1 fully flexed
+        index = min(closed("index1"), closed("index2"))
+        others = min(closed("fingers1"), closed("fingers2"))
+        thumb = closed("thumb_y")
+        if shape == "fist":
+            assert index > 0.8 and others > 0.8 and thumb > 0.5, side
+        elif shape == "open":
+            assert max(closed("index1"), closed("index2"), closed("fingers1"),
+                       closed("fingers2"), thumb) < 0.05, side
+        elif shape == "point":
+            assert max(closed("index1"), closed("index2")) < 0.05 and others > 0.8, side
+            assert thumb > 0.5, side
+        else:  # V: index and middle straight; ring and little curled (grouped with middle)
+            assert max(closed("index1"), closed("index2")) < 0.05, side
+            assert 0.4 < others < 0.9, side
+
+
+def test_subject_skeleton_keeps_a_tall_subject_on_the_floor(robots):
+    """A 1.90 m subject standing: with their skeleton the robot stands at its own height;
+    with the default 1.70 m one it would float."""
+    from marrs.skeleton import Skeleton
+
+    tall = Skeleton.default(1.90)
+    pose = tpose()
+    pose[55, 1] = tall.pelvis_standing_height()
+    for name, robot in robots.items():
+        own = Retargeter(robot, skeleton=tall).step(pose)
+        assert own.root_pos[2] == pytest.approx(robot.model.qpos0[2], abs=0.005), name
+        default = Retargeter(robot).step(pose)
+        assert default.root_pos[2] > robot.model.qpos0[2] + 0.02 * robot.height, name
+
+
+@pytest.mark.parametrize("name", ROBOTS)
+@pytest.mark.parametrize("yaw", [np.pi - 0.1, 2.5])
+def test_first_frame_facing_away_converges_without_contortion(name, yaw, robots):
+    """A reactor facing the actor (turned about half round) on the first frame: the root
+    starts at its target, so the arm reaches as the human's does instead of the body
+    turning through the joints and settling twisted (humanoid: 0.05 before)."""
+    robot = robots[name]
+    pose = reach()
+    pose[0] = (0, yaw, 0)
+    traj = Retargeter(robot, RetargetConfig(filter=None)).run(pose[None])
+    assert evaluate(robot, traj).keypoint_error < (0.03 if name == "op3" else 0.005)
+
+
+def test_second_order_filter_removes_more_noise_than_the_first_order():
+    from retarget.filtering import OneEuroConfig
+
+    rng = np.random.default_rng(0)
+    x = np.sin(np.linspace(0, 6, 300))[:, None] + rng.normal(scale=0.05, size=(300, 1))
+    out = {}
+    for order in (1, 2):
+        f = OneEuroFilter(1 / 30, OneEuroConfig(min_cutoff=3.0, beta=0.0, order=order))
+        out[order] = np.array([f(v) for v in x])
+    assert jitter(out[2], 30) < 0.6 * jitter(out[1], 30)
+    with pytest.raises(ValueError, match="order"):
+        OneEuroFilter(1 / 30, OneEuroConfig(order=0))
