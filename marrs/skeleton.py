@@ -124,7 +124,8 @@ class Skeleton:
     """A rest skeleton: joint offsets from the parent [m] in the canonical frame.
 
     `Skeleton.default(height)` scales the reference body to a subject's height;
-    `proportions` scales groups of segments (legs, arms, torso, shoulders, hands) on top.
+    `proportions` scales groups of segments (legs, arms, torso, shoulders, hands)
+    relative to the rest, keeping the standing height.
     """
 
     offsets: np.ndarray  # (55, 3) [m]
@@ -149,7 +150,9 @@ class Skeleton:
             for i, name in enumerate(JOINT_NAMES):
                 if any(part in name for part in groups[group]):
                     off[i] *= factor
-        return Skeleton(offsets=off)
+        # Proportions change relative lengths; the standing height stays the one asked for.
+        sk = Skeleton(offsets=off)
+        return Skeleton(offsets=off * (height / sk.height)) if proportions else sk
 
     def rest_positions(self) -> np.ndarray:
         """Joint positions in the rest (T) pose with the pelvis at the origin, (55, 3) [m]."""
