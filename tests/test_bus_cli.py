@@ -23,7 +23,7 @@ def emulator():
 
 
 def test_scan_lists_the_emulated_servos(emulator, capsys):
-    assert main(["scan", "--port", emulator, "--ids", "1-4", "--latency-ms", "2"]) == 0
+    assert main(["scan", "--port", emulator, "--ids", "1-4", "--latency-ms", "5"]) == 0
     out = capsys.readouterr().out
     assert "3 servo(s)" in out and "id   2  model  1020 XM430-W350" in out
 
@@ -34,7 +34,7 @@ def test_monitor_reads_without_moving(emulator, capsys, monkeypatch):
 
     monkeypatch.setattr(st, "load_servo_table", lambda name: demo_table(range(1, 4)))
     assert main(["monitor", "--port", emulator, "--robot", "x", "--count", "2", "--rate", "50", "--json",
-                 "--latency-ms", "2"]) == 0
+                 "--latency-ms", "5"]) == 0
     rows = [json.loads(x) for x in capsys.readouterr().out.splitlines()]
     assert len(rows) == 2 and rows[0]["joints"] == ["j1", "j2", "j3"]
     assert rows[0]["hardware_error"] == [0, 4, 0]  # overheat:2 -> overheating bit

@@ -2,7 +2,6 @@
 
 import os
 import signal
-import time
 
 import numpy as np
 import pytest
@@ -173,9 +172,9 @@ def test_port_is_exclusive_and_busy_flag_is_cleared(robot):
     table, chain, bus = robot
     with pytest.raises(BusConfigError, match="another program or DynamixelBus holds it"):
         DynamixelBus(bus.port_path, 2_000_000, table).open()
-    # SDK pitfall: a Tx-only call leaves is_using set, and every later call would be PORT_BUSY
+    # SDK pitfall: a Tx-only call leaves is_using set (every later call: PORT_BUSY); its unread
+    # reply then lands late, and the SDK would take it as the answer to the ping: the driver does not
     address = chain.servos[1].table[Reg.LED].address
     bus._port.call(lambda p, ph: ph.syncReadTx(p, address, 1, [1], 1, False))
     assert not bus._port.port.is_using
-    time.sleep(0.01)  # its unread reply lands, and the next transmission flushes it
-    assert bus.ping(1) == 1020
+    assert bus.ping(1) == 1020  # the stale LED reply is refused by its shape, the ping retried

@@ -72,8 +72,8 @@ def test_motion_follows_profile_velocity(sdk):
     chain, port, ph = sdk
     ph.write4ByteTxRx(port, 1, A[Reg.PROFILE_VELOCITY], 100)  # 22.9 rev/min = 1563 tick/s
     ph.write1ByteTxRx(port, 1, A[Reg.TORQUE_ENABLE], 1)
+    t0 = time.perf_counter()  # before the write: the servo starts moving when it reads the goal
     ph.write4ByteTxRx(port, 1, A[Reg.GOAL_POSITION], 2048 + 400)
-    t0 = time.perf_counter()
     time.sleep(0.1)
     pos, _, _ = ph.read4ByteTxRx(port, 1, A[Reg.PRESENT_POSITION])
     dt = time.perf_counter() - t0

@@ -28,7 +28,15 @@ from contextlib import AbstractContextManager
 from typing import NamedTuple
 
 import numpy as np
-from dynamixel_sdk import COMM_SUCCESS, GroupSyncWrite
+from dynamixel_sdk import COMM_RX_CORRUPT, COMM_SUCCESS, GroupSyncWrite
+from dynamixel_sdk.protocol2_packet_handler import (
+    PKT_ERROR,
+    PKT_ID,
+    PKT_INSTRUCTION,
+    PKT_LENGTH_H,
+    PKT_LENGTH_L,
+    PKT_PARAMETER0,
+)
 
 from controller.bus.control_table import ControlTable, Reg, Register, control_table_for
 from controller.bus.conversion import Converter
@@ -48,6 +56,7 @@ from sim.dxl.protocol import (
     ALERT_BIT,
     BROADCAST_ID,
     STATUS_OVERHEAD,
+    Instruction,
     StatusError,
     describe_hardware_error,
     describe_status_error,
@@ -70,6 +79,41 @@ class _Reply(NamedTuple):
     error: int
 
 
+def _status_params(rx) -> int:
+    """Parameter bytes of a status packet (LEN counts INST, ERROR and the CRC too)."""
+    return (rx[PKT_LENGTH_L] | (rx[PKT_LENGTH_H] << 8)) - 4
+
+
+def _txrx(p, ph, dxl_id: int, instruction: int, params: bytes, n_reply: int):
+    """One instruction through the SDK's txRxPacket; the reply must carry exactly `n_reply`
+    parameter bytes. A reply of another shape is a stale packet (the late answer to an
+    earlier request from this id) that the SDK would accept: report it as corrupt.
+    -> (reply params | None, result, error byte)."""
+    tx = [0] * (10 + len(params))
+    tx[PKT_ID], tx[PKT_LENGTH_L], tx[PKT_LENGTH_H] = dxl_id, (len(params) + 3) & 0xFF, (len(params) + 3) >> 8
+    tx[PKT_INSTRUCTION] = instruction
+    tx[PKT_PARAMETER0 : PKT_PARAMETER0 + len(params)] = list(params)
+    rx, result, error = ph.txRxPacket(p, tx)
+    if result != COMM_SUCCESS:
+        return None, result, 0
+    if _status_params(rx) != n_reply:
+        return None, COMM_RX_CORRUPT, 0
+    return bytes(rx[PKT_PARAMETER0 + 1 : PKT_PARAMETER0 + 1 + n_reply]), result, error
+
+
+def _read_rx(p, ph, dxl_id: int, length: int):
+    """The SDK's readRx, plus the shape check of `_txrx` -> (data | None, result, error)."""
+    while True:
+        rx, result = ph.rxPacket(p, False)
+        if result != COMM_SUCCESS or rx[PKT_ID] == dxl_id:
+            break
+    if result != COMM_SUCCESS:
+        return None, result, 0
+    if _status_params(rx) != length:
+        return None, COMM_RX_CORRUPT, 0
+    return bytes(rx[PKT_PARAMETER0 + 1 : PKT_PARAMETER0 + 1 + length]), result, rx[PKT_ERROR]
+
+
 def scan_port(path: str, baud: int, ids: Iterable[int] | None = None, latency_ms: float = SDK_LATENCY_MS,
               ) -> dict[int, int]:
     """{id: model number} on a port, without a servo table. ids=None: one broadcast ping."""
@@ -81,9 +125,12 @@ def scan_port(path: str, baud: int, ids: Iterable[int] | None = None, latency_ms
             return {i: v[0] for i, v in sorted(found.items())}
         out = {}
         for i in ids:
-            model, result, _ = port.call(lambda p, ph, i=i: ph.ping(p, i), f"ping servo {i}")
-            if result == COMM_SUCCESS:
-                out[i] = model
+            for _ in range(2):  # a second try: one lost reply should not hide a servo
+                data, result, _ = port.call(lambda p, ph, i=i: _txrx(p, ph, i, Instruction.PING, b"", 3),
+                                            f"ping servo {i}")
+                if result == COMM_SUCCESS:
+                    out[i] = data[0] | (data[1] << 8)
+                    break
         return out
     finally:
         port.close()
@@ -191,7 +238,9 @@ class DynamixelBus(AbstractContextManager):
 
     def read_register(self, dxl_id: int, name: Reg) -> int:
         reg = self.reg(name)
-        r = self._unicast("read", dxl_id, reg, lambda p, ph: ph.readTxRx(p, dxl_id, reg.address, reg.size))
+        params = bytes((reg.address & 0xFF, reg.address >> 8, reg.size & 0xFF, reg.size >> 8))
+        r = self._unicast("read", dxl_id, reg,
+                          lambda p, ph: _txrx(p, ph, dxl_id, Instruction.READ, params, reg.size))
         return reg.decode(bytes(r.data))
 
     def write_register(self, dxl_id: int, name: Reg, value: int) -> None:
@@ -241,8 +290,7 @@ class DynamixelBus(AbstractContextManager):
                 return {i: _Reply(None, result, 0) for i in ids}
             p.arm_replies(len(ids), STATUS_OVERHEAD + length)
             for i in ids:
-                data, result, error = ph.readRx(p, i, length)
-                out[i] = _Reply(bytes(data) if result == COMM_SUCCESS else None, result, error)
+                out[i] = _Reply(*_read_rx(p, ph, i, length))
             return out
 
         return self._port.call(op, f"sync read at {address}")
@@ -281,8 +329,9 @@ class DynamixelBus(AbstractContextManager):
     # -- discovery and configuration ------------------------------------------------------
     def ping(self, dxl_id: int, tries: int | None = None) -> int:
         """Model number of one servo (CommunicationError when it does not answer)."""
-        return self._unicast("ping", dxl_id, self.reg(Reg.MODEL_NUMBER),
-                             lambda p, ph: ph.ping(p, dxl_id), tries).data
+        reg = self.reg(Reg.MODEL_NUMBER)
+        r = self._unicast("ping", dxl_id, reg, lambda p, ph: _txrx(p, ph, dxl_id, Instruction.PING, b"", 3), tries)
+        return reg.decode(r.data[:2])
 
     def scan(self, ids: Iterable[int] | None = None) -> dict[int, int]:
         """{id: model number} of the servos that answer. ids=None: one broadcast ping."""
