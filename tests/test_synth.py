@@ -11,7 +11,7 @@ from marrs.data.regennet import read_clips
 from marrs.kinematics import forward_kinematics
 from marrs.skeleton import JOINT_INDEX as J
 from marrs.synth.actions import ACTIONS, action
-from marrs.synth.checks import check, hand_shape
+from marrs.synth.checks import check, shown_shape
 from marrs.synth.dataset import make_subjects, subject_skeletons, synthesize
 from marrs.synth.generate import generate
 from marrs.synth.stage import Subject
@@ -58,8 +58,8 @@ def test_finger_guessing_shows_the_sampled_shape():
     seen = set()
     for s in range(12):
         a, r, smp = _sample("finger_guessing", s)
-        shapes = hand_shape(smp.reactor, "right")
-        assert (shapes == smp.mode).sum() >= 8, f"seed {s}: mode {smp.mode}, shapes {set(shapes)}"
+        shown = shown_shape(smp.reactor)
+        assert shown == smp.mode, f"seed {s}: mode {smp.mode}, the hand shows {shown!r}"
         seen.add(smp.mode)
     assert seen == {"rock", "paper", "scissors"}
 

@@ -16,7 +16,8 @@ from pathlib import Path
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("demo", help="run the main job on the embedded defaults",
                        description="Synthesise one interaction of every class, check each, and write "
-                                   "demo.mp4 (actor blue, reactor red) and demo.json.")
+                                   "demo.mp4 (actor blue, reactor red), demo.png (one frame per "
+                                   "class) and demo.json.")
     p.add_argument("--out", default="demo.mp4", help="video path (default: demo.mp4)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
     p.set_defaults(func=run)
@@ -48,10 +49,12 @@ def run(args: argparse.Namespace) -> int:
         print(f"{action.name:>16}: {s.mode:<16} {'ok ' if result.passed else 'FAIL'} "
               f"{result.figure:7.3f}  {result.what}")
         videos.append((Clip(f"A{action.code:03d}", s.actor, s.reactor), a.skeleton(), r.skeleton()))
-    render_clip_with(videos, Path(args.out))
+    render_clip_with(videos, Path(args.out), width=480, height=360,
+                     sheet=Path(args.out).with_suffix(".png"))
     report["wall_s"] = round(time.perf_counter() - t0, 2)
     Path(args.out).with_suffix(".json").write_text(json.dumps(report, indent=1))
     passed = sum(v["check_passed"] for v in report["classes"].values())
-    print(f"wrote {args.out} and {Path(args.out).with_suffix('.json')}: {passed}/{len(ACTIONS)} "
+    print(f"wrote {args.out}, its contact sheet {Path(args.out).with_suffix('.png')} and "
+          f"{Path(args.out).with_suffix('.json')}: {passed}/{len(ACTIONS)} "
           f"interactions pass their checks, {report['wall_s']} s")
     return 0 if passed == len(ACTIONS) else 1

@@ -64,20 +64,36 @@ def render_clip(clip, data_dir: Path, out: Path, view: str = "side", azimuth=Non
 
 
 def render_clip_with(clips, out: Path, view: str = "side", azimuth=None, elevation=None,
-                     width: int = 640, height: int = 480) -> Path:
+                     width: int = 640, height: int = 480, sheet: Path | None = None) -> Path:
     """Render clips [(clip, actor skeleton or None, reactor skeleton or None), ...] one
-    after another into one video."""
+    after another into one video; `sheet` also saves a PNG with the middle frame of each."""
+    import numpy as np
+
     from marrs.kinematics import forward_kinematics, y_up_to_z_up
     from sim.people import ACTOR_RGBA, REACTOR_RGBA, render_people, view_angles, write_video
+
+    middles = []
 
     def frames():
         for clip, sa, sr in clips:
             pa = y_up_to_z_up(forward_kinematics(clip.actor, sa).positions)
             pr = y_up_to_z_up(forward_kinematics(clip.reactor, sr).positions)
             az, el = view_angles(pa, pr, view)
-            yield from render_people([(pa, ACTOR_RGBA), (pr, REACTOR_RGBA)], width, height,
-                                     azimuth=az if azimuth is None else azimuth,
-                                     elevation=el if elevation is None else elevation)
+            for t, f in enumerate(render_people([(pa, ACTOR_RGBA), (pr, REACTOR_RGBA)], width, height,
+                                                azimuth=az if azimuth is None else azimuth,
+                                                elevation=el if elevation is None else elevation)):
+                if t == int(clip.frames * 0.55):
+                    middles.append(f)
+                yield f
 
     write_video(out, frames())
+    if sheet is not None and middles:
+        import imageio.v2 as imageio
+
+        cols = min(4, len(middles))
+        rows = -(-len(middles) // cols)
+        blank = np.zeros_like(middles[0])
+        cells = middles + [blank] * (rows * cols - len(middles))
+        grid = np.concatenate([np.concatenate(cells[r * cols:(r + 1) * cols], 1) for r in range(rows)], 0)
+        imageio.imwrite(sheet, grid)
     return out

@@ -163,12 +163,29 @@ def cheers(b: Bodies) -> CheckResult:
     return CheckResult(d < 0.15, float(d), "closest cups (right palms) [m]; needs < 0.15")
 
 
+def _runs(labels: np.ndarray) -> list[tuple[str, int]]:
+    """(label, length) of each run of equal labels, in order."""
+    out: list[tuple[str, int]] = []
+    for v in labels:
+        if out and out[-1][0] == v:
+            out[-1] = (v, out[-1][1] + 1)
+        else:
+            out.append((v, 1))
+    return out
+
+
+def shown_shape(pose: np.ndarray, side: str = "right", min_frames: int = 8) -> str:
+    """The shape a hand finally shows: the last rock/paper/scissors held >= min_frames
+    (the fist pumped while counting comes before it), or ''."""
+    held = [(s, n) for s, n in _runs(hand_shape(pose, side)) if s and n >= min_frames]
+    return held[-1][0] if held else ""
+
+
 def finger_guessing(b: Bodies) -> CheckResult:
-    shapes = hand_shape(b.r_pose, "right")
-    runs = {s: _longest_run(shapes == s) for s in ("rock", "paper", "scissors")}
-    best = max(runs, key=runs.get)
-    return CheckResult(runs[best] >= 8, float(runs[best]),
-                       f"frames the reactor shows one shape ({best}); needs >= 8")
+    shape = shown_shape(b.r_pose)
+    runs = [n for s, n in _runs(hand_shape(b.r_pose, "right")) if s == shape]
+    return CheckResult(bool(shape), float(runs[-1] if runs else 0),
+                       f"frames the reactor's right hand holds its final shape ({shape or 'none'}); needs >= 8")
 
 
 def wave(b: Bodies) -> CheckResult:
