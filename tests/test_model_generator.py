@@ -107,3 +107,16 @@ def test_head_sampling_matches_the_plain_forward():
                   temperature=1.0, generator=torch.Generator().manual_seed(0),
                   device=torch.device("cpu"), dtype=torch.double)
     torch.testing.assert_close(fast, slow)
+
+
+def test_grouped_sampling_equals_each_head_alone():
+    from marrs.model.diffloss import sample_grouped
+
+    m = random_model()
+    heads = [m.generator.heads[u] for u in ("body", "hands")]
+    zs = [torch.randn(4, 16, dtype=torch.double) for _ in heads]
+    # A perfect (deterministic) sampler makes the comparison independent of noise order.
+    grouped = sample_grouped(heads, zs, method="ddim", steps=6, temperature=0.0, generator=None)
+    for h, z, out in zip(heads, zs, grouped, strict=True):
+        alone = h.sample(z, method="ddim", steps=6, temperature=0.0, generator=None)
+        torch.testing.assert_close(out, alone)

@@ -60,18 +60,19 @@ class ACFLayer(nn.Module):
         self.r_mlp = MLP(w, cfg.mlp_ratio)
         self.window, self.causal = cfg.context_tokens, cfg.causal
 
-    def forward(self, y: torch.Tensor, x: torch.Tensor, pos: torch.Tensor
-                ) -> tuple[torch.Tensor, torch.Tensor]:
-        """y, x (B, L, w) at token positions pos (L,)."""
-        vis = allowed(pos, pos, self.window, self.causal)
+    def actor(self, y: torch.Tensor, pos: torch.Tensor) -> torch.Tensor:
+        """The actor branch (Eq. 3): y (B, L, w) at token positions pos (L,)."""
         h = self.a_norm1(y)
-        y = y + self.a_attn(h, h, pos, pos, vis)
-        y = y + self.a_mlp(self.a_norm2(y))
+        y = y + self.a_attn(h, h, pos, pos, allowed(pos, pos, self.window, self.causal))
+        return y + self.a_mlp(self.a_norm2(y))
+
+    def reactor(self, x: torch.Tensor, y: torch.Tensor, pos: torch.Tensor) -> torch.Tensor:
+        """The reactor branch (Eq. 4-5) given this layer's actor output y."""
+        vis = allowed(pos, pos, self.window, self.causal)
         h = self.r_norm1(x)
         x = x + self.r_self(h, h, pos, pos, vis)
         x = x + self.r_cross(self.r_norm2(x), self.c_norm(y), pos, pos, vis)
-        x = x + self.r_mlp(self.r_norm3(x))
-        return y, x
+        return x + self.r_mlp(self.r_norm3(x))
 
     def step(self, y: torch.Tensor, y_pos: torch.Tensor, x: torch.Tensor, x_pos: torch.Tensor,
              n_known: int, cache: dict[str, KVCache]) -> tuple[torch.Tensor, torch.Tensor]:
@@ -105,9 +106,20 @@ class ACF(nn.Module):
         super().__init__()
         self.layers = nn.ModuleList(ACFLayer(cfg) for _ in range(cfg.layers))
 
-    def forward(self, y: torch.Tensor, x: torch.Tensor, pos: torch.Tensor) -> torch.Tensor:
+    def actor_states(self, y: torch.Tensor, pos: torch.Tensor) -> list[torch.Tensor]:
+        """Each layer's actor output; they do not depend on the reactor, so sampling
+        computes them once per clip."""
+        states = []
         for layer in self.layers:
-            y, x = layer(y, x, pos)
+            y = layer.actor(y, pos)
+            states.append(y)
+        return states
+
+    def forward(self, y: torch.Tensor, x: torch.Tensor, pos: torch.Tensor,
+                states: list[torch.Tensor] | None = None) -> torch.Tensor:
+        states = states if states is not None else self.actor_states(y, pos)
+        for layer, ys in zip(self.layers, states, strict=True):
+            x = layer.reactor(x, ys, pos)
         return x
 
     def new_cache(self) -> list[dict[str, KVCache]]:

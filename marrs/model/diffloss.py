@@ -130,3 +130,71 @@ class DiffusionHead(nn.Module):
 
         return sample(eps, self.schedule, (z.shape[0], self.token_dim), method=method, steps=steps,
                       temperature=temperature, generator=generator, device=z.device, dtype=z.dtype)
+
+
+def _stack_linear(layers: list[nn.Linear]) -> tuple[torch.Tensor, torch.Tensor]:
+    """Weights (G, in, out) and biases (G, 1, out) of G same-shaped Linears."""
+    return (torch.stack([m.weight.t() for m in layers]), torch.stack([m.bias for m in layers])[:, None])
+
+
+def _stacked_weights(heads: list[DiffusionHead]) -> dict:
+    """The heads' weights stacked per layer, cached on the first head until any weight
+    changes (the key holds every parameter's storage address and in-place version)."""
+    key = tuple((id(h), p.data_ptr(), p._version) for h in heads for p in h.parameters())
+    hit = getattr(heads[0], "_grouped_weights", None)
+    if hit is not None and hit["key"] == key:
+        return hit
+    n = len(heads[0].blocks)
+    with torch.no_grad():
+        w = {"key": key,
+             "ada": [_stack_linear([h.blocks[i].ada[-1] for h in heads]) for i in range(n)],
+             "final_ada": _stack_linear([h.final.ada[-1] for h in heads]),
+             "in": _stack_linear([h.input_proj for h in heads]),
+             "mlp": [(_stack_linear([h.blocks[i].mlp[0] for h in heads]),
+                      _stack_linear([h.blocks[i].mlp[2] for h in heads])) for i in range(n)],
+             "out": _stack_linear([h.final.linear for h in heads]),
+             "norm_w": [torch.stack([h.blocks[i].norm.weight for h in heads])[:, None] for i in range(n)],
+             "norm_b": [torch.stack([h.blocks[i].norm.bias for h in heads])[:, None] for i in range(n)]}
+    heads[0]._grouped_weights = w
+    return w
+
+
+def sample_grouped(heads: list[DiffusionHead], zs: list[torch.Tensor], *, method: str, steps: int,
+                   temperature: float, generator: torch.Generator | None) -> list[torch.Tensor]:
+    """Sample G same-shaped heads in lockstep (one batched matmul per layer for all of
+    them, half the kernel launches of one head after the other): tokens (N, d) per head
+    for conditions zs[g] (N, c). Noise is drawn as one (G, N, d) tensor per step."""
+    g0 = heads[0]
+    w = _stacked_weights(heads)
+    ts, _ = g0.schedule.respaced(steps)
+    t = torch.as_tensor(ts, device=zs[0].device)
+    temb = timestep_embedding(t, g0.freq_dim).to(zs[0].dtype)  # (S, f)
+    c = torch.stack([h.time_embed(temb)[:, None] + h.cond_embed(z)[None] for h, z in zip(heads, zs, strict=True)])
+    silu_c = F.silu(c)  # (G, S, N, w)
+
+    def ada(wb: tuple[torch.Tensor, torch.Tensor], parts: int) -> tuple[torch.Tensor, ...]:
+        g, s, n, k = silu_c.shape
+        out = torch.baddbmm(wb[1], silu_c.reshape(g, s * n, k), wb[0]).reshape(g, s, n, -1)
+        return out.chunk(parts, -1)
+
+    mods = [ada(wb, 3) for wb in w["ada"]]
+    fmod = ada(w["final_ada"], 2)
+    w_in, mlp, w_out, norm_w, norm_b = w["in"], w["mlp"], w["out"], w["norm_w"], w["norm_b"]
+    eps_ln = g0.blocks[0].norm.eps if g0.blocks else 1e-6
+
+    def eps(x: torch.Tensor, _t: torch.Tensor, k: int) -> torch.Tensor:
+        h = torch.baddbmm(w_in[1], x, w_in[0])  # (G, N, w)
+        for i, m in enumerate(mods):
+            shift, scale, gate = (part[:, k] for part in m)
+            u = F.layer_norm(h, h.shape[-1:], eps=eps_ln) * norm_w[i] + norm_b[i]
+            (w1, b1), (w2, b2) = mlp[i]
+            u = torch.baddbmm(b2, F.silu(torch.baddbmm(b1, modulate(u, shift, scale), w1)), w2)
+            h = h + gate * u
+        shift, scale = (part[:, k] for part in fmod)
+        u = modulate(F.layer_norm(h, h.shape[-1:], eps=1e-6), shift, scale)
+        return torch.baddbmm(w_out[1], u, w_out[0])
+
+    x = sample(eps, g0.schedule, (len(heads), zs[0].shape[0], g0.token_dim), method=method,
+               steps=steps, temperature=temperature, generator=generator, device=zs[0].device,
+               dtype=zs[0].dtype)
+    return list(x.unbind(0))

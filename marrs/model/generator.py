@@ -52,11 +52,20 @@ class Generator(nn.Module):
         h = self.reactor_in[unit](x)
         return torch.where(mask[..., None], self.mask_token[unit].to(h.dtype), h)
 
-    def fuse(self, actor: Tokens, reactor: Tokens, mask: torch.Tensor) -> Tokens:
-        """Conditions z (B, L, w) for every reactor position; masked tokens' values unused."""
+    def actor_states(self, actor: Tokens) -> dict[str, list[torch.Tensor]]:
+        """Per unit, each ACF layer's actor output (B, L, w); reusable across sampling steps."""
+        pos = torch.arange(actor["body"].shape[1], device=actor["body"].device)
+        return {u: self.acf[u].actor_states(self.actor_in[u](actor[u]), pos) for u in UNITS}
+
+    def fuse(self, actor: Tokens, reactor: Tokens, mask: torch.Tensor,
+             states: dict[str, list[torch.Tensor]] | None = None) -> Tokens:
+        """Conditions z (B, L, w) for every reactor position; masked tokens' values unused.
+        `states` (from `actor_states`, sliced to L) skips the actor branch."""
         length = mask.shape[1]
         pos = torch.arange(length, device=mask.device)
-        fused = {u: self.acf[u](self.actor_in[u](actor[u]), self._reactor_embed(u, reactor[u], mask), pos)
+        fused = {u: self.acf[u](None if states else self.actor_in[u](actor[u]),
+                                self._reactor_embed(u, reactor[u], mask), pos,
+                                states[u] if states else None)
                  for u in UNITS}
         body, hands = self.aum(fused["body"], fused["hands"])
         return {"body": body, "hands": hands}

@@ -16,6 +16,7 @@ import numpy as np
 import torch
 
 from marrs.model.config import UNITS, SamplingConfig
+from marrs.model.diffloss import sample_grouped
 from marrs.model.errors import InputError
 from marrs.model.model import MARRS
 from marrs.skeleton import N_ROWS, TRANSL_ROW
@@ -30,10 +31,11 @@ def _opts(model: MARRS, **kw) -> SamplingConfig:
 
 
 def _draw(model: MARRS, z: Tokens, o: SamplingConfig, generator: torch.Generator | None) -> Tokens:
-    """One token per condition row: z[u] (N, w) -> (N, d), body first, then hands."""
-    return {u: model.generator.heads[u].sample(z[u], method=o.method, steps=o.steps,
-                                               temperature=o.temperature, generator=generator)
-            for u in UNITS}
+    """One token per condition row: z[u] (N, w) -> (N, d); both units' heads in lockstep."""
+    heads = [model.generator.heads[u] for u in UNITS]
+    out = sample_grouped(heads, [z[u] for u in UNITS], method=o.method, steps=o.steps,
+                         temperature=o.temperature, generator=generator)
+    return dict(zip(UNITS, out, strict=True))
 
 
 @torch.inference_mode()
@@ -44,11 +46,14 @@ def sample_causal(model: MARRS, actor: Tokens, generator: torch.Generator | None
     b, length, d = actor["body"].shape
     reactor = {u: actor[u].new_zeros(b, length, d) for u in UNITS}
     pos = torch.arange(length, device=actor["body"].device)
+    states = model.generator.actor_states(actor)
     for i in range(length):
         # Causal attention: positions after i cannot change position i, so leave them out.
         mask = (pos[: i + 1] >= i)[None].expand(b, -1)
         z = model.generator.fuse({u: actor[u][:, : i + 1] for u in UNITS},
-                                 {u: reactor[u][:, : i + 1] for u in UNITS}, mask)
+                                 {u: reactor[u][:, : i + 1] for u in UNITS}, mask,
+                                 {u: [s[:, : i + 1] for s in states[u]] for u in UNITS}
+                                 if model.cfg.generator.causal else None)
         tok = _draw(model, {u: z[u][:, i] for u in UNITS}, o, generator)
         for u in UNITS:
             reactor[u][:, i] = tok[u]
@@ -66,11 +71,12 @@ def sample_offline(model: MARRS, actor: Tokens, generator: torch.Generator | Non
     rank = torch.rand(b, length, generator=generator, device=dev).argsort(1).argsort(1)
     n_masked = length
     iterations = max(1, min(o.iterations, length))
+    states = model.generator.actor_states(actor)
     for k in range(iterations):
         n_next = int(math.floor(length * math.cos(math.pi / 2 * (k + 1) / iterations)))
         n_next = 0 if k == iterations - 1 else max(0, min(n_next, n_masked - 1))
         masked = rank < n_masked
-        z = model.generator.fuse(actor, reactor, masked)
+        z = model.generator.fuse(actor, reactor, masked, states)
         reveal = masked & (rank >= n_next)
         tok = _draw(model, {u: z[u][reveal] for u in UNITS}, o, generator)
         for u in UNITS:

@@ -91,7 +91,7 @@ def train_stage(cfg: TrainConfig, env: DistEnv, model: MARRS, stage: str, module
         ts = checkpoint.load_train_state(out / "last")
         module.load_state_dict(ts["module"])
         opt.load_state_dict(ts["optim"])
-        ema.load_state_dict(ts["ema"])
+        ema.load_state_dict(ts["ema"], int(ts["step"]))
         step, best, t_prev = int(ts["step"]), float(ts["best"]), float(ts.get("wall_s", 0.0))
     ddp = DistributedDataParallel(module) if env.world > 1 else module
     sampler = StepBatches(len(train_set), cfg.batch, cfg.seed, step, cfg.steps, env.rank, env.world)
