@@ -27,7 +27,8 @@ def camera_for(points: np.ndarray, azimuth: float = 125.0, elevation: float = -1
     cam.type = mujoco.mjtCamera.mjCAMERA_FREE
     cam.lookat[:] = (lo + hi) / 2
     cam.azimuth, cam.elevation = azimuth, elevation
-    cam.distance = 1.5 * float(np.max(hi - lo)) + 0.3
+    # Proportional to the extent only: a fixed margin left the 0.5 m OP3 small in frame.
+    cam.distance = max(1.35 * float(np.max(hi - lo)), 0.2)
     return cam
 
 
