@@ -21,6 +21,7 @@ GROUPS = [
     "controller.cli.bench",
     "controller.cli.train",
     "controller.cli.generate",
+    "controller.cli.eval",
 ]
 
 

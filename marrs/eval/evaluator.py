@@ -23,8 +23,7 @@ import torch
 from torch import nn
 
 from marrs.eval.errors import LayoutError
-from marrs.eval.graph import N_NODES, TRANSL_NODE, joint_adjacency, part_adjacency, part_pooling
-from marrs.rotations import axis_angle_to_6d
+from marrs.eval.graph import N_NODES, joint_adjacency, part_adjacency, part_pooling
 from marrs.skeleton import N_JOINTS, N_ROWS, TRANSL_ROW
 
 FORMAT_VERSION = 1
@@ -37,8 +36,9 @@ class EvaluatorConfig:
     class_names: tuple[str, ...] = ()
     window: int = 60  # frames per input window (ReGenNet: 60 NTU, 150 Chi3D)
     channels: tuple[int, ...] = (16, 32, 64, 128, 256)  # per block; the last is the feature
-    strides: tuple[int, ...] = (2, 2, 1, 2, 1)  # temporal stride per block
-    joint_blocks: int = 2  # blocks on the 112-joint graph; the rest run on the 16 parts
+    strides: tuple[int, ...] = (2, 1, 2, 2, 1)  # temporal stride per block
+    frame_pool: int = 2  # frames averaged before the first block (30 -> 15 fps)
+    joint_blocks: int = 1  # blocks on the 112-joint graph; the rest run on the 16 parts
     kernel: int = 5  # temporal kernel [frames]
     dropout: float = 0.1
     data: str = ""  # what it was trained on
@@ -102,19 +102,29 @@ def check_pair(actor: np.ndarray, reactor: np.ndarray, window: int | None) -> tu
     return out[0], out[1]
 
 
-def pair_input(actor: np.ndarray, reactor: np.ndarray, window: int | None = None) -> np.ndarray:
-    """Poses of both persons -> evaluator input (B, 6, T, 112) float32."""
+def axis_angle_to_6d(aa: torch.Tensor) -> torch.Tensor:
+    """(..., 3) -> (..., 6), the matrix's first two rows, element-wise (no 3x3 products:
+    this runs on 6.6M rotations per 1000 windows)."""
+    x, y, z = aa.unbind(-1)
+    t2 = x * x + y * y + z * z
+    small = t2 < 1e-8
+    t = torch.sqrt(torch.where(small, torch.ones_like(t2), t2))
+    a = torch.where(small, 1.0 - t2 / 6.0, torch.sin(t) / t)  # sin(t)/t
+    b = torch.where(small, 0.5 - t2 / 24.0, (1.0 - torch.cos(t)) / (t * t))  # (1-cos t)/t^2
+    # R = I + a K + b (v v^T - t^2 I), K the cross-product matrix of v
+    return torch.stack([1 + b * (x * x - t2), b * x * y - a * z, b * x * z + a * y,
+                        b * x * y + a * z, 1 + b * (y * y - t2), b * y * z - a * x], -1)
+
+
+def pair_input(actor: np.ndarray, reactor: np.ndarray, window: int | None = None) -> torch.Tensor:
+    """Poses of both persons -> evaluator input (B, 6, T, 112) float32 (torch, on the CPU)."""
     actor, reactor = check_pair(actor, reactor, window)
-    anchor = actor[:, :1, TRANSL_ROW]  # (B, 1, 3): the actor's frame-0 root
-    nodes = []
-    for x in (actor, reactor):
-        rot6 = axis_angle_to_6d(x[..., :N_JOINTS, :].astype(np.float64))  # (B, T, 55, 6)
-        tr = np.zeros(x.shape[:2] + (1, IN_CHANNELS))
-        tr[..., 0, :3] = x[..., TRANSL_ROW, :] - anchor
-        nodes += [rot6, tr]
-    v = np.concatenate(nodes, axis=2)  # (B, T, 112, 6)
-    assert v.shape[2] == N_NODES and TRANSL_NODE == N_JOINTS
-    return np.ascontiguousarray(v.transpose(0, 3, 1, 2), dtype=np.float32)
+    x = torch.as_tensor(np.stack([actor, reactor], 2), dtype=torch.float32)  # (B, T, 2, 56, 3)
+    rot6 = axis_angle_to_6d(x[..., :N_JOINTS, :])  # (B, T, 2, 55, 6)
+    tr = x[..., TRANSL_ROW, :] - x[:, :1, 0:1, TRANSL_ROW, :]  # relative to the actor's frame-0 root
+    tr = torch.cat([tr, torch.zeros_like(tr)], -1)[..., None, :]  # (B, T, 2, 1, 6)
+    v = torch.cat([rot6, tr], 3).flatten(2, 3)  # (B, T, 112, 6): actor nodes, then reactor's
+    return v.permute(0, 3, 1, 2).contiguous()
 
 
 class GraphConv(nn.Module):
@@ -178,6 +188,8 @@ class Evaluator(nn.Module):
         n, c, t, v = x.shape
         x = self.data_bn(x.permute(0, 3, 1, 2).reshape(n, v * c, t))
         x = x.reshape(n, v, c, t).permute(0, 2, 3, 1)
+        if self.cfg.frame_pool > 1:
+            x = nn.functional.avg_pool2d(x, (self.cfg.frame_pool, 1), ceil_mode=True)
         for i, b in enumerate(self.blocks):
             if i == self.cfg.joint_blocks:
                 x = x @ self.pool  # (N, C, T, 112) -> (N, C, T, 16): joints -> parts
@@ -196,7 +208,7 @@ class Evaluator(nn.Module):
         feats, preds = [], []
         labels = torch.as_tensor(self.cfg.labels)
         for s in range(0, len(actor), batch):
-            x = torch.as_tensor(pair_input(actor[s:s + batch], reactor[s:s + batch]), device=p.device)
+            x = pair_input(actor[s:s + batch], reactor[s:s + batch]).to(p.device)
             logits, f = self(x)
             feats.append(f.cpu().numpy().astype(np.float64))
             preds.append(labels[logits.argmax(-1).cpu()].numpy())

@@ -1,0 +1,134 @@
+"""`reactor eval`: the paper's evaluation protocol (Table 1 and Table 6 formats) on a
+dataset in the ReGenNet layout, and `reactor eval train-evaluator` for the evaluator.
+
+    reactor eval --quick                                  # a small slice, seconds to minutes
+    reactor eval --rows real,nn,mirror                    # the full 20 x 1000 protocol
+    reactor eval --rows real --model runs/nano/generator/best --model offline=runs/off/generator/best@offline
+    reactor eval train-evaluator --data build/synth/xsub.train.h5 --out marrs/weights/evaluator
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+DEFAULT_DATA = "build/synth/xsub.train.h5"
+REFERENCE_ROWS = ("real", "nn", "mirror")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("eval", help="evaluate models and references with the paper's protocol",
+                       description="FID / accuracy / diversity / multimodality with the recognition "
+                                   "evaluator, train- and test-conditioned, N samples x R repeats; APE/AVE "
+                                   "and interaction success. Writes a markdown table (paper Table 1 format) "
+                                   "and JSON.")
+    p.add_argument("--data", default=DEFAULT_DATA, help=f"training HDF5 (default: {DEFAULT_DATA}); the test "
+                   "file is found by 'train' -> 'test'")
+    p.add_argument("--evaluator", default=None, help="evaluator checkpoint folder (default: the shipped one)")
+    p.add_argument("--rows", default="real,nn,mirror",
+                   help="comma-separated reference rows: real, nn, mirror, or none (default: real,nn,mirror)")
+    p.add_argument("--model", action="append", default=[], metavar="[NAME=]PATH[@offline]",
+                   help="a MARRS checkpoint row (repeatable); @offline samples with MAR's offline loop")
+    p.add_argument("--quick", action="store_true", help="64 samples x 2 repeats on the first 240 clips")
+    p.add_argument("--samples", type=int, default=None, help="samples per repeat (default 1000)")
+    p.add_argument("--repeats", type=int, default=None, help="repeats (default 20)")
+    p.add_argument("--kinematic-repeats", type=int, default=None, help="repeats with APE/AVE and success (default 5)")
+    p.add_argument("--limit", type=int, default=None, help="only the first LIMIT clips per split")
+    p.add_argument("--splits", default="train,test", help="train,test (default) or one of them")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--batch", type=int, default=500, help="generation batch (default 500)")
+    p.add_argument("--threads", type=int, default=None, help="torch threads")
+    p.add_argument("--out", default="build/eval/results", help="output stem: STEM.md and STEM.json "
+                   "(default: build/eval/results)")
+    p.add_argument("--plots", default=None, help="folder for per-class PNG bar charts (default: none)")
+    p.set_defaults(func=run)
+    st = p.add_subparsers(dest="eval_command", metavar="SUBCOMMAND")
+    t = st.add_parser("train-evaluator", help="train the recognition evaluator on real pairs")
+    t.add_argument("--data", default=DEFAULT_DATA, help=f"training HDF5 (default: {DEFAULT_DATA})")
+    t.add_argument("--out", default="build/eval/evaluator", help="checkpoint folder (default: build/eval/evaluator)")
+    t.add_argument("--epochs", type=int, default=8)
+    t.add_argument("--batch", type=int, default=64)
+    t.add_argument("--lr", type=float, default=2e-3)
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--limit", type=int, default=None, help="only the first LIMIT clips per split")
+    t.add_argument("--threads", type=int, default=None, help="torch threads")
+    t.set_defaults(func=run_train)
+
+
+def _threads(n: int | None) -> None:
+    if n:
+        import torch
+
+        torch.set_num_threads(n)
+
+
+def run_train(args: argparse.Namespace) -> int:
+    _threads(args.threads)
+    from marrs.eval.train import EvaluatorTraining, train_evaluator
+
+    meta = train_evaluator(EvaluatorTraining(data=args.data, out=args.out, epochs=args.epochs, batch=args.batch,
+                                             lr=args.lr, seed=args.seed, limit=args.limit))
+    print(json.dumps(meta["real_accuracy"], indent=1))
+    print(f"wrote {args.out}")
+    return 0
+
+
+def _methods(args: argparse.Namespace, train, window: int) -> list:
+    from marrs.eval.errors import EvalError
+    from marrs.eval.methods import MarrsModel, RealReaction
+    from marrs.eval.references import MirrorActor, NearestNeighbour
+
+    rows = [r.strip() for r in args.rows.split(",") if r.strip() and r.strip() != "none"]
+    bad = sorted(set(rows) - set(REFERENCE_ROWS))
+    if bad:
+        raise EvalError(f"--rows: unknown row(s) {bad}; rows are: {', '.join(REFERENCE_ROWS)}, none")
+    made = {"real": lambda: RealReaction(), "mirror": lambda: MirrorActor(train),
+            "nn": lambda: NearestNeighbour(train, window)}
+    methods = [made[r]() for r in REFERENCE_ROWS if r in rows]
+    for spec in args.model:
+        name, _, rest = spec.rpartition("=") if "=" in spec else (None, "", spec)
+        path, _, mode = rest.partition("@")
+        mode = {"": "causal", "online": "causal", "causal": "causal", "offline": "offline"}.get(mode)
+        if mode is None:
+            raise EvalError(f"--model {spec!r}: the suffix must be @offline or @online")
+        methods.append(MarrsModel(path, mode, name or None, batch=args.batch))
+    if not methods:
+        raise EvalError("nothing to evaluate: give --rows and/or --model")
+    return methods
+
+
+def run(args: argparse.Namespace) -> int:
+    _threads(args.threads)
+    import dataclasses
+
+    from marrs.eval import checkpoint, protocol, report
+    from marrs.eval.clipset import ClipSet
+    from marrs.eval.errors import EvalError
+
+    evaluator, emeta = checkpoint.load(args.evaluator or checkpoint.SHIPPED)
+    p = protocol.QUICK if args.quick else protocol.Protocol()
+    over = {k: v for k, v in (("samples", args.samples), ("repeats", args.repeats), ("limit", args.limit),
+                              ("kinematic_repeats", args.kinematic_repeats)) if v is not None}
+    splits = tuple(s.strip() for s in args.splits.split(","))
+    if not set(splits) <= set(protocol.SPLITS):
+        raise EvalError(f"--splits {args.splits!r}: splits are train, test")
+    p = dataclasses.replace(p, seed=args.seed, splits=splits, **over)
+    train = ClipSet.load(args.data, p.limit)
+    methods = _methods(args, train, evaluator.cfg.window)
+    results = protocol.run(p, evaluator, args.data, methods)
+    results["evaluator"].update({"checkpoint": str(args.evaluator or checkpoint.SHIPPED),
+                                 "real_test_accuracy": emeta.get("real_accuracy", {}).get("test", {}).get("accuracy")})
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    md = report.markdown(results)
+    out.with_suffix(".md").write_text(md)
+    out.with_suffix(".json").write_text(json.dumps(results, indent=1) + "\n")
+    print(md)
+    if args.plots:
+        from marrs.eval.plot import result_plots
+
+        for f in result_plots(results, args.plots):
+            print(f"wrote {f}")
+    print(f"wrote {out.with_suffix('.md')} and {out.with_suffix('.json')}")
+    return 0
