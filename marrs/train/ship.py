@@ -10,9 +10,11 @@ from typing import Any
 
 import torch
 
+from marrs.data.labels import test_path
 from marrs.model import checkpoint
 from marrs.model.errors import CheckpointError
 from marrs.model.model import count_parameters
+from marrs.train.checkup import class_checks
 
 CARD = """# MARRS {name} — model card
 
@@ -40,11 +42,19 @@ Reconstruction error of the UD-VAE on the test split (joint positions through fo
 kinematics, both persons, mean over joints and frames): body joints {rec_body} mm,
 finger joints {rec_fingers} mm.
 
+## Are the reactions the right kind?
+The synthetic data's per-class checks (`marrs.synth.checks`) on streamed reactions to
+test-split actors ({per_class} clips per class, seed 0): generated / real / frozen (the
+real reactor's first frame held still, what a check grants for doing nothing).
+
+{checks}
+
 ## Use
 ```bash
 reactor generate --actor build/synth/xsub.test.h5 --index 0 --out reaction.h5 --video reaction.mp4
 ```
 ```python
+from marrs.data.labels import test_path
 from marrs.model import checkpoint
 from marrs.model.streaming import StreamingReactor
 model, _ = checkpoint.load("marrs/weights/{name}")
@@ -71,7 +81,18 @@ def _fmt(v: Any, nd: int = 4) -> str:
     return f"{v:.{nd}f}" if isinstance(v, float) else str(v)
 
 
-def ship(run: str | Path, out: str | Path, command: str = "") -> Path:
+def _checks_table(res: dict[str, Any]) -> str:
+    if not res:
+        return "(no manifest beside the test file: checks not run)"
+    rows = ["| class | clips | generated | real | frozen |", "| --- | --- | --- | --- | --- |"]
+    for name, r in sorted(res["per_class"].items()):
+        rows.append(f"| {name} | {r['clips']} | {r['generated']} | {r['real']} | {r['frozen']} |")
+    t = res["total"]
+    rows.append(f"| **all** | {t['clips']} | {t['generated']} | {t['real']} | {t['frozen']} |")
+    return "\n".join(rows)
+
+
+def ship(run: str | Path, out: str | Path, command: str = "", per_class: int = 5) -> Path:
     run, out = Path(run), Path(out)
     best = run / "generator" / "best"
     if not best.exists():
@@ -103,6 +124,13 @@ def ship(run: str | Path, out: str | Path, command: str = "") -> Path:
         rec_fingers=rec.get("fingers"), method=s.method, steps=s.steps,
         temperature=s.temperature, iterations=s.iterations,
         latency_ms=1000.0 * c.frames_per_token / c.fps, run=run,
-        command=command or f"reactor train all --out {run} --size {c.name}")
+        command=command or f"reactor train all --out {run} --size {c.name}",
+        per_class=per_class, checks="{checks_table}")
+    train_file = Path(gmeta.get("data", {}).get("train_file", ""))
+    test = test_path(train_file) if "train" in train_file.name else None
+    res = class_checks(model, test, per_class) if test is not None and test.exists() else {}
+    card = card.replace("{checks_table}", _checks_table(res))
     (out / "MODEL_CARD.md").write_text(card)
+    if res:
+        (out / "checks.json").write_text(json.dumps(res, indent=2) + "\n")
     return out
