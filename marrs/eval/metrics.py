@@ -15,7 +15,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from scipy import linalg
+import torch
 
 from marrs.eval.errors import EvalError
 
@@ -29,18 +29,24 @@ def fit_gaussian(feats: np.ndarray) -> Gaussian:
     x = np.asarray(feats, dtype=np.float64)
     if x.ndim != 2 or len(x) < 2:
         raise EvalError(f"features must be (N >= 2, D), got shape {x.shape}")
-    return Gaussian(x.mean(0), np.cov(x, rowvar=False))
+    t = torch.as_tensor(x)
+    return Gaussian(x.mean(0), torch.cov(t.T).numpy())
 
 
-def frechet_distance(a: Gaussian, b: Gaussian, eps: float = 1e-6) -> float:
-    """|mu_a - mu_b|^2 + Tr(S_a + S_b - 2 (S_a S_b)^1/2)."""
+def frechet_distance(a: Gaussian, b: Gaussian) -> float:
+    """|mu_a - mu_b|^2 + Tr(S_a + S_b - 2 (S_a S_b)^1/2).
+
+    Tr (S_a S_b)^1/2 = sum of sqrt(eigenvalues of S_a^1/2 S_b S_a^1/2), a symmetric PSD
+    matrix: two symmetric eigendecompositions, exact for singular covariances too (fewer
+    samples than dimensions) and much faster than a general matrix square root. Torch's
+    LAPACK calls follow torch's thread setting (numpy's BLAS threads thrash a shared CPU)."""
     diff = a.mean - b.mean
-    covmean, _ = linalg.sqrtm(a.cov @ b.cov, disp=False)
-    if not np.isfinite(covmean).all():  # singular product: regularise, as FID codes do
-        off = np.eye(len(a.cov)) * eps
-        covmean = linalg.sqrtm((a.cov + off) @ (b.cov + off))
-    covmean = np.real(covmean)
-    return float(diff @ diff + np.trace(a.cov) + np.trace(b.cov) - 2.0 * np.trace(covmean))
+    sa, sb = torch.as_tensor(a.cov, dtype=torch.float64), torch.as_tensor(b.cov, dtype=torch.float64)
+    w, v = torch.linalg.eigh(sa)
+    root_a = (v * w.clamp_min(0.0).sqrt()) @ v.T
+    lam = torch.linalg.eigvalsh(root_a @ sb @ root_a)
+    tr_covmean = float(lam.clamp_min(0.0).sqrt().sum())
+    return float(diff @ diff + np.trace(a.cov) + np.trace(b.cov) - 2.0 * tr_covmean)
 
 
 def fid(real: np.ndarray, generated: np.ndarray) -> float:

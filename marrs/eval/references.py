@@ -112,8 +112,8 @@ class NearestNeighbour:
         with torch.random.fork_rng():  # pca_lowrank draws from torch's global generator
             torch.manual_seed(int(torch.randint(0, 2**31, (1,), generator=g)))
             _, _, v = torch.pca_lowrank(fit, q=min(dims, *fit.shape), center=True, niter=2)
-        self.basis = v.numpy().astype(np.float32)  # (D, dims)
-        self.db = (z @ self.basis).astype(np.float32)  # (M, dims)
+        self.basis = v.float()  # (D, dims); products in torch: numpy's BLAS threads thrash a shared CPU
+        self.db = torch.as_tensor(z, dtype=torch.float32) @ self.basis  # (M, dims)
         self.db_sq = (self.db ** 2).sum(1)
 
     def describe(self) -> dict:
@@ -122,8 +122,9 @@ class NearestNeighbour:
 
     def query(self, actor: np.ndarray, exclude: np.ndarray | None = None) -> np.ndarray:
         """Index into the database of the nearest window per query actor (B, T, 56, 3)."""
-        q = (((_descriptor(actor, self.step) - self.mean) / self.std) @ self.basis).astype(np.float32)
-        d = self.db_sq[None] - 2 * q @ self.db.T  # (B, M), up to the constant |q|^2
+        z = (_descriptor(actor, self.step) - self.mean) / self.std
+        q = torch.as_tensor(z, dtype=torch.float32) @ self.basis
+        d = (self.db_sq[None] - 2 * q @ self.db.T).numpy()  # (B, M), up to the constant |q|^2
         if exclude is not None:
             d[self.idx[None] == np.asarray(exclude)[:, None]] = np.inf
         return d.argmin(1)

@@ -1,0 +1,55 @@
+"""`reactor eval train-evaluator` and `reactor eval --quick` end to end on a tiny slice."""
+
+from __future__ import annotations
+
+import json
+
+import torch
+from model_util import random_model, write_tiny_dataset
+
+from controller.cli import main
+from marrs.model import checkpoint as model_checkpoint
+
+torch.set_num_threads(1)
+
+
+def test_train_evaluator_then_quick_eval(tmp_path, capsys):
+    write_tiny_dataset(tmp_path / "data", clips=8, frames=40)
+    data = str(tmp_path / "data" / "xsub.train.h5")
+    ev = tmp_path / "evaluator"
+    assert main(["eval", "train-evaluator", "--data", data, "--out", str(ev), "--epochs", "1",
+                 "--batch", "4", "--threads", "1"]) == 0
+    cfg = json.loads((ev / "config.json").read_text())
+    assert cfg["evaluator"]["window"] == 60 and len(cfg["evaluator"]["labels"]) == 4
+    assert "per_class" in cfg["meta"]["real_accuracy"]["test"]
+
+    model = tmp_path / "marrs"
+    model_checkpoint.save(model, random_model(), {"train": {"steps": 0, "batch": 1, "seed": 0}})
+    out = tmp_path / "res"
+    assert main(["eval", "--quick", "--data", data, "--evaluator", str(ev), "--rows", "real,nn,mirror",
+                 "--model", f"micro={model}", "--model", f"{model}@offline", "--samples", "16",
+                 "--out", str(out), "--plots", str(tmp_path / "img")]) == 0
+    res = json.loads(out.with_suffix(".json").read_text())
+    assert list(res["rows"]) == ["Real", "NN retrieval", "Mirror actor", "micro", "MARRS-micro (offline)"]
+    for row in res["rows"].values():
+        for split in ("train", "test"):
+            s = row["splits"][split]
+            assert len(s["fid"]["values"]) == 2 and s["fid"]["mean"] >= -1e-6
+            assert 0 <= s["accuracy"]["mean"] <= 1 and "ape_hands" in s
+    assert res["rows"]["Real"]["splits"]["test"]["ape_root"]["mean"] == 0.0
+    md = out.with_suffix(".md").read_text()
+    assert "| Method | FID↓ (train) | Acc.↑ (train)" in md and "| Mirror actor |" in md
+    assert (tmp_path / "img" / "eval_accuracy.png").exists()
+
+
+def test_eval_reports_unknown_rows(tmp_path, capsys):
+    write_tiny_dataset(tmp_path / "data", clips=4, frames=30)
+    ev = tmp_path / "ev"
+    from marrs.eval import checkpoint
+    from marrs.eval.evaluator import Evaluator, EvaluatorConfig
+
+    checkpoint.save(ev, Evaluator(EvaluatorConfig(labels=(49, 50, 51, 52))), {})
+    rc = main(["eval", "--quick", "--data", str(tmp_path / "data" / "xsub.train.h5"), "--evaluator", str(ev),
+               "--rows", "real,oracle"])
+    assert rc == 2
+    assert "unknown row(s) ['oracle']; rows are: real, nn, mirror" in capsys.readouterr().err
