@@ -65,3 +65,10 @@ def test_bad_input_is_one_clear_line(data, tmp_path):
     r = subprocess.run([sys.executable, "-m", "controller.cli", "dataset", "info", str(tmp_path / "none")],
                        capture_output=True, text=True)
     assert r.returncode == 2 and "no such file or directory" in r.stderr
+
+
+def test_contact_sheet_has_one_cell_per_class(data, tmp_path):
+    out = tmp_path / "sheet.png"
+    assert main(["dataset", "sheet", str(data / "xsub.train.h5"), "--out", str(out), "--cell", "80x60"]) == 0
+    img = imageio.imread(out)
+    assert img.shape == (3 * 60, 4 * 80, 3)  # 12 classes in a 4-wide grid

@@ -37,6 +37,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     i.add_argument("--json", action="store_true", help="print JSON instead of a table")
     i.set_defaults(func=_info)
 
+    sh = ds.add_parser("sheet", help="a contact sheet: one frame of one clip per class",
+                       description="Render the interaction moment (55%% of the clip) of the first clip "
+                                   "of every class in FILE to one PNG, actor blue, reactor red.")
+    sh.add_argument("file", help="HDF5 file in the ReGenNet layout")
+    sh.add_argument("--out", default="sheet.png", help="output PNG (default: sheet.png)")
+    sh.add_argument("--at", type=float, default=0.55, help="moment in each clip, 0..1 (default: 0.55)")
+    sh.add_argument("--cell", default="400x300", help="size of one frame WxH (default: 400x300)")
+    sh.set_defaults(func=_sheet)
+
     st = ds.add_parser("stats", help="compute normalisation statistics of a training file",
                        description="Write feature_stats.npz beside TRAIN.h5 (needed to train on real files).")
     st.add_argument("train", help="training file, e.g. xsub.train.h5")
@@ -81,6 +90,24 @@ def _info(args: argparse.Namespace) -> int:
               f"({m['train_subjects']} train / {m['test_subjects']} test), modes: "
               + "; ".join(f"{c['name']}: {'/'.join(c['modes'])}" for c in m["classes"]))
     return 0
+
+
+def _sheet(args: argparse.Namespace) -> int:
+    import imageio.v2 as imageio
+
+    from controller.cli.view import contact_sheet
+
+    imageio.imwrite(args.out, contact_sheet(Path(args.file), args.at, *_cell(args.cell)))
+    print(f"wrote {args.out}")
+    return 0
+
+
+def _cell(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise SystemExit(f"reactor dataset sheet: --cell {text!r} must look like 400x300") from None
+    return w, h
 
 
 def _stats(args: argparse.Namespace) -> int:

@@ -97,3 +97,40 @@ def render_clip_with(clips, out: Path, view: str = "side", azimuth=None, elevati
         grid = np.concatenate([np.concatenate(cells[r * cols:(r + 1) * cols], 1) for r in range(rows)], 0)
         imageio.imwrite(sheet, grid)
     return out
+
+
+def contact_sheet(path: Path, at: float = 0.55, width: int = 400, height: int = 300, cols: int = 4):
+    """One frame (at fraction `at` of the clip) of the first clip of each label in `path`,
+    tiled into an image (H, W, 3) with the class name over each frame."""
+    import numpy as np
+    from PIL import Image, ImageDraw
+
+    from marrs.data.labels import key_style, label_name, parse_label
+    from marrs.data.regennet import list_keys, read_clip
+    from marrs.kinematics import forward_kinematics, y_up_to_z_up
+    from marrs.synth.dataset import load_manifest, subject_skeletons
+    from sim.people import ACTOR_RGBA, REACTOR_RGBA, render_people, view_angles
+
+    manifest = load_manifest(path.parent)
+    first: dict[int, str] = {}
+    for key in list_keys(path):
+        first.setdefault(parse_label(key), key)
+    cells = []
+    for label, key in sorted(first.items()):
+        clip = read_clip(path, key)
+        sa, sr = subject_skeletons(manifest, key) if manifest and key in manifest["clips"] else (None, None)
+        t = min(int(clip.frames * at), clip.frames - 1)
+        pa = y_up_to_z_up(forward_kinematics(clip.actor, sa).positions)
+        pr = y_up_to_z_up(forward_kinematics(clip.reactor, sr).positions)
+        az, el = view_angles(pa, pr, "side")
+        img = next(render_people([(pa[t:t + 1], ACTOR_RGBA), (pr[t:t + 1], REACTOR_RGBA)], width, height,
+                                 azimuth=az, elevation=el))
+        name = manifest["clips"][key]["action"] if manifest and key in manifest["clips"] \
+            else label_name(label, key_style(key))
+        pil = Image.fromarray(img)
+        ImageDraw.Draw(pil).text((8, 6), f"{name} ({key[-4:]})", fill=(255, 255, 255))
+        cells.append(np.asarray(pil))
+    cols = min(cols, len(cells))
+    rows = -(-len(cells) // cols)
+    cells += [np.zeros_like(cells[0])] * (rows * cols - len(cells))
+    return np.concatenate([np.concatenate(cells[r * cols:(r + 1) * cols], 1) for r in range(rows)], 0)
