@@ -1,60 +1,97 @@
-"""`reactor demo`: the main job on embedded defaults.
+"""`reactor demo`: the whole pipeline on embedded defaults.
 
-Until the real-time controller lands, the demo exercises the data path end to end: it
-synthesises one clip of every interaction class, checks that each interaction really
-happens, and renders them to a video.
+The bundled actor clips (controller/data/demo_actor.h5: wave, handshake, punch and high
+five from the synthetic test split) stream through the shipped online MARRS model,
+retargeting, the safety filter and watchdog into the simulated robot; writes demo.mp4
+(actor blue, robot reacting), demo.json (latency per stage p50/p99, deadline misses,
+tracking error) and demo.jsonl (the session recording), and prints a summary.
+
+By default the replay runs in virtual time: waits between frames are skipped, the work
+itself takes its real time, so latencies are those of a real-time stream as long as the
+work keeps up with 30 Hz. --realtime paces the clip at 30 Hz on the wall clock. --bus
+sends the commands through the real dynamixel-sdk and driver to the virtual XM430 chain
+backed by the simulation (the OP3, in real time).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 from pathlib import Path
 
+DEMO_CLIP = Path(__file__).resolve().parents[1] / "data" / "demo_actor.h5"
+DEMO_KEYS = ["S001C001P005R143A023", "S001C001P005R019A058", "S001C001P005R121A050"]
+
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("demo", help="run the main job on the embedded defaults",
-                       description="Synthesise one interaction of every class, check each, and write "
-                                   "demo.mp4 (actor blue, reactor red), demo.png (one frame per "
-                                   "class) and demo.json.")
-    p.add_argument("--out", default="demo.mp4", help="video path (default: demo.mp4)")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
+    p = sub.add_parser("demo", help="run the whole pipeline on the bundled clip, write demo.mp4 and demo.json",
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--out", default="demo.mp4", help="video path; the report and recording go beside "
+                   "it (.json, .jsonl) (default: demo.mp4)")
+    p.add_argument("--robot", default=None, help="humanoid (default) or op3; --bus needs op3 (its default)")
+    p.add_argument("--bus", action="store_true", help="through the real SDK and the virtual servo chain "
+                   "backed by the simulation (real time)")
+    p.add_argument("--clip", default=str(DEMO_CLIP), help="actor clip (default: the bundled one)")
+    p.add_argument("--keys", nargs="*", default=None, help="HDF5 keys to play in order (default: wave, "
+                   "handshake, punch from the bundled clip; all four with --clip given)")
+    p.add_argument("--model", default=None, help="checkpoint folder (default: the shipped marrs/weights/nano)")
+    p.add_argument("--realtime", action="store_true", help="pace the replay on the wall clock")
+    p.add_argument("--seed", type=int, default=0, help="sampling seed (default: 0)")
+    p.add_argument("--width", type=int, default=480, help="video width (default: 480)")
+    p.add_argument("--height", type=int, default=360, help="video height (default: 360)")
+    p.add_argument("--every", type=int, default=2, help="render every n-th 30 Hz frame (default: 2, "
+                   "a 15 fps video: software rendering dominates the demo's time)")
     p.set_defaults(func=run)
 
 
-def run(args: argparse.Namespace) -> int:
+def actor_skeleton(path: str, key: str):
+    """The bundled clip's actor skeleton (recorded in the file), else None."""
+    import h5py
     import numpy as np
 
-    from marrs.data.regennet import Clip
-    from marrs.synth.actions import ACTIONS
-    from marrs.synth.checks import check
-    from marrs.synth.generate import generate
-    from marrs.synth.stage import Subject
+    from marrs.skeleton import Skeleton
+
+    with h5py.File(path, "r") as f:
+        doc = f.attrs.get("skeletons")
+    if doc is None:
+        return None
+    sk = json.loads(doc).get(key)
+    return Skeleton(offsets=np.asarray(sk["actor"])) if sk else None
+
+
+def run(args: argparse.Namespace) -> int:
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from controller.session import SessionOptions, dump, hardware, run_session
+    from marrs.data.regennet import list_keys
 
     t0 = time.perf_counter()
-    rng = np.random.default_rng(args.seed)
-    report, videos = {"classes": {}}, []
-    work = Path("build/demo")
-    work.mkdir(parents=True, exist_ok=True)
-    from controller.cli.view import render_clip_with
-
-    for k, action in enumerate(ACTIONS):
-        a, r = Subject.sample(2 * k + 1, rng), Subject.sample(2 * k + 2, rng)
-        s = generate(action, a, r, rng)
-        result = check(action.name, s.actor, s.reactor, a.skeleton(), r.skeleton())
-        report["classes"][action.name] = {"mode": s.mode, "frames": int(s.actor.shape[0]),
-                                          "check_passed": bool(result.passed),
-                                          "figure": round(result.figure, 4), "what": result.what}
-        print(f"{action.name:>16}: {s.mode:<16} {'ok ' if result.passed else 'FAIL'} "
-              f"{result.figure:7.3f}  {result.what}")
-        videos.append((Clip(f"A{action.code:03d}", s.actor, s.reactor), a.skeleton(), r.skeleton()))
-    render_clip_with(videos, Path(args.out), width=480, height=360,
-                     sheet=Path(args.out).with_suffix(".png"))
-    report["wall_s"] = round(time.perf_counter() - t0, 2)
-    Path(args.out).with_suffix(".json").write_text(json.dumps(report, indent=1))
-    passed = sum(v["check_passed"] for v in report["classes"].values())
-    print(f"wrote {args.out}, its contact sheet {Path(args.out).with_suffix('.png')} and "
-          f"{Path(args.out).with_suffix('.json')}: {passed}/{len(ACTIONS)} "
-          f"interactions pass their checks, {report['wall_s']} s")
-    return 0 if passed == len(ACTIONS) else 1
+    robot = args.robot or ("op3" if args.bus else "humanoid")
+    keys = args.keys or (DEMO_KEYS if args.clip == str(DEMO_CLIP) else list_keys(args.clip)[:1])
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    opts = SessionOptions(source=args.clip, keys=keys, robot=robot,
+                          sinks=("virtual",) if args.bus else ("sim",), model=args.model,
+                          seed=args.seed, fast=not (args.realtime or args.bus),
+                          record=str(out.with_suffix(".jsonl")), video=str(out),
+                          width=args.width, height=args.height, video_every=args.every,
+                          video_fast=True,
+                          actor_skeleton=actor_skeleton(args.clip, keys[0]))
+    report, _ = run_session(opts)
+    report = {"demo": "reactor demo" + (" --bus" if args.bus else ""), "clip": args.clip, "keys": keys,
+              "hardware": hardware(), **report, "wall_s": round(time.perf_counter() - t0, 2)}
+    dump(report, out.with_suffix(".json"))
+    lat, st = report["latency_ms"] or {}, report["stages_ms"]
+    sink = report["sinks"][0]
+    print(f"reactor demo: {robot} via {sink['sink']}, model {report['model']['path']}"
+          f"{'' if report['model']['trained'] else ' (UNTRAINED)'}; {report['frames_in']} actor frames, "
+          f"{report['commands']} commands, {'virtual' if report['virtual_time'] else 'real'} time")
+    print(f"  latency arrival->command p50 {lat.get('p50')} ms, p99 {lat.get('p99')} ms "
+          f"(target {report['latency_target_ms']} ms); deadline misses {report['deadline_misses']}"
+          f"/{report['ticks_with_frames']} ticks")
+    print("  stages p50/p99 [ms]: " + ", ".join(f"{k} {v['p50']}/{v['p99']}" for k, v in st.items()))
+    print(f"  tracking error RMS {sink['tracking_rms_rad']:.4f} rad, max {sink['tracking_max_rad']:.3f} rad; "
+          f"safety {report['safety']}; retarget failures {report['retarget_failures']}")
+    print(f"  wrote {out}, {out.with_suffix('.json')}, {out.with_suffix('.jsonl')} in {report['wall_s']} s")
+    return 0 if report["stopped_by"] == "end of stream" else 1

@@ -1,0 +1,109 @@
+"""`reactor bench loop`: the controller's end-to-end latency on a real-time UDP stream.
+
+A sender process streams the bundled actor clip in a loop over UDP (127.0.0.1) at 30 Hz
+for --minutes of wall-clock time (no virtual time); the controller runs the full loop
+(model, retargeting, watchdog, safety, sink). Prints JSON: latency from an actor frame's
+arrival to the joint command answering it (p50/p99), per-stage timings, deadline misses at
+30 Hz, CPU use of the controller and the sender, thread count, hardware and load.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+
+
+def register(sub) -> None:
+    p = sub.add_parser("loop", help="end-to-end latency of the real-time loop on a UDP stream",
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--minutes", type=float, default=5.0, help="stream length [min] (default: 5)")
+    p.add_argument("--robot", default="op3", help="robot (default: op3)")
+    p.add_argument("--sink", default="sim", help="sink(s) as for reactor run (default: sim)")
+    p.add_argument("--model", help="checkpoint folder (default: the shipped weights)")
+    p.add_argument("--out", help="also write the JSON here")
+    p.set_defaults(func=run)
+
+
+def free_port() -> int:
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def run(args) -> int:
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    import resource
+    import subprocess
+    import sys
+    import threading
+    import time
+
+    from controller.cli.demo import DEMO_CLIP, DEMO_KEYS
+    from controller.session import SessionOptions, dump, hardware, run_session
+
+    port = free_port()
+    seconds = args.minutes * 60.0
+    hw_before = hardware()
+    cmd = [sys.executable, "-m", "controller.cli", "send", str(DEMO_CLIP), "--to", f"127.0.0.1:{port}",
+           "--loop", "--seconds", f"{seconds}", "--end"]
+    for k in DEMO_KEYS:
+        cmd += ["--key", k]
+    threads = []
+    stop = threading.Event()
+
+    def count_threads():
+        while not stop.wait(1.0):
+            threads.append(threading.active_count())
+    threading.Thread(target=count_threads, daemon=True).start()
+    r0 = resource.getrusage(resource.RUSAGE_SELF)
+    t0 = time.perf_counter()
+    opts = SessionOptions(source=f"udp://127.0.0.1:{port}", robot=args.robot,
+                          sinks=tuple(args.sink.split(",")), model=args.model,
+                          max_seconds=seconds + 20.0)
+    sender = None
+
+    import controller.sources.udp as udp_mod
+    orig_init = udp_mod.UdpSource.__init__
+
+    def init(self, *a, **k):
+        nonlocal sender
+        orig_init(self, *a, **k)
+        sender = subprocess.Popen(cmd, stdout=subprocess.DEVNULL)
+    udp_mod.UdpSource.__init__ = init
+    try:
+        report, _ = run_session(opts)
+    finally:
+        udp_mod.UdpSource.__init__ = orig_init
+        stop.set()
+        if sender is not None:
+            sender.wait(timeout=30)
+    wall = time.perf_counter() - t0
+    r1 = resource.getrusage(resource.RUSAGE_SELF)
+    rc = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+    out = {
+        "benchmark": "reactor bench loop",
+        "stream": f"UDP 127.0.0.1, binary frames at 30 Hz from a sender process, {args.minutes} min "
+                  "wall clock (real time)",
+        "robot": report["robot"], "sinks": report["sinks_used"], "model": report["model"],
+        "latency_ms": report["latency_ms"], "latency_target_ms": report["latency_target_ms"],
+        "late_commands": report["late_commands"],
+        "deadline_ms": report["deadline_ms"], "deadline_misses": report["deadline_misses"],
+        "ticks_with_frames": report["ticks_with_frames"],
+        "frames_in": report["frames_in"], "commands": report["commands"],
+        "stages_ms": report["stages_ms"], "source": report["source"],
+        "cpu": {"controller_s": round(cpu, 2), "controller_cores": round(cpu / wall, 3),
+                "sender_s": round(rc.ru_utime + rc.ru_stime, 2), "wall_s": round(wall, 2)},
+        "threads": {"max": max(threads, default=threading.active_count()),
+                    "names": "main (loop), udp-source, recorder-fsync if recording, bus-sink and the "
+                             "virtual chain's pty thread with bus sinks, torch intra-op threads: 1"},
+        "hardware": {**hw_before, "load_average_1min_after": round(os.getloadavg()[0], 2)},
+        "stopped_by": report["stopped_by"],
+    }
+    print(json.dumps(out, indent=1, default=float))
+    if args.out:
+        dump(out, args.out)
+    return 0

@@ -1,0 +1,48 @@
+"""`reactor replay RECORDING`: render a session recording (reactor run --record, or the
+demo's demo.jsonl) to a video: the actor as it arrived and the robot as commanded."""
+
+from __future__ import annotations
+
+import os
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("replay", help="render a session recording to video", description=__doc__)
+    p.add_argument("recording", help="recording file (.jsonl)")
+    p.add_argument("--out", help="video path (default: the recording's name with .mp4)")
+    p.add_argument("--width", type=int, default=640, help="video width (default: 640)")
+    p.add_argument("--height", type=int, default=480, help="video height (default: 480)")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from pathlib import Path
+
+    import numpy as np
+
+    from controller.errors import ControllerError
+    from controller.session import write_session_video
+    from controller.sinks.recorder import read_recording
+    from retarget.robots import load_robot
+    from sim.scene import build_scene, place_actor
+
+    rec = read_recording(args.recording)
+    if not len(rec.q):
+        raise ControllerError(f"{args.recording}: no joint commands recorded")
+    robot = load_robot(rec.header["robot"])
+    scale = float(rec.header.get("root_scale", 1.0))
+    scene = build_scene(robot, actor=len(rec.actor) > 0, actor_scale=scale, width=args.width, height=args.height)
+    qpos = np.tile(robot.model.qpos0, (len(rec.q), 1))
+    qpos[:, 0:3], qpos[:, 3:7] = rec.root[:, :3], rec.root[:, 3:]
+    qpos[:, robot.qpos_index] = rec.q
+    actor = None
+    if len(rec.actor):
+        # the actor frame that had last arrived when each command went out
+        idx = np.clip(np.searchsorted(rec.actor_t, rec.q_t, side="right") - 1, 0, len(rec.actor) - 1)
+        actor = list(place_actor(rec.actor[idx], scale))
+    out = args.out or str(Path(args.recording).with_suffix(".mp4"))
+    write_session_video(scene, qpos, actor or [None] * len(qpos), out, args.width, args.height)
+    print(f"wrote {out}: {len(rec.q)} commands, {len(rec.actor)} actor frames"
+          f"{', the recording ends torn (the session was killed)' if rec.torn or rec.end is None else ''}")
+    return 0

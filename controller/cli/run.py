@@ -1,0 +1,74 @@
+"""`reactor run`: the real-time controller on a live stream or a replayed clip.
+
+    reactor run --source udp://127.0.0.1:9000 --robot op3 --sink dynamixel --port /dev/ttyUSB0
+
+Actor frames (UDP: see README "Running the controller" for the frame format; or a clip
+file) -> online MARRS -> retargeting -> watchdog -> safety filter -> sinks. E-stop: SIGUSR1,
+the key 'e' or space (with --keys), or an e-stop packet on the stream: the loop holds, turns
+torque off and exits (status 3). Ctrl-C / SIGTERM stop cleanly, torque off. Prints the
+session report as JSON at the end.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("run", help="run the real-time reaction controller",
+                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--source", required=True,
+                   help="udp://HOST:PORT to listen for actor frames (bind 127.0.0.1 unless you name "
+                        "another address), or a clip to replay: .h5 (ReGenNet), .npz/.npy [T,56,3|6], "
+                        "or a recording .jsonl")
+    p.add_argument("--robot", default="op3", help="robot: op3 or humanoid (default: op3)")
+    p.add_argument("--sink", default="sim",
+                   help="comma-separated sinks: sim (MuJoCo), dynamixel (the servo bus on --port), "
+                        "virtual (the real SDK on the virtual servo chain backed by MuJoCo) "
+                        "(default: sim)")
+    p.add_argument("--port", help="serial port of the servo bus for --sink dynamixel, e.g. /dev/ttyUSB0")
+    p.add_argument("--baud", type=int, default=2_000_000, help="bus baud rate (default: 2000000)")
+    p.add_argument("--bus-hz", type=float, default=125.0, help="servo bus cycle rate [Hz] (default: 125)")
+    p.add_argument("--takeover", action="store_true",
+                   help="configure servos even if their torque is already on (a live robot)")
+    p.add_argument("--model", help="checkpoint folder (default: the shipped marrs/weights/nano)")
+    p.add_argument("--seed", type=int, default=0, help="sampling seed (default: 0)")
+    p.add_argument("--key", action="append", dest="keys",
+                   help="HDF5 clip key to replay (repeatable; default: the first clip)")
+    p.add_argument("--loop", action="store_true", help="replay the clip in a loop")
+    p.add_argument("--fast", action="store_true",
+                   help="replays only: virtual time (waits skipped, work at its real speed)")
+    p.add_argument("--seconds", type=float, help="stop after this many seconds")
+    p.add_argument("--record", help="write the session recording here (.jsonl; incremental)")
+    p.add_argument("--video", help="write a video of the simulated robot here (needs a sim sink)")
+    p.add_argument("--keys", dest="keyboard", action="store_true",
+                   help="read e-stop keys ('e' or space) from the terminal")
+    p.add_argument("--max-velocity", type=float, default=4.0, help="joint velocity cap [rad/s] (default: 4)")
+    p.add_argument("--max-acceleration", type=float, default=40.0,
+                   help="joint acceleration cap [rad/s^2] (default: 40)")
+    p.add_argument("--watchdog-ms", type=float, default=200.0,
+                   help="stream silence before holding [ms] (default: 200); then blend to rest in 1 s")
+    p.add_argument("--report", help="also write the JSON report to this file")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from controller.safety import SafetyConfig
+    from controller.session import SessionOptions, dump, run_session
+    from controller.watchdog import WatchdogConfig
+
+    opts = SessionOptions(
+        source=args.source, robot=args.robot, sinks=tuple(s.strip() for s in args.sink.split(",") if s.strip()),
+        port=args.port, baud=args.baud, bus_hz=args.bus_hz, takeover=args.takeover, model=args.model,
+        seed=args.seed, fast=args.fast, keys=args.keys, loop_clip=args.loop, max_seconds=args.seconds,
+        record=args.record, video=args.video, keyboard=args.keyboard,
+        safety=SafetyConfig(max_velocity=args.max_velocity, max_acceleration=args.max_acceleration),
+        watchdog=WatchdogConfig(timeout=args.watchdog_ms / 1e3))
+    report, _ = run_session(opts)
+    print(json.dumps(report, indent=1, default=float))
+    if args.report:
+        dump(report, args.report)
+    return 3 if (report["stopped_by"] or "").startswith("estop") else 0

@@ -1,0 +1,228 @@
+"""The real-time loop: actor frames in -> online MARRS -> retargeting -> watchdog ->
+safety filter -> sinks (and the recorder), with timings per stage.
+
+The loop wakes when actor frames arrive (and at least every frame period, for the
+watchdog). Reactor frame k is commanded when actor frame k + r - 1 has arrived: the
+earliest a causal model with tokens of r frames can answer every frame (100 ms at 30 fps,
+r = 4), plus compute. After a burst only the newest frame's answer is sent (the ones in
+between are in the past); the sink's interpolation smooths the step.
+
+Latency of a command = the time from the arrival of the actor frame it answers to the
+moment the safe command is handed to the sinks. A deadline miss = a tick whose work
+(receive to sinks) took longer than one frame period.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import defaultdict, deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from controller.estop import EStop
+from controller.safety import SafetyFilter
+from controller.watchdog import Watchdog
+
+STAGES = ("receive", "model", "retarget", "safety", "sinks", "record", "tick")
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    fps: float = 30.0  # motion frame rate [Hz]
+    max_seconds: float | None = None  # stop after this much loop time
+    latency_target: float | None = None  # [s]; default one token period + 20 ms
+
+
+class ReactionLoop:
+    def __init__(self, source, reactor, retarget, sinks, safety: SafetyFilter,
+                 watchdog: Watchdog, clock, rest, estop: EStop | None = None, recorder=None,
+                 placer=None, config: LoopConfig | None = None):
+        self.source, self.reactor, self.retarget = source, reactor, retarget
+        self.sinks, self.safety, self.watchdog, self.clock = list(sinks), safety, watchdog, clock
+        self.rest = rest  # RobotFrame
+        self.estop = estop or EStop()
+        self.recorder, self.placer = recorder, placer
+        self.config = config or LoopConfig()
+        self.period = 1.0 / self.config.fps
+        self.delay = reactor.r - 1  # frames between an actor frame and its answer
+        self.latency_target = self.config.latency_target or reactor.r * self.period + 0.020
+        self.timings: dict[str, list[float]] = defaultdict(list)
+        self.latencies: list[float] = []
+        self.events: list[dict] = []
+        self.deadline_misses = 0
+        self.late_commands = 0
+        self.commands = 0
+        self.ticks = 0
+        self.frames_in = 0
+        self.segments = 0
+        self._reactor_frames: deque = deque(maxlen=64)  # (actor index, pose)
+        self._arrival: dict[int, float] = {}
+        self._root = (np.asarray(rest.root_pos), np.asarray(rest.root_quat))
+        self._actor_pos = None
+        self.stopped_by: str | None = None
+
+    # -- helpers -----------------------------------------------------------------------------
+    def _event(self, what: str, **info) -> None:
+        t = self.clock.now()
+        self.events.append({"t": round(t - self.t0, 4), "what": what, **info})
+        if self.recorder is not None:
+            self.recorder.event(t - self.t0, what, **info)
+
+    def _stop_all(self, reason: str) -> None:
+        now = self.clock.now()
+        for s in self.sinks:
+            s.torque_off(now)
+        self._event("estop", reason=reason)
+        self.stopped_by = f"estop: {reason}"
+
+    # -- the loop ----------------------------------------------------------------------------
+    def run(self) -> dict:
+        clock = self.clock
+        self.t0 = clock.now()
+        q0 = None
+        for s in self.sinks:
+            q = s.start(self.rest.q, self.rest.root_pos, self.rest.root_quat, self.t0)
+            q0 = q if q0 is None else q0  # the first sink's measured pose is where we start
+        self.safety.reset(self.rest.q if q0 is None else q0)
+        self._event("start", sinks=[s.name for s in self.sinks])
+        next_wake = self.t0 + self.period
+        wd_state = self.watchdog.state
+        try:
+            while True:
+                if self.config.max_seconds is not None and clock.now() - self.t0 >= self.config.max_seconds:
+                    self.stopped_by = "time limit"
+                    break
+                if self.source.estop_requested:
+                    self.estop.trigger("stream command")
+                if self.estop.active:
+                    self._stop_all(self.estop.reason)
+                    break
+                fault = next((s.fault for s in self.sinks if getattr(s, "fault", None)), None)
+                if fault:
+                    self.estop.trigger(f"sink fault: {fault}")
+                    continue
+                frames = self.source.poll(max(0.0, next_wake - clock.now()))
+                if not frames and self.source.ended:
+                    self.stopped_by = "end of stream"
+                    break
+                self._tick(frames)
+                next_wake = clock.now() + self.period
+                if self.watchdog.state != wd_state:
+                    wd_state = self.watchdog.state
+                    self._event(f"watchdog:{wd_state}")
+        finally:
+            metrics = [s.close() for s in self.sinks]
+        return self.report(metrics)
+
+    def _tick(self, frames) -> None:
+        clock, tm = self.clock, {}
+        t_start = clock.now()
+        cmd_index, frame = None, None
+        if frames:
+            self.ticks += 1
+            tm["receive"] = t_start - frames[-1].arrival
+            if any(f.new_segment for f in frames):
+                first = next(f for f in frames if f.new_segment)
+                frames = [f for f in frames if f.index >= first.index]
+                self.reactor.reset(first.index)
+                self.retarget.reset()
+                self._reactor_frames.clear()
+                self.segments += 1
+                self._event("new_segment", at_frame=first.index)
+            for f in frames:
+                self._arrival[f.index] = f.arrival
+                if self.recorder is not None:
+                    self.recorder.actor(f.arrival - self.t0, f)
+            self.frames_in += len(frames)
+            self.watchdog.frame_arrived(t_start)
+            t = clock.now()
+            out = self.reactor.push(frames[0].index, np.stack([f.pose for f in frames]))
+            tm["model"] = clock.now() - t
+            self._reactor_frames.extend(out)
+            if self.recorder is not None:
+                for k, pose in out:
+                    self.recorder.reactor(self._arrival.get(k, t) - self.t0, k, pose)
+            want = frames[-1].index - self.delay
+            pose = next((p for k, p in reversed(self._reactor_frames) if k == want), None)
+            if pose is not None:
+                t = clock.now()
+                frame = self.retarget(pose)
+                tm["retarget"] = clock.now() - t
+                if frame is not None:
+                    cmd_index = want
+                    self._root = (frame.root_pos, frame.root_quat)
+                else:
+                    self._event("retarget_failed", frame=want, error=self.retarget.last_error)
+            if self.placer is not None:
+                self._actor_pos = self.placer(frames[-1].pose)
+            for k in [k for k in self._arrival if k < frames[-1].index - 4 * self.reactor.r]:
+                del self._arrival[k]
+        now = clock.now()
+        target = self.watchdog(now, frame.q if frame is not None else None)
+        if target is None:
+            self._account(tm, t_start, frames)
+            return
+        t = clock.now()
+        q = self.safety(target)
+        t_cmd = clock.now()
+        tm["safety"] = t_cmd - t
+        latency = None
+        if cmd_index is not None and cmd_index in self._arrival:
+            latency = t_cmd - self._arrival[cmd_index]
+            self.latencies.append(latency)
+            self.late_commands += latency > self.latency_target
+        for s in self.sinks:
+            s.command(t_cmd, q, self._root[0], self._root[1], self._actor_pos)
+        tm["sinks"] = clock.now() - t_cmd
+        self.commands += 1
+        if self.recorder is not None:
+            t = clock.now()
+            self.recorder.command(t_cmd - self.t0, cmd_index, q,
+                                  np.concatenate([self._root[0], self._root[1]]),
+                                  None if latency is None else round(latency, 6),
+                                  {k: round(v * 1e3, 3) for k, v in tm.items()}, self.watchdog.state)
+            tm["record"] = clock.now() - t
+        self._account(tm, t_start, frames)
+
+    def _account(self, tm: dict, t_start: float, frames) -> None:
+        if not frames and not tm:
+            return
+        tm["tick"] = self.clock.now() - t_start
+        if frames and tm["tick"] > self.period:
+            self.deadline_misses += 1
+        for k, v in tm.items():
+            self.timings[k].append(v)
+
+    # -- summary -----------------------------------------------------------------------------
+    def report(self, sink_metrics: list[dict]) -> dict:
+        def pct(x):
+            if not x:
+                return None
+            a = np.asarray(x) * 1e3
+            return {"p50": round(float(np.percentile(a, 50)), 3), "p99": round(float(np.percentile(a, 99)), 3),
+                    "max": round(float(a.max()), 3), "n": len(a)}
+        return {
+            "stopped_by": self.stopped_by,
+            "seconds": round(self.clock.now() - self.t0, 3),
+            "virtual_time": bool(getattr(self.clock, "virtual", False)),
+            "frames_in": self.frames_in,
+            "commands": self.commands,
+            "latency_ms": pct(self.latencies),
+            "latency_target_ms": round(self.latency_target * 1e3, 1),
+            "late_commands": int(self.late_commands),
+            "deadline_ms": round(self.period * 1e3, 2),
+            "deadline_misses": int(self.deadline_misses),
+            "ticks_with_frames": self.ticks,
+            "stages_ms": {k: pct(self.timings[k]) for k in STAGES if self.timings.get(k)},
+            "source": self.source.stats(),
+            "safety": dict(self.safety.counts),
+            "retarget_failures": self.retarget.failures,
+            "segments": self.segments,
+            "events": self.events[:200],
+            "sinks": sink_metrics,
+        }
+
+
+def wall_clock_stamp() -> str:
+    return time.strftime("%Y-%m-%dT%H:%M:%S")

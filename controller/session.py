@@ -1,0 +1,187 @@
+"""Assemble a session from options: clock, source, model, retargeting, safety, watchdog,
+e-stop, sinks and recorder; run the loop; render the video. The commands `run`, `demo`
+and `bench loop` are thin layers over `run_session`."""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from controller.clock import RealClock, VirtualClock
+from controller.errors import ControllerError
+from controller.estop import EStop
+from controller.loop import LoopConfig, ReactionLoop, wall_clock_stamp
+from controller.safety import SafetyConfig, SafetyFilter
+from controller.watchdog import Watchdog, WatchdogConfig
+
+SINKS = ("sim", "dynamixel", "virtual")
+
+
+@dataclass
+class SessionOptions:
+    source: str
+    robot: str = "humanoid"
+    sinks: tuple[str, ...] = ("sim",)
+    port: str | None = None  # serial port of the real bus
+    baud: int = 2_000_000
+    bus_hz: float = 125.0
+    sim_hz: float = 125.0
+    takeover: bool = False
+    model: str | None = None  # None: the shipped weights
+    seed: int = 0
+    fast: bool = False  # virtual time (replays only)
+    keys: list[str] | None = None
+    loop_clip: bool = False
+    max_seconds: float | None = None
+    record: str | None = None
+    video: str | None = None
+    video_every: int = 1  # render every n-th loop frame
+    video_fast: bool = False  # small shadow map, no multisampling
+    width: int = 640
+    height: int = 480
+    actor_skeleton: object = None
+    keyboard: bool = False
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+    watchdog: WatchdogConfig = field(default_factory=WatchdogConfig)
+    model_obj: object = None  # an already built MARRS model (tests)
+
+
+def hardware() -> dict:
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {"cpu": cpu, "cores": os.cpu_count(), "machine": platform.machine(),
+            "os": f"{platform.system()} {platform.release()}", "python": platform.python_version(),
+            "load_average_1min": round(os.getloadavg()[0], 2)}
+
+
+def run_session(o: SessionOptions) -> tuple[dict, object]:
+    """Run one session; (report, the sink holding video frames or None)."""
+    from controller.reactor import ModelInfo, ReactorStage, load_model
+    from controller.robot import ActorPlacer, RetargetStage, rest_frame
+    from controller.sinks.recorder import Recorder
+    from controller.sources import open_source
+    from retarget.robots import load_robot
+    from sim.scene import build_scene
+
+    bad = [s for s in o.sinks if s not in SINKS]
+    if bad or not o.sinks:
+        raise ControllerError(f"unknown sink(s) {bad}; sinks are: {', '.join(SINKS)}")
+    if "dynamixel" in o.sinks and not o.port:
+        raise ControllerError("--sink dynamixel needs --port (e.g. /dev/ttyUSB0)")
+    if "dynamixel" in o.sinks and o.fast:
+        raise ControllerError("a real servo bus runs in real time; drop --fast")
+    if "virtual" in o.sinks and o.fast:
+        raise ControllerError("the virtual servo chain runs in real time; drop --fast")
+    clock = VirtualClock() if o.fast else RealClock()
+    robot = load_robot(o.robot)
+    if {"dynamixel", "virtual"} & set(o.sinks) and not robot.servos:
+        raise ControllerError(f"robot {robot.name!r} has no servo table; the bus sinks need one "
+                              "(use --robot op3)")
+    if o.model_obj is not None:
+        from marrs.model import count_parameters
+
+        model = o.model_obj
+        info = ModelInfo("given", True, model.r, count_parameters(model))
+    else:
+        model, info = load_model(o.model, seed=o.seed)
+    reactor = ReactorStage(model, seed=o.seed, reanchor=info.trained, untrained=not info.trained)
+    retarget = RetargetStage(robot)
+    rest = rest_frame(robot)
+    scale = retarget.root_scale
+    scene = build_scene(robot, actor=True, actor_scale=scale, skeleton=o.actor_skeleton,
+                        width=o.width, height=o.height)
+    placer = ActorPlacer(scale, o.actor_skeleton)
+    source = open_source(o.source, clock, keys=o.keys, loop=o.loop_clip)
+    sinks, video_sink = [], None
+    try:
+        if "sim" in o.sinks:
+            from controller.sinks.sim import SimSink
+
+            video_sink = SimSink(scene, control_hz=o.sim_hz, keep_frames=o.video is not None)
+            sinks.append(video_sink)
+        if "virtual" in o.sinks:
+            from controller.bus.servo_table import ServoTable
+            from controller.sinks.bus import VirtualRig
+
+            rig = VirtualRig(scene, ServoTable.from_robot(robot), rate_hz=o.bus_hz, baud=o.baud)
+            sinks.append(rig)
+            video_sink = video_sink or rig
+        if "dynamixel" in o.sinks:
+            from controller.bus import DynamixelBus
+            from controller.bus.servo_table import ServoTable
+            from controller.sinks.bus import BusSink
+
+            bus = DynamixelBus(o.port, o.baud, ServoTable.from_robot(robot), latency_ms=1.0).open()
+            sinks.append(BusSink(bus, rate_hz=o.bus_hz, takeover=o.takeover))
+        estop = EStop()
+        estop.install_signal()
+        if o.keyboard:
+            estop.watch_keys()
+        recorder = None
+        if o.record:
+            recorder = Recorder(o.record, {"robot": robot.name, "joint_names": list(robot.joint_names),
+                                           "fps": 30.0, "source": o.source, "model": info.path,
+                                           "model_trained": info.trained, "sinks": list(o.sinks),
+                                           "root_scale": scale, "started": wall_clock_stamp(),
+                                           "virtual_time": o.fast})
+        loop = ReactionLoop(source, reactor, retarget, sinks,
+                            SafetyFilter(robot.joint_limits, 1.0 / 30.0, o.safety),
+                            Watchdog(rest.q, o.watchdog), clock, rest, estop=estop,
+                            recorder=recorder, placer=placer,
+                            config=LoopConfig(max_seconds=o.max_seconds))
+        try:
+            report = loop.run()
+        finally:
+            estop.close()
+            if recorder is not None:
+                recorder.close({"stopped_by": loop.stopped_by, "commands": loop.commands})
+    finally:
+        source.close()
+        for s in sinks:
+            bus = getattr(s, "bus", None)
+            if bus is not None and not hasattr(s, "link"):
+                bus.close()
+    report = {"robot": robot.name, "model": info._asdict(), "sinks_used": list(o.sinks), **report}
+    if o.record:
+        report["recording"] = o.record
+    if o.video and video_sink is not None and video_sink.frames_qpos:
+        t = time.perf_counter()
+        write_session_video(scene, video_sink.frames_qpos, video_sink.frames_actor, o.video,
+                            o.width, o.height, every=o.video_every, fast=o.video_fast)
+        report["video_render_s"] = round(time.perf_counter() - t, 2)
+        report["video"] = o.video
+    return report, video_sink
+
+
+def write_session_video(scene, qpos, actor, path, width=640, height=480, fps=30.0, every: int = 1,
+                        fast: bool = False) -> str:
+    """Frames at the loop rate (30 Hz); `every` n-th of them (the video at fps / n). `fast`:
+    a small shadow map and no multisampling (software GL spends most of a frame on them)."""
+    from sim import render
+
+    qpos = np.asarray(qpos)[::every]
+    act = [a for a in actor if a is not None]
+    first = act[0] if act else None
+    actor = np.array([a if a is not None else first for a in actor])[::every] if first is not None else None
+    if fast:
+        scene.model.vis.quality.shadowsize = 1024
+        scene.model.vis.quality.offsamples = 0
+    cam = render.camera_for(render.scene_points(scene, qpos, actor))
+    return render.write_video(path, render.frames(scene, qpos, actor, width, height, camera=cam),
+                              fps=fps / every)
+
+
+def dump(report: dict, path: str | Path) -> None:
+    Path(path).write_text(json.dumps(report, indent=1, default=float) + "\n")

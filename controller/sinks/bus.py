@@ -1,0 +1,175 @@
+"""The Dynamixel sink: a thread that owns the bus cycle at the sink's rate (125 Hz), each
+cycle sending the interpolated goal and reading the servos back.
+
+`virtual_bus_sink` builds the "both at once" rig: the real SDK and driver talking, over a
+pseudo-terminal, to the virtual XM430 chain whose motors are the simulated robot's joints
+(sim/dxl/backend.py), root pinned to the retargeted root.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from contextlib import ExitStack
+
+import numpy as np
+
+from controller.bus import DynamixelBus
+from controller.bus.errors import BusError
+from controller.bus.servo_table import ServoTable
+from controller.errors import ControllerError
+from controller.interpolation import Interpolator
+from sim.dxl.backend import JointMount, MujocoBackend
+
+
+class BusSink:
+    name = "dynamixel"
+
+    def __init__(self, bus: DynamixelBus, rate_hz: float = 125.0, loop_hz: float = 30.0,
+                 takeover: bool = False, on_cycle=None):
+        self.bus, self.period, self.loop_period = bus, 1.0 / rate_hz, 1.0 / loop_hz
+        self.takeover = takeover
+        self.on_cycle = on_cycle  # called after each cycle (the virtual rig pins its root)
+        self.fault: str | None = None
+        self.cycles = 0
+        self.late_cycles = 0
+        self._err_sq, self._err_max, self._n = 0.0, 0.0, 0
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._prev_goal: np.ndarray | None = None
+        self.cycle_ms: list[float] = []
+
+    def start(self, q_rest, root_pos, root_quat, now: float) -> np.ndarray:
+        self.bus.check_models()
+        self.bus.configure(takeover=self.takeover)
+        state = self.bus.torque_on()  # holds the present pose
+        q0 = np.asarray(state.position, float)
+        self.interp = Interpolator(q0, self.loop_period)
+        self._thread = threading.Thread(target=self._run, name="bus-sink", daemon=True)
+        self._thread.start()
+        return q0
+
+    def command(self, now: float, q, root_pos, root_quat, actor=None) -> None:
+        # The bus thread samples on time.perf_counter(); commands are stamped on it too.
+        self.interp.push(time.perf_counter(), q)
+        self.last_root = (np.asarray(root_pos), np.asarray(root_quat))
+
+    def _run(self) -> None:
+        next_t = time.perf_counter()
+        while not self._stop.is_set():
+            t0 = time.perf_counter()
+            goal = self.interp.sample(t0)
+            try:
+                state = self.bus.cycle(goal)
+            except (BusError, ControllerError) as e:
+                self.fault = f"{type(e).__name__}: {e}"
+                return
+            t1 = time.perf_counter()
+            self.cycle_ms.append((t1 - t0) * 1e3)
+            if self._prev_goal is not None and state.fresh:
+                err = state.position - self._prev_goal  # the goal sent one cycle earlier
+                self._err_sq += float(np.mean(err**2))
+                self._err_max = max(self._err_max, float(np.abs(err).max()))
+                self._n += 1
+            self._prev_goal = goal
+            self.cycles += 1
+            if self.on_cycle is not None:
+                self.on_cycle(self)
+            next_t += self.period
+            if next_t < t1:
+                self.late_cycles += 1
+                next_t = t1 + self.period
+            self._stop.wait(max(0.0, next_t - time.perf_counter()))
+
+    def torque_off(self, now: float) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+        try:
+            self.bus.torque_off()
+        except BusError as e:
+            self.fault = self.fault or f"torque off: {e}"
+
+    def close(self) -> dict:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+        c = np.array(self.cycle_ms) if self.cycle_ms else np.zeros(1)
+        return {"sink": self.name, "rate_hz": 1.0 / self.period, "cycles": self.cycles,
+                "late_cycles": self.late_cycles, "fault": self.fault,
+                "cycle_ms_p50": round(float(np.percentile(c, 50)), 3),
+                "cycle_ms_p99": round(float(np.percentile(c, 99)), 3),
+                "tracking_rms_rad": float(np.sqrt(self._err_sq / max(self._n, 1))),
+                "tracking_max_rad": self._err_max, "driver": dict(self.bus.stats)}
+
+
+class PinnedBackend(MujocoBackend):
+    """The simulated joints behind the virtual servos, with the robot's root held on the
+    latest commanded root pose at every backend step (the bus drives joints only)."""
+
+    def __init__(self, physics, mounts):
+        super().__init__(physics.model, physics.data, mounts)
+        self.physics = physics
+        self.root: tuple[np.ndarray, np.ndarray] | None = None
+        self.lock = threading.Lock()
+
+    def step(self, now, setpoints):
+        with self.lock:
+            if self.root is not None:
+                self.physics.pin_root(*self.root)
+            return super().step(now, setpoints)
+
+
+class VirtualRig:
+    """Scene physics + virtual chain + VirtualBus (pty) + DynamixelBus + BusSink."""
+
+    def __init__(self, scene, table: ServoTable, rate_hz: float = 125.0, loop_hz: float = 30.0,
+                 baud: int = 2_000_000, wire_timing: bool = True):
+        from sim.dxl import VirtualBus, VirtualChain
+        from sim.physics import Physics
+
+        self.scene = scene
+        self.physics = Physics(scene.model, scene.robot)
+        mounts = {r.id: JointMount(r.joint, r.direction, r.zero_offset) for r in table}
+        self.backend = PinnedBackend(self.physics, mounts)
+        self.chain = VirtualChain(table.ids, backend=self.backend, return_delay=1)
+        self._stack = ExitStack()
+        self.link = self._stack.enter_context(VirtualBus(self.chain, baud=baud if wire_timing else None))
+        self.bus = self._stack.enter_context(DynamixelBus(self.link.path, baud, table, latency_ms=5.0,
+                                                          log=lambda m: None))
+        self.sink = BusSink(self.bus, rate_hz, loop_hz)
+        self.sink.name = "dynamixel (virtual chain backed by MuJoCo)"
+        self.frames_qpos: list[np.ndarray] = []
+        self.frames_actor: list = []
+        self.fault = None
+
+    # The loop talks to the rig as to any sink.
+    def start(self, q_rest, root_pos, root_quat, now):
+        p = self.physics
+        with self.backend.lock:
+            p.set_joint_positions(q_rest)
+            p.set_controls(q_rest)
+            p.pin_root(root_pos, root_quat)
+            self.backend.root = (np.asarray(root_pos), np.asarray(root_quat))
+            p.forward()
+        # the virtual servos start where the simulated joints are
+        self.chain.update(time.perf_counter())
+        return self.sink.start(q_rest, root_pos, root_quat, now)
+
+    def command(self, now, q, root_pos, root_quat, actor=None):
+        self.sink.command(now, q, root_pos, root_quat, actor)
+        with self.backend.lock:
+            self.backend.root = (np.asarray(root_pos), np.asarray(root_quat))
+            if actor is not None and self.scene.has_actor:
+                self.physics.set_mocap(*self.scene.actor_mocap(actor))
+            self.frames_qpos.append(self.physics.qpos())
+        self.frames_actor.append(None if actor is None else np.asarray(actor))
+        self.fault = self.sink.fault
+
+    def torque_off(self, now):
+        self.sink.torque_off(now)
+
+    def close(self) -> dict:
+        out = self.sink.close()
+        self._stack.close()
+        return out

@@ -1,0 +1,159 @@
+"""The session recorder: one JSON object per line, appended as the session runs.
+
+Kinds: "header" (robot, joint names, fps, source, model), "actor" (a frame in, with its
+arrival time), "reactor" (a generated frame), "command" (the safe joint command sent, root
+pose, latency and per-stage timings), "event" (watchdog, e-stop, errors, source problems)
+and "end" (final counters). Arrays are base64 float32. Every record is one write() to the
+file (unbuffered), so a killed process loses nothing written; os.fsync runs at least once
+a second, so a power cut loses at most the last second. A torn last line is skipped when
+reading.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import os
+import threading
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from controller.errors import ControllerError
+
+FORMAT = "reactor-recording"
+VERSION = 1
+
+
+def _b64(a: np.ndarray) -> str:
+    return base64.b64encode(np.ascontiguousarray(a, "<f4").tobytes()).decode()
+
+
+def _unb64(s: str, shape) -> np.ndarray:
+    return np.frombuffer(base64.b64decode(s), "<f4").reshape(shape)
+
+
+class Recorder:
+    def __init__(self, path: str | Path, header: dict[str, Any], fsync_every: float = 1.0):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._dirty = False
+        self.write({"kind": "header", "format": FORMAT, "version": VERSION, **header})
+        self._sync = threading.Thread(target=self._fsync_loop, args=(fsync_every,),
+                                      name="recorder-fsync", daemon=True)
+        self._sync.start()
+
+    def write(self, record: dict[str, Any]) -> None:
+        line = (json.dumps(record, separators=(",", ":"), default=_default) + "\n").encode()
+        with self._lock:
+            if self._fd < 0:
+                return
+            os.write(self._fd, line)
+            self._dirty = True
+
+    def actor(self, t: float, frame) -> None:
+        self.write({"kind": "actor", "t": round(t, 6), "i": frame.index, "seq": frame.seq,
+                    "filled": frame.filled, "pose": _b64(frame.pose)})
+
+    def reactor(self, t: float, index: int, pose: np.ndarray) -> None:
+        self.write({"kind": "reactor", "t": round(t, 6), "i": index, "pose": _b64(pose)})
+
+    def command(self, t: float, index: int | None, q: np.ndarray, root: np.ndarray,
+                latency: float | None, stages: dict[str, float], state: str) -> None:
+        self.write({"kind": "command", "t": round(t, 6), "i": index, "q": _b64(q),
+                    "root": np.round(root, 6).tolist(), "latency": latency, "stages": stages,
+                    "state": state})
+
+    def event(self, t: float, what: str, **info) -> None:
+        self.write({"kind": "event", "t": round(t, 6), "what": what, **info})
+
+    def _fsync_loop(self, every: float) -> None:
+        while not self._stop.wait(every):
+            self._flush()
+
+    def _flush(self) -> None:
+        with self._lock:
+            if self._fd >= 0 and self._dirty:
+                os.fsync(self._fd)
+                self._dirty = False
+
+    def close(self, summary: dict[str, Any] | None = None) -> None:
+        if self._fd < 0:
+            return
+        self.write({"kind": "end", **(summary or {})})
+        self._stop.set()
+        self._sync.join(timeout=2.0)
+        self._flush()
+        with self._lock:
+            os.close(self._fd)
+            self._fd = -1
+
+
+def _default(x):
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    raise TypeError(f"cannot record {type(x).__name__}")
+
+
+class Recording(NamedTuple):
+    header: dict
+    actor: np.ndarray  # (T, 56, 3)
+    actor_t: np.ndarray  # (T,) [s] arrival
+    reactor: np.ndarray  # (R, 56, 3)
+    q: np.ndarray  # (N, n) commands [rad]
+    q_t: np.ndarray  # (N,) [s]
+    root: np.ndarray  # (N, 7) root position [m] and quaternion (w, x, y, z)
+    latency: list  # (N,) [s] or None
+    events: list[dict]
+    end: dict | None  # None: the session did not end cleanly
+    torn: bool  # the last line was cut short (a crash mid-write)
+
+
+def read_recording(path: str | Path) -> Recording:
+    path = Path(path)
+    try:
+        lines = path.read_bytes().split(b"\n")
+    except OSError as e:
+        raise ControllerError(f"{path}: cannot read the recording ({e})") from None
+    header, end, torn = None, None, False
+    actor, actor_t, reactor, q, q_t, root, lat, events = [], [], [], [], [], [], [], []
+    for n, raw in enumerate(lines):
+        if not raw.strip():
+            continue
+        try:
+            r = json.loads(raw)
+        except json.JSONDecodeError:
+            if n >= len(lines) - 2:  # the torn tail of a killed session
+                torn = True
+                break
+            raise ControllerError(f"{path}:{n + 1}: not a recording line") from None
+        kind = r.get("kind")
+        if kind == "header":
+            header = r
+        elif kind == "actor":
+            actor.append(_unb64(r["pose"], (56, 3)))
+            actor_t.append(r["t"])
+        elif kind == "reactor":
+            reactor.append(_unb64(r["pose"], (56, 3)))
+        elif kind == "command":
+            q.append(_unb64(r["q"], (-1,)))
+            q_t.append(r["t"])
+            root.append(r["root"])
+            lat.append(r.get("latency"))
+        elif kind == "event":
+            events.append(r)
+        elif kind == "end":
+            end = r
+    if header is None or header.get("format") != FORMAT:
+        raise ControllerError(f"{path}: not a {FORMAT} file (no header line)")
+    n = len(header.get("joint_names", [])) or (len(q[0]) if q else 0)
+    return Recording(header, np.array(actor, np.float32).reshape(-1, 56, 3), np.array(actor_t),
+                     np.array(reactor, np.float32).reshape(-1, 56, 3),
+                     np.array(q, np.float32).reshape(-1, n), np.array(q_t),
+                     np.array(root, float).reshape(-1, 7), lat, events, end, torn)

@@ -1,0 +1,85 @@
+"""The MuJoCo sink: the robot in physics under position control, root pinned to the
+retargeted root; commands interpolated to `control_hz` (125 Hz, 4 physics steps each at
+500 Hz). Physics catches up with the loop clock on each command (at most `max_catchup`
+[s] at once, so a stalled host does not make it spin). Keeps the configuration and the
+actor's joint positions at every command for the video, and the tracking error."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from controller.interpolation import Interpolator
+from sim.metrics import MetricsRecorder
+from sim.physics import Physics
+from sim.simulate import substeps
+
+
+class SimSink:
+    name = "sim"
+
+    def __init__(self, scene, control_hz: float = 125.0, loop_hz: float = 30.0,
+                 max_catchup: float = 0.25, keep_frames: bool = True):
+        self.scene, self.robot = scene, scene.robot
+        self.physics = Physics(scene.model, scene.robot)
+        self.dt_ctrl = 1.0 / control_hz
+        self.n_sub = substeps(self.physics.timestep, self.dt_ctrl)
+        self.loop_period = 1.0 / loop_hz
+        self.max_catchup = max_catchup
+        self.keep_frames = keep_frames
+        self.frames_qpos: list[np.ndarray] = []
+        self.frames_actor: list[np.ndarray | None] = []
+        self.fault: str | None = None
+        self.limp = False
+        self.ticks = 0
+
+    def start(self, q_rest, root_pos, root_quat, now: float) -> np.ndarray:
+        p = self.physics
+        p.set_joint_positions(q_rest)
+        p.pin_root(root_pos, root_quat)
+        p.set_controls(q_rest)
+        p.forward()
+        self.q_interp = Interpolator(q_rest, self.loop_period)
+        self.root_interp = Interpolator(np.concatenate([root_pos, root_quat]), self.loop_period)
+        self.metrics = MetricsRecorder(self.scene, p, free=False)
+        self.t = now
+        return p.joint_positions()
+
+    def command(self, now: float, q, root_pos, root_quat, actor=None) -> None:
+        self._advance(now)
+        self.q_interp.push(now, q)
+        self.root_interp.push(now, np.concatenate([root_pos, root_quat]))
+        if actor is not None and self.scene.has_actor:
+            self.physics.set_mocap(*self.scene.actor_mocap(actor))
+        if self.keep_frames:
+            self.physics.forward()
+            self.frames_qpos.append(self.physics.qpos())
+            self.frames_actor.append(None if actor is None else np.asarray(actor))
+
+    def _advance(self, now: float) -> None:
+        p = self.physics
+        if now - self.t > self.max_catchup:
+            self.t = now - self.max_catchup
+        while self.t + self.dt_ctrl <= now:
+            self.t += self.dt_ctrl
+            q = self.q_interp.sample(self.t)
+            root = self.root_interp.sample(self.t)
+            quat = root[3:] / np.linalg.norm(root[3:])
+            p.set_controls(p.joint_positions() if self.limp else q)
+            for _ in range(self.n_sub):
+                p.pin_root(root[:3], quat)
+                p.step()
+            p.pin_root(root[:3], quat)
+            p.forward()
+            if not self.limp:
+                self.metrics.update(q, self.n_sub * p.timestep)
+            self.ticks += 1
+
+    def torque_off(self, now: float) -> None:
+        self._advance(now)
+        self.limp = True  # actuators follow the joints: no torque, only damping
+
+    def close(self) -> dict:
+        m = self.metrics.result().as_dict()
+        return {"sink": self.name, "control_hz": 1.0 / self.dt_ctrl, "ticks": self.ticks,
+                "tracking_rms_rad": m["tracking_rms"], "tracking_max_rad": m["tracking_max"],
+                "limit_hit_ticks": m["limit_hit_ticks"], "self_collision_ticks": m["self_collision_ticks"]}

@@ -1,0 +1,139 @@
+"""The actor frame on the wire: a versioned binary packet and a JSON variant.
+
+Binary (little-endian), 20-byte header then the payload:
+
+    offset size  field
+    0      4     magic  b"RXAF"
+    4      1     version (1)
+    5      1     kind: 0 = frame, 1 = e-stop, 2 = end of stream
+    6      2     reserved (0)
+    8      4     sequence number (uint32, +1 per frame)
+    12     8     timestamp (float64, sender's clock [s])
+    20     672   frame only: 56 x 3 float32, ReGenNet rows (55 axis-angle [rad] + root [m])
+
+JSON (one UTF-8 object per datagram, first byte "{"):
+
+    {"v": 1, "seq": 12, "t": 0.4, "pose": [[x, y, z], ... 56 rows]}
+    {"v": 1, "cmd": "estop"}      {"v": 1, "cmd": "end"}
+
+`decode` validates everything (size, magic, version, kind, shape, finite, plausible ranges)
+and raises `BadPacket` with a short `reason` that the source counts.
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+from typing import NamedTuple
+
+import numpy as np
+
+from controller.errors import ControllerError
+from marrs.skeleton import N_JOINTS, N_ROWS
+
+MAGIC = b"RXAF"
+VERSION = 1
+HEADER = struct.Struct("<4sBBHId")  # magic, version, kind, reserved, seq, timestamp
+FRAME_BYTES = HEADER.size + N_ROWS * 3 * 4  # 692
+KIND_FRAME, KIND_ESTOP, KIND_END = 0, 1, 2
+KINDS = {KIND_FRAME: "frame", KIND_ESTOP: "estop", KIND_END: "end"}
+MAX_ROTATION = 2.0 * np.pi + 1e-3  # [rad] an axis-angle longer than a full turn is junk
+MAX_ROOT_DISTANCE = 100.0  # [m] root from the world origin
+MAX_DATAGRAM = 65_507
+
+# Every reason a packet can be rejected for (the source keeps one counter each).
+REASONS = ("size", "magic", "version", "kind", "json", "shape", "nonfinite", "range")
+
+
+class BadPacket(ControllerError):
+    def __init__(self, reason: str, detail: str):
+        super().__init__(f"{reason}: {detail}")
+        self.reason = reason
+
+
+class Packet(NamedTuple):
+    kind: str  # "frame" | "estop" | "end"
+    seq: int
+    timestamp: float  # [s] sender's clock
+    pose: np.ndarray | None  # (56, 3) float32 for frames
+
+
+def encode(seq: int, timestamp: float, pose: np.ndarray) -> bytes:
+    pose = np.ascontiguousarray(pose, dtype="<f4")
+    if pose.shape != (N_ROWS, 3):
+        raise ControllerError(f"a frame must have shape ({N_ROWS}, 3), got {pose.shape}")
+    return HEADER.pack(MAGIC, VERSION, KIND_FRAME, 0, seq & 0xFFFFFFFF, timestamp) + pose.tobytes()
+
+
+def encode_command(kind: int, seq: int = 0, timestamp: float = 0.0) -> bytes:
+    if kind not in (KIND_ESTOP, KIND_END):
+        raise ControllerError(f"unknown command kind {kind}; kinds are {KIND_ESTOP} (estop), "
+                              f"{KIND_END} (end)")
+    return HEADER.pack(MAGIC, VERSION, kind, 0, seq & 0xFFFFFFFF, timestamp)
+
+
+def encode_json(seq: int, timestamp: float, pose: np.ndarray) -> bytes:
+    return json.dumps({"v": VERSION, "seq": seq, "t": timestamp,
+                       "pose": np.asarray(pose, float).round(6).tolist()}).encode()
+
+
+def check_pose(pose: np.ndarray) -> np.ndarray:
+    if pose.shape != (N_ROWS, 3):
+        raise BadPacket("shape", f"pose has shape {pose.shape}, expected ({N_ROWS}, 3)")
+    if not np.isfinite(pose).all():
+        row = int(np.argwhere(~np.isfinite(pose))[0][0])
+        raise BadPacket("nonfinite", f"row {row} is not finite")
+    norms = np.linalg.norm(pose[:N_JOINTS], axis=1)
+    if norms.max() > MAX_ROTATION:
+        raise BadPacket("range", f"row {int(norms.argmax())} rotates {norms.max():.3g} rad > 2 pi")
+    if np.linalg.norm(pose[N_JOINTS]) > MAX_ROOT_DISTANCE:
+        raise BadPacket("range", f"root {pose[N_JOINTS].tolist()} is more than "
+                                 f"{MAX_ROOT_DISTANCE} m from the origin")
+    return pose
+
+
+def decode(data: bytes) -> Packet:
+    if data[:1] == b"{":
+        return _decode_json(data)
+    if len(data) < HEADER.size:
+        raise BadPacket("size", f"{len(data)} bytes, shorter than the {HEADER.size}-byte header")
+    magic, version, kind, _, seq, ts = HEADER.unpack_from(data)
+    if magic != MAGIC:
+        raise BadPacket("magic", f"magic {magic!r}, expected {MAGIC!r}")
+    if version != VERSION:
+        raise BadPacket("version", f"version {version}, this controller speaks {VERSION}")
+    if kind not in KINDS:
+        raise BadPacket("kind", f"kind {kind}; kinds are {KINDS}")
+    if kind != KIND_FRAME:
+        return Packet(KINDS[kind], seq, ts, None)
+    if len(data) != FRAME_BYTES:
+        raise BadPacket("size", f"frame of {len(data)} bytes, expected {FRAME_BYTES}")
+    if not np.isfinite(ts):
+        raise BadPacket("nonfinite", "timestamp is not finite")
+    pose = np.frombuffer(data, "<f4", offset=HEADER.size).reshape(N_ROWS, 3)
+    return Packet("frame", seq, ts, check_pose(pose.astype(np.float32)))
+
+
+def _decode_json(data: bytes) -> Packet:
+    try:
+        doc = json.loads(data.decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise BadPacket("json", f"not JSON ({e})") from None
+    if not isinstance(doc, dict):
+        raise BadPacket("json", f"expected an object, got {type(doc).__name__}")
+    if doc.get("v") != VERSION:
+        raise BadPacket("version", f"version {doc.get('v')!r}, this controller speaks {VERSION}")
+    if "cmd" in doc:
+        if doc["cmd"] not in ("estop", "end"):
+            raise BadPacket("kind", f"command {doc['cmd']!r}; commands are 'estop', 'end'")
+        return Packet(doc["cmd"], int(doc.get("seq", 0)), float(doc.get("t", 0.0)), None)
+    try:
+        seq, ts = int(doc["seq"]), float(doc["t"])
+        pose = np.asarray(doc["pose"], dtype=np.float32)
+    except (KeyError, TypeError, ValueError) as e:
+        raise BadPacket("json", f"a frame needs 'seq', 't' and 'pose' ({e})") from None
+    if not 0 <= seq <= 0xFFFFFFFF:
+        raise BadPacket("range", f"sequence number {seq} outside 0..2^32-1")
+    if not np.isfinite(ts):
+        raise BadPacket("nonfinite", "timestamp is not finite")
+    return Packet("frame", seq, ts, check_pose(pose))

@@ -1,0 +1,101 @@
+"""Replay a clip's actor as a stream: ReGenNet HDF5, NPZ/NPY, or one of our recordings.
+
+Frames "arrive" at `fps` on the loop's clock (real time, or virtual time that skips the
+waits); they pass through the same sequencer as network frames.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from controller.errors import ControllerError
+from controller.sources.frame import Packet, check_pose
+from controller.sources.sequencer import ActorFrame, Sequencer
+from marrs.skeleton import N_ROWS
+
+
+def load_actor(path: str | Path, keys: list[str] | None = None) -> tuple[np.ndarray, list[tuple[str, int]]]:
+    """Actor frames (T, 56, 3) float32 of a clip file and its parts [(key, frames)]; several
+    HDF5 keys are played one after the other."""
+    p = Path(path)
+    if not p.exists():
+        raise ControllerError(f"{p}: no such clip file")
+    suf = p.suffix.lower()
+    if suf in (".h5", ".hdf5"):
+        from marrs.data.regennet import list_keys, read_clip
+
+        keys = keys or list_keys(p)[:1]
+        clips = [read_clip(p, k).actor for k in keys]
+        return np.concatenate(clips).astype(np.float32), [(k, len(c)) for k, c in zip(keys, clips, strict=True)]
+    if suf in (".npz", ".npy"):
+        data = np.load(p)
+        if suf == ".npz":
+            name = "actor" if "actor" in data.files else data.files[0]
+            a = data[name]
+        else:
+            a = data
+        if a.ndim == 3 and a.shape[1:] == (N_ROWS, 6):
+            a = a[..., 0:3]
+        if a.ndim != 3 or a.shape[1:] != (N_ROWS, 3):
+            raise ControllerError(f"{p}: array of shape {a.shape}; expected [T, 56, 3] or [T, 56, 6]")
+        return a.astype(np.float32), [(p.stem, len(a))]
+    if suf == ".jsonl" or p.name.endswith(".rec"):
+        from controller.sinks.recorder import read_recording
+
+        a = read_recording(p).actor
+        if not len(a):
+            raise ControllerError(f"{p}: the recording holds no actor frames")
+        return a, [(p.stem, len(a))]
+    raise ControllerError(f"{p}: unknown clip format {suf!r}; use .h5, .npz, .npy or a recording (.jsonl)")
+
+
+class FileSource:
+    """Frames of `actor (T, 56, 3)` at `fps`, starting when first polled."""
+
+    def __init__(self, actor: np.ndarray, clock, fps: float = 30.0, loop: bool = False,
+                 name: str = "file"):
+        for i, pose in enumerate(actor):
+            try:
+                check_pose(np.asarray(pose))
+            except ControllerError as e:
+                raise ControllerError(f"{name}: frame {i}: {e}") from None
+        self.actor, self.clock, self.fps, self.loop, self.name = actor, clock, fps, loop, name
+        self.sequencer = Sequencer()
+        self.ended = False
+        self.estop_requested = False
+        self._i = 0
+        self._t0: float | None = None
+
+    def _due(self) -> float:
+        return self._t0 + self._i / self.fps
+
+    def poll(self, timeout: float) -> list[ActorFrame]:
+        """The frames due by now; else waits up to `timeout` [s] for the next one."""
+        if self._t0 is None:
+            self._t0 = self.clock.now()
+        out: list[ActorFrame] = []
+        while not self.ended:
+            if self._i >= len(self.actor) and not self.loop:
+                self.ended = True
+                break
+            due = self._due()
+            now = self.clock.now()
+            if due > now:
+                if out or due > now + timeout:
+                    break
+                self.clock.sleep_until(due)
+            k = self._i % len(self.actor)
+            pkt = Packet("frame", self._i, due, self.actor[k])
+            out += self.sequencer.accept(pkt, due)  # due time = arrival; a busy loop finds it queued
+            self._i += 1
+        if not out and not self.ended:
+            self.clock.sleep_until(self.clock.now() + timeout)
+        return out
+
+    def stats(self) -> dict:
+        return {"source": self.name, **dict(self.sequencer.counts)}
+
+    def close(self) -> None:
+        pass

@@ -1,0 +1,95 @@
+"""The network stream: actor frames as UDP datagrams (controller/sources/frame.py).
+
+A receiver thread reads datagrams, stamps each with its arrival time, validates and
+sequences it, and queues the frames; `poll` hands them to the loop. Rejected packets are
+counted by reason. Binds to 127.0.0.1 unless told otherwise.
+"""
+
+from __future__ import annotations
+
+import socket
+import threading
+import time
+from collections import Counter, deque
+
+from controller.errors import ControllerError
+from controller.sources.frame import MAX_DATAGRAM, BadPacket, decode
+from controller.sources.sequencer import ActorFrame, Sequencer
+
+
+def parse_address(text: str, default_host: str = "127.0.0.1") -> tuple[str, int]:
+    """'HOST:PORT', ':PORT' or 'PORT' -> (host, port)."""
+    host, _, port = text.rpartition(":")
+    try:
+        p = int(port)
+    except ValueError:
+        raise ControllerError(f"address {text!r}: the port must be a number (HOST:PORT)") from None
+    if not 0 <= p <= 65535:
+        raise ControllerError(f"address {text!r}: port {p} outside 0..65535")
+    return host or default_host, p
+
+
+class UdpSource:
+    def __init__(self, host: str = "127.0.0.1", port: int = 9000, sequencer: Sequencer | None = None,
+                 clock=None):
+        self.sequencer = sequencer or Sequencer()
+        self.rejected: Counter[str] = Counter()
+        self.ended = False
+        self.estop_requested = False
+        self.name = f"udp://{host}:{port}"
+        self._now = clock.now if clock is not None else time.perf_counter
+        self._frames: deque[ActorFrame] = deque()
+        self._cond = threading.Condition()
+        self._stop = threading.Event()
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        try:
+            self.sock.bind((host, port))
+        except OSError as e:
+            self.sock.close()
+            raise ControllerError(f"cannot listen on udp://{host}:{port} ({e})") from None
+        self.address = self.sock.getsockname()
+        self.sock.settimeout(0.05)
+        self._thread = threading.Thread(target=self._receive, name="udp-source", daemon=True)
+        self._thread.start()
+
+    def _receive(self) -> None:
+        while not self._stop.is_set():
+            try:
+                data = self.sock.recv(MAX_DATAGRAM)
+            except TimeoutError:
+                continue
+            except OSError:
+                break
+            arrival = self._now()
+            try:
+                pkt = decode(data)
+            except BadPacket as e:
+                self.rejected[e.reason] += 1
+                continue
+            with self._cond:
+                if pkt.kind == "estop":
+                    self.estop_requested = True
+                elif pkt.kind == "end":
+                    self.ended = True
+                else:
+                    self._frames.extend(self.sequencer.accept(pkt, arrival))
+                self._cond.notify_all()
+
+    def poll(self, timeout: float) -> list[ActorFrame]:
+        """Every frame queued by now; waits up to `timeout` [s] for one when none is."""
+        with self._cond:
+            if not self._frames and not self.ended and not self.estop_requested:
+                self._cond.wait(timeout)
+            out = list(self._frames)
+            self._frames.clear()
+        return out
+
+    def stats(self) -> dict:
+        return {"source": self.name, **dict(self.sequencer.counts),
+                "rejected": dict(self.rejected), "rejected_total": sum(self.rejected.values())}
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=1.0)
+        self.sock.close()
