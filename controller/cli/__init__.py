@@ -22,6 +22,9 @@ GROUPS = [
     "controller.cli.train",
     "controller.cli.generate",
     "controller.cli.eval",
+    "controller.cli.run",
+    "controller.cli.send",
+    "controller.cli.replay",
 ]
 
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import importlib
 
-BENCHES = ["controller.cli.bench_retarget", "controller.cli.bench_model"]
+BENCHES = ["controller.cli.bench_retarget", "controller.cli.bench_model", "controller.cli.bench_loop"]
 
 
 def register(subparsers) -> None:
