@@ -43,35 +43,21 @@ def shape_vector(name: str) -> np.ndarray:
 def finger_rotations(shape: np.ndarray, side: str) -> dict[int, np.ndarray]:
     """Local axis-angle per finger joint for shape vectors `(T, 7)`; {row: (T, 3)}."""
     s = 1.0 if side == "left" else -1.0
+    t = len(shape)
+    aa = np.zeros((t, 5, 3, 3))  # (T, finger, segment, xyz); thumb last
+    aa[:, :4, :, 2] = -s * shape[:, :4, None] * CURL_ANGLES
+    aa[:, 4, :, 0] = shape[:, 4:5] * THUMB_ANGLES  # folds the thumb toward the palm (-y)
+    aa[:, 4, 0, 1] = s * shape[:, 6] * 0.6  # swings it across toward the fingers
+    # First segments of the four fingers: spread (about y) then curl (about z), composed
+    # so neither distorts the other.
+    spread = np.zeros((t, 4, 3))
+    spread[..., 1] = -s * np.array([SPREAD_SIGN[f] for f in FOUR]) * shape[:, 5:6] * 0.5
+    aa[:, :4, 0] = matrix_to_axis_angle(axis_angle_to_matrix(spread) @ axis_angle_to_matrix(aa[:, :4, 0]))
     out: dict[int, np.ndarray] = {}
-    spread = shape[:, 5]
-    for k, finger in enumerate(FOUR):
-        curl = shape[:, k]
+    for k, finger in enumerate(FOUR + ("thumb",)):
         for seg in range(3):
-            aa = np.zeros((len(curl), 3))
-            aa[:, 2] = -s * curl * CURL_ANGLES[seg]
-            if seg == 0:
-                aa[:, 1] = s * SPREAD_SIGN[finger] * spread * 0.5
-            out[JOINT_INDEX[f"{side}_{finger}{seg + 1}"]] = _compose(aa, seg == 0)
-    curl, opp = shape[:, 4], shape[:, 6]
-    for seg in range(3):
-        aa = np.zeros((len(curl), 3))
-        aa[:, 0] = curl * THUMB_ANGLES[seg]  # folds the thumb toward the palm (-y)
-        if seg == 0:
-            aa[:, 1] = s * opp * 0.6  # swings it across toward the fingers
-        out[JOINT_INDEX[f"{side}_thumb{seg + 1}"]] = aa
+            out[JOINT_INDEX[f"{side}_{finger}{seg + 1}"]] = aa[:, k, seg]
     return out
-
-
-def _compose(aa: np.ndarray, first: bool) -> np.ndarray:
-    if not first:
-        return aa
-    # Spread (about y) then curl (about z): compose the two so neither distorts the other.
-    spread = np.zeros_like(aa)
-    spread[:, 1] = aa[:, 1]
-    curl = np.zeros_like(aa)
-    curl[:, 2] = aa[:, 2]
-    return matrix_to_axis_angle(axis_angle_to_matrix(spread) @ axis_angle_to_matrix(curl))
 
 
 def blend(t: np.ndarray, keys: list[tuple[float, str]], transition: float = 0.25) -> np.ndarray:
