@@ -41,6 +41,18 @@ def test_train_evaluator_then_quick_eval(tmp_path, capsys):
     assert "| Method | FID↓ (train) | Acc.↑ (train)" in md and "| Mirror actor |" in md
     assert (tmp_path / "img" / "eval_accuracy.png").exists()
 
+    other = dict(res, rows={"Other": res["rows"]["Mirror actor"]})
+    (tmp_path / "other.json").write_text(json.dumps(other))
+    assert main(["eval", "merge", str(out.with_suffix(".json")), str(tmp_path / "other.json"),
+                 "--out", str(tmp_path / "merged")]) == 0
+    merged = json.loads((tmp_path / "merged.json").read_text())
+    assert list(merged["rows"])[-1] == "Other" and len(merged["rows"]) == 6
+    other["protocol"] = dict(res["protocol"], samples=999)
+    (tmp_path / "bad.json").write_text(json.dumps(other))
+    capsys.readouterr()
+    assert main(["eval", "merge", str(out.with_suffix(".json")), str(tmp_path / "bad.json")]) == 2
+    assert "cannot share a table" in capsys.readouterr().err
+
 
 def test_eval_reports_unknown_rows(tmp_path, capsys):
     write_tiny_dataset(tmp_path / "data", clips=4, frames=30)

@@ -5,6 +5,7 @@ dataset in the ReGenNet layout, and `reactor eval train-evaluator` for the evalu
     reactor eval --rows real,nn,mirror                    # the full 20 x 1000 protocol
     reactor eval --rows real --model runs/nano/generator/best --model offline=runs/off/generator/best@offline
     reactor eval train-evaluator --data build/synth/xsub.train.h5 --out marrs/weights/evaluator
+    reactor eval merge build/eval/references.json build/eval/nano.json --out docs/results_table
 """
 
 from __future__ import annotations
@@ -54,6 +55,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--limit", type=int, default=None, help="only the first LIMIT clips per split")
     t.add_argument("--threads", type=int, default=None, help="torch threads")
     t.set_defaults(func=run_train)
+    mg = st.add_parser("merge", help="one table from several `reactor eval` JSON files (same protocol)",
+                       description="Rows evaluated in separate runs see the same draws when protocol, data "
+                                   "and evaluator match (draws depend on the seed, split and repeat only); "
+                                   "this joins them into one table.")
+    mg.add_argument("json", nargs="+", help="results JSON files, rows kept in this order")
+    mg.add_argument("--out", default="build/eval/merged", help="output stem (default: build/eval/merged)")
+    mg.add_argument("--plots", default=None, help="folder for per-class PNG bar charts")
+    mg.set_defaults(func=run_merge)
 
 
 def _threads(n: int | None) -> None:
@@ -71,6 +80,43 @@ def run_train(args: argparse.Namespace) -> int:
                                              lr=args.lr, seed=args.seed, limit=args.limit))
     print(json.dumps(meta["real_accuracy"], indent=1))
     print(f"wrote {args.out}")
+    return 0
+
+
+def _write(results: dict, out: Path, plots: str | None) -> None:
+    from marrs.eval import report
+
+    out.parent.mkdir(parents=True, exist_ok=True)
+    md = report.markdown(results)
+    out.with_suffix(".md").write_text(md)
+    out.with_suffix(".json").write_text(json.dumps(results, indent=1) + "\n")
+    print(md)
+    if plots:
+        from marrs.eval.plot import result_plots
+
+        for f in result_plots(results, plots):
+            print(f"wrote {f}")
+    print(f"wrote {out.with_suffix('.md')} and {out.with_suffix('.json')}")
+
+
+def run_merge(args: argparse.Namespace) -> int:
+    from marrs.eval.errors import EvalError
+
+    docs = [json.loads(Path(f).read_text()) for f in args.json]
+    base = docs[0]
+    for f, d in zip(args.json[1:], docs[1:], strict=True):
+        for key in ("protocol", "data"):
+            if d[key] != base[key]:
+                raise EvalError(f"{f}: {key} {d[key]} differs from {args.json[0]}'s {base[key]}; rows of "
+                                f"different protocols cannot share a table")
+        if d["evaluator"].get("checkpoint") != base["evaluator"].get("checkpoint"):
+            raise EvalError(f"{f}: evaluated with {d['evaluator'].get('checkpoint')}, {args.json[0]} with "
+                            f"{base['evaluator'].get('checkpoint')}")
+    merged = {**base, "rows": {}, "wall_s": round(sum(d["wall_s"] for d in docs), 1),
+              "merged_from": [str(f) for f in args.json]}
+    for d in docs:
+        merged["rows"].update(d["rows"])
+    _write(merged, Path(args.out), args.plots)
     return 0
 
 
@@ -102,7 +148,7 @@ def run(args: argparse.Namespace) -> int:
     _threads(args.threads)
     import dataclasses
 
-    from marrs.eval import checkpoint, protocol, report
+    from marrs.eval import checkpoint, protocol
     from marrs.eval.clipset import ClipSet
     from marrs.eval.errors import EvalError
 
@@ -119,16 +165,5 @@ def run(args: argparse.Namespace) -> int:
     results = protocol.run(p, evaluator, args.data, methods)
     results["evaluator"].update({"checkpoint": str(args.evaluator or checkpoint.SHIPPED),
                                  "real_test_accuracy": emeta.get("real_accuracy", {}).get("test", {}).get("accuracy")})
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    md = report.markdown(results)
-    out.with_suffix(".md").write_text(md)
-    out.with_suffix(".json").write_text(json.dumps(results, indent=1) + "\n")
-    print(md)
-    if args.plots:
-        from marrs.eval.plot import result_plots
-
-        for f in result_plots(results, args.plots):
-            print(f"wrote {f}")
-    print(f"wrote {out.with_suffix('.md')} and {out.with_suffix('.json')}")
+    _write(results, Path(args.out), args.plots)
     return 0
