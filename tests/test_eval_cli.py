@@ -65,3 +65,17 @@ def test_eval_reports_unknown_rows(tmp_path, capsys):
                "--rows", "real,oracle"])
     assert rc == 2
     assert "unknown row(s) ['oracle']; rows are: real, nn, mirror" in capsys.readouterr().err
+
+
+def test_eval_refuses_data_the_evaluator_was_not_trained_on(tmp_path, capsys):
+    write_tiny_dataset(tmp_path / "data", clips=4, frames=30)
+    ev = tmp_path / "ev"
+    from marrs.eval import checkpoint
+    from marrs.eval.evaluator import Evaluator, EvaluatorConfig
+
+    checkpoint.save(ev, Evaluator(EvaluatorConfig(labels=(49, 50, 51, 52))),
+                    {"data_fingerprint": "0123456789abcdef", "train_file": "old/xsub.train.h5"})
+    rc = main(["eval", "--quick", "--data", str(tmp_path / "data" / "xsub.train.h5"), "--evaluator", str(ev)])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert "is not the data the evaluator was trained on" in err and "0123456789abcdef" in err

@@ -43,6 +43,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", default="build/eval/results", help="output stem: STEM.md and STEM.json "
                    "(default: build/eval/results)")
     p.add_argument("--plots", default=None, help="folder for per-class PNG bar charts (default: none)")
+    p.add_argument("--any-data", action="store_true", help="evaluate even if the data is not the data the "
+                   "evaluator was trained on (its fingerprint differs)")
     p.set_defaults(func=run)
     st = p.add_subparsers(dest="eval_command", metavar="SUBCOMMAND")
     t = st.add_parser("train-evaluator", help="train the recognition evaluator on real pairs")
@@ -153,6 +155,13 @@ def run(args: argparse.Namespace) -> int:
     from marrs.eval.errors import EvalError
 
     evaluator, emeta = checkpoint.load(args.evaluator or checkpoint.SHIPPED)
+    from marrs.eval.clipset import fingerprint
+
+    want, have = emeta.get("data_fingerprint"), fingerprint(args.data)
+    if want and want != have and not args.any_data:
+        raise EvalError(f"{args.data} (fingerprint {have}) is not the data the evaluator was trained on "
+                        f"({emeta.get('train_file', '?')}, fingerprint {want}); train one for this data with "
+                        f"`reactor eval train-evaluator --data {args.data}`, or pass --any-data")
     p = protocol.QUICK if args.quick else protocol.Protocol()
     over = {k: v for k, v in (("samples", args.samples), ("repeats", args.repeats), ("limit", args.limit),
                               ("kinematic_repeats", args.kinematic_repeats)) if v is not None}
@@ -163,7 +172,8 @@ def run(args: argparse.Namespace) -> int:
     train = ClipSet.load(args.data, p.limit)
     methods = _methods(args, train, evaluator.cfg.window)
     results = protocol.run(p, evaluator, args.data, methods)
-    results["evaluator"].update({"checkpoint": str(args.evaluator or checkpoint.SHIPPED),
+    results["data"]["fingerprint"] = have
+    results["evaluator"].update({"checkpoint": str(args.evaluator or checkpoint.SHIPPED), "data_fingerprint": want,
                                  "real_test_accuracy": emeta.get("real_accuracy", {}).get("test", {}).get("accuracy")})
     _write(results, Path(args.out), args.plots)
     return 0

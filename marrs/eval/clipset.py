@@ -20,6 +20,19 @@ from marrs.data.regennet import list_keys, validate_clip
 from marrs.eval.errors import EvalError
 
 
+def fingerprint(path: str | Path, probes: int = 16) -> str:
+    """A short hash of a data file: its keys and the bytes of `probes` evenly spaced clips,
+    so that an evaluator can tell the data it was trained on from regenerated data."""
+    import hashlib
+
+    keys = list_keys(path)
+    h = hashlib.sha256("\n".join(keys).encode())
+    with h5py.File(path, "r") as f:
+        for i in np.linspace(0, len(keys) - 1, min(probes, len(keys))).astype(int):
+            h.update(np.ascontiguousarray(f[keys[i]][()], dtype=np.float32).tobytes())
+    return h.hexdigest()[:16]
+
+
 class Windows(NamedTuple):
     index: np.ndarray  # (n,) clip indices into the ClipSet
     start: np.ndarray  # (n,) first frame of each window

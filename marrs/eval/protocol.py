@@ -91,8 +91,12 @@ def hardware() -> dict[str, Any]:
             "load_average": [round(x, 2) for x in os.getloadavg()]}
 
 
+def _log(msg: str) -> None:
+    print(msg, flush=True)
+
+
 def run(protocol: Protocol, evaluator: Evaluator, train_data: str | Path, methods: list[Method],
-        log=print) -> dict[str, Any]:
+        log=_log) -> dict[str, Any]:
     """Evaluate every method; returns the JSON-ready results."""
     t_start = time.time()
     window = evaluator.cfg.window

@@ -20,7 +20,7 @@ import torch
 from marrs.data.labels import test_path
 from marrs.data.window import WINDOW
 from marrs.eval import checkpoint
-from marrs.eval.clipset import ClipSet
+from marrs.eval.clipset import ClipSet, fingerprint
 from marrs.eval.evaluator import Evaluator, EvaluatorConfig, pair_input
 from marrs.eval.metrics import per_class_accuracy
 
@@ -95,7 +95,7 @@ def train_evaluator(t: EvaluatorTraining, log=_log) -> dict[str, Any]:
     model.eval()
     result = {"train": evaluate_real(model, train, t.seed), "test": evaluate_real(model, test, t.seed)}
     log(f"real test accuracy {result['test']['accuracy']:.4f} (chance {1 / len(labels):.4f})")
-    meta = {"training": asdict(t), "steps": total, "wall_s": round(time.time() - t0, 1),
+    meta = {"training": asdict(t), "data_fingerprint": fingerprint(t.data), "steps": total, "wall_s": round(time.time() - t0, 1),
             "threads": torch.get_num_threads(), "real_accuracy": result,
             "train_file": str(t.data), "test_file": str(test_path(t.data))}
     checkpoint.save(t.out, model, meta)
