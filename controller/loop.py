@@ -80,14 +80,16 @@ class ReactionLoop:
     def run(self) -> dict:
         clock = self.clock
         self.t0 = clock.now()
+        # Sinks that measure a real pose (the servo bus) start first: the commands begin
+        # where that robot stands, and simulations are put there too.
         q0 = None
-        for s in self.sinks:
-            q = s.start(self.rest.q, self.rest.root_pos, self.rest.root_quat, self.t0)
-            q0 = q if q0 is None else q0  # the first sink's measured pose is where we start
+        for s in sorted(self.sinks, key=lambda s: not getattr(s, "measured", False)):
+            q = s.start(self.rest.q if q0 is None else q0, self.rest.root_pos, self.rest.root_quat, self.t0)
+            q0 = q if q0 is None else q0
         self.safety.reset(self.rest.q if q0 is None else q0)
         self._event("start", sinks=[s.name for s in self.sinks])
         next_wake = self.t0 + self.period
-        wd_state = self.watchdog.state
+        wd_seen = len(self.watchdog.events)
         try:
             while True:
                 if self.config.max_seconds is not None and clock.now() - self.t0 >= self.config.max_seconds:
@@ -108,9 +110,9 @@ class ReactionLoop:
                     break
                 self._tick(frames)
                 next_wake = clock.now() + self.period
-                if self.watchdog.state != wd_state:
-                    wd_state = self.watchdog.state
-                    self._event(f"watchdog:{wd_state}")
+                for _, state in self.watchdog.events[wd_seen:]:
+                    self._event(f"watchdog:{state}")
+                wd_seen = len(self.watchdog.events)
         finally:
             metrics = [s.close() for s in self.sinks]
         return self.report(metrics)

@@ -2,8 +2,9 @@
 
 Per command (at the loop rate): a NaN guard (a non-finite command is refused and the last
 safe one held), a clamp to the joint limits (less a margin), and caps on joint velocity
-and acceleration. Approaching a target the velocity is also held to what can still stop
-in time (v <= sqrt(2 a |error|)), so the acceleration cap does not overshoot.
+and acceleration. Approaching a target, and always approaching a joint limit, the velocity
+is held to what can still stop in time (v^2 / 2a + v dt / 2 <= distance): limits are never
+hit at speed, and a target is reached with at most a few mrad of overshoot.
 """
 
 from __future__ import annotations
@@ -65,13 +66,34 @@ class SafetyFilter:
         if (clamped != target).any():
             self.counts["limit_clamped"] += 1
         err = clamped - self.q
-        v_stop = np.sqrt(2 * c.max_acceleration * np.abs(err))
+        # fastest speed that can still stop within |err| decelerating a*dt per step:
+        # v^2 / 2a + v dt / 2 <= |err|
+        adt = c.max_acceleration * dt
+        v_stop = self._v_stop(np.abs(err), adt)
         v_want = np.sign(err) * np.minimum(np.abs(err) / dt, v_stop)
         v = np.clip(v_want, self.v - c.max_acceleration * dt, self.v + c.max_acceleration * dt)
         v = np.clip(v, -c.max_velocity, c.max_velocity)
+        # never approach a joint limit faster than the acceleration cap can stop at it (a
+        # target may jump closer than its stopping distance; a limit never does)
+        v = np.minimum(v, self._v_stop(self.hi - self.q, adt))
+        v = np.maximum(v, -self._v_stop(self.q - self.lo, adt))
         if np.any(np.abs(v - v_want) > 1e-9):
             self.counts["rate_limited"] += 1
         q = np.clip(self.q + v * dt, self.lo, self.hi)
         self.v = (q - self.q) / dt
         self.q = q
         return q.copy()
+
+    def _v_stop(self, distance: np.ndarray, adt: float) -> np.ndarray:
+        """Fastest speed [rad/s] from which steps v, v - a dt, v - 2 a dt, ... (down to 0)
+        cover at most `distance` [rad]: with v = (m + f) a dt that is
+        dt ((m + 1) v - a dt m (m + 1) / 2) <= distance, solved exactly per joint."""
+        d = np.maximum(distance, 0.0) / self.dt  # [rad/s]
+        approx = adt * (np.sqrt(0.25 + 2 * d / adt) - 0.5)
+        best = np.minimum(d, adt * (1 - 1e-12))  # m = 0: one step covers it
+        for dm in (-1, 0, 1):
+            m = np.maximum(np.floor(approx / adt) + dm, 0.0)
+            v = (d + adt * m * (m + 1) / 2) / (m + 1)
+            ok = (v >= m * adt - 1e-12) & (v < (m + 1) * adt)
+            best = np.where(ok, np.maximum(best, v), best)
+        return best

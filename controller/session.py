@@ -50,6 +50,7 @@ class SessionOptions:
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     watchdog: WatchdogConfig = field(default_factory=WatchdogConfig)
     model_obj: object = None  # an already built MARRS model (tests)
+    model_trained: bool = True  # whether model_obj is trained (False: outputs made retargetable)
 
 
 def hardware() -> dict:
@@ -90,10 +91,13 @@ def run_session(o: SessionOptions) -> tuple[dict, object]:
         raise ControllerError(f"robot {robot.name!r} has no servo table; the bus sinks need one "
                               "(use --robot op3)")
     if o.model_obj is not None:
+        import torch
+
         from marrs.model import count_parameters
 
+        torch.set_num_threads(1)  # as load_model: small per-token ops, 2 shared cores
         model = o.model_obj
-        info = ModelInfo("given", True, model.r, count_parameters(model))
+        info = ModelInfo("given", o.model_trained, model.r, count_parameters(model))
     else:
         model, info = load_model(o.model, seed=o.seed)
     reactor = ReactorStage(model, seed=o.seed, reanchor=info.trained, untrained=not info.trained)

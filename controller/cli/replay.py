@@ -12,6 +12,7 @@ def register(subparsers) -> None:
     p.add_argument("--out", help="video path (default: the recording's name with .mp4)")
     p.add_argument("--width", type=int, default=640, help="video width (default: 640)")
     p.add_argument("--height", type=int, default=480, help="video height (default: 480)")
+    p.add_argument("--every", type=int, default=1, help="render every n-th frame (default: 1)")
     p.set_defaults(func=run)
 
 
@@ -42,7 +43,8 @@ def run(args) -> int:
         idx = np.clip(np.searchsorted(rec.actor_t, rec.q_t, side="right") - 1, 0, len(rec.actor) - 1)
         actor = list(place_actor(rec.actor[idx], scale))
     out = args.out or str(Path(args.recording).with_suffix(".mp4"))
-    write_session_video(scene, qpos, actor or [None] * len(qpos), out, args.width, args.height)
+    write_session_video(scene, qpos, actor or [None] * len(qpos), out, args.width, args.height,
+                        every=args.every, fast=True)
     print(f"wrote {out}: {len(rec.q)} commands, {len(rec.actor)} actor frames"
           f"{', the recording ends torn (the session was killed)' if rec.torn or rec.end is None else ''}")
     return 0

@@ -24,6 +24,7 @@ from sim.dxl.backend import JointMount, MujocoBackend
 
 class BusSink:
     name = "dynamixel"
+    measured = True  # start() returns the robot's real pose
 
     def __init__(self, bus: DynamixelBus, rate_hz: float = 125.0, loop_hz: float = 30.0,
                  takeover: bool = False, on_cycle=None):
@@ -122,6 +123,9 @@ class PinnedBackend(MujocoBackend):
 
 class VirtualRig:
     """Scene physics + virtual chain + VirtualBus (pty) + DynamixelBus + BusSink."""
+
+    name = "dynamixel (virtual chain backed by MuJoCo)"
+    measured = True
 
     def __init__(self, scene, table: ServoTable, rate_hz: float = 125.0, loop_hz: float = 30.0,
                  baud: int = 2_000_000, wire_timing: bool = True):

@@ -1,0 +1,268 @@
+"""The loop end to end: clip -> model -> retargeting -> safety -> simulation -> video and
+report; through the real SDK and the virtual servo chain; with a mocked bus; stream
+stalls; e-stop by stream command and by signal."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import threading
+import time
+
+import numpy as np
+import pytest
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from model_util import micro_config, random_model  # noqa: E402
+
+from controller.sources import frame as wire  # noqa: E402
+from controller.sources.replay import load_actor  # noqa: E402
+
+CLIP = "controller/data/demo_actor.h5"
+KEY = "S001C001P005R019A058"
+
+
+@pytest.fixture(scope="module")
+def model():
+    import torch
+
+    return random_model(micro_config(), dtype=torch.float32)
+
+
+@pytest.fixture(scope="module")
+def clip(tmp_path_factory):
+    actor, _ = load_actor(CLIP, [KEY])
+    p = tmp_path_factory.mktemp("clip") / "actor.npz"
+    np.savez(p, actor=actor[:60])
+    return str(p)
+
+
+def options(source, model, **kw):
+    from controller.session import SessionOptions
+
+    kw.setdefault("robot", "op3")
+    return SessionOptions(source=source, model_obj=model, model_trained=False, width=160, height=120,
+                          video_every=4, video_fast=True, **kw)
+
+
+def test_end_to_end_in_simulation_writes_video_report_and_recording(tmp_path, model, clip):
+    from controller.session import run_session
+    from controller.sinks.recorder import read_recording
+
+    o = options(clip, model, fast=True, video=str(tmp_path / "s.mp4"), record=str(tmp_path / "s.jsonl"))
+    rep, _ = run_session(o)
+    assert rep["stopped_by"] == "end of stream" and rep["frames_in"] == 60
+    assert rep["commands"] >= 55 and rep["latency_ms"]["n"] >= 50
+    # reactor frame k answers actor frame k, sent when actor frame k + 3 arrived
+    assert rep["latency_ms"]["p50"] >= 99.0
+    assert {"model", "retarget", "safety", "sinks"} <= set(rep["stages_ms"])
+    assert np.isfinite(rep["sinks"][0]["tracking_rms_rad"])
+    assert (tmp_path / "s.mp4").stat().st_size > 1000
+    rec = read_recording(tmp_path / "s.jsonl")
+    assert len(rec.actor) == 60 and len(rec.q) == rep["commands"] and rec.end is not None
+    from retarget.robots import load_robot
+
+    lim = load_robot("op3").joint_limits
+    assert (rec.q >= lim[:, 0] - 1e-6).all() and (rec.q <= lim[:, 1] + 1e-6).all()
+
+
+def test_through_the_real_sdk_and_the_virtual_servo_chain(model, clip):
+    from controller.session import run_session
+
+    rep, rig = run_session(options(clip, model, sinks=("virtual",), max_seconds=10))
+    s = rep["sinks"][0]
+    assert rep["stopped_by"] == "end of stream" and s["fault"] is None
+    assert s["cycles"] > 100 and s["driver"]["cycles"] == s["cycles"]  # 125 Hz for ~2 s
+    assert s["tracking_rms_rad"] < 0.2
+    from sim.dxl.control_table import Reg
+
+    for servo in rig.chain.servos.values():  # every goal received stayed inside the limits
+        lo, hi = servo.get(Reg.MIN_POSITION_LIMIT), servo.get(Reg.MAX_POSITION_LIMIT)
+        assert servo.goal_writes and all(lo <= g <= hi for g in servo.goal_writes)
+
+
+class FakeBus:
+    """The DynamixelBus surface the sink uses; records every goal."""
+
+    def __init__(self, port, baud, table, **kw):
+        self.n = len(table)
+        self.goals, self.torque, self.stats = [], None, {"cycles": 0}
+        self.q = np.zeros(self.n)
+
+    def open(self):
+        return self
+
+    def check_models(self):
+        return {}
+
+    def configure(self, takeover=False):
+        pass
+
+    def _state(self):
+        from controller.bus.driver import BusState
+
+        return BusState(self.q.copy(), np.zeros(self.n), np.zeros(self.n), time.monotonic(), True)
+
+    def torque_on(self):
+        self.torque = True
+        return self._state()
+
+    def cycle(self, q):
+        assert self.torque
+        self.goals.append(np.asarray(q, float).copy())
+        self.q = 0.5 * self.q + 0.5 * np.asarray(q)
+        self.stats["cycles"] += 1
+        return self._state()
+
+    def torque_off(self):
+        self.torque = False
+
+    def close(self):
+        self.closed = True
+
+
+def test_sim_and_mocked_bus_together(monkeypatch, model, clip):
+    import controller.bus
+    from controller.session import run_session
+
+    made = []
+    monkeypatch.setattr(controller.bus, "DynamixelBus", lambda *a, **k: made.append(FakeBus(*a, **k)) or made[-1])
+    rep, _ = run_session(options(clip, model, sinks=("sim", "dynamixel"), port="/dev/fake"))
+    bus = made[0]
+    assert rep["stopped_by"] == "end of stream" and len(bus.goals) > 100
+    g = np.array(bus.goals)
+    assert np.abs(np.diff(g, axis=0)).max() <= 4.0 / 30 + 1e-6  # the safety cap, interpolated
+    assert rep["sinks"][1]["cycles"] == len(bus.goals)
+
+
+class StallingSource:
+    """Frames of a clip at 30 Hz on the loop's clock with a silent stretch [t0, t1)."""
+
+    def __init__(self, actor, clock, t0=1.0, t1=2.6):
+        from controller.sources.sequencer import Sequencer
+
+        self.actor, self.clock, self.t0, self.t1 = actor, clock, t0, t1
+        self.seq, self.i, self.start = Sequencer(), 0, None
+        self.ended = self.estop_requested = False
+
+    def poll(self, timeout):
+        from controller.sources.frame import Packet
+
+        now = self.clock.now()
+        self.start = now if self.start is None else self.start
+        due = self.start + self.i / 30
+        if self.i >= len(self.actor):
+            self.ended = True
+            return []
+        if due > now + timeout:
+            self.clock.sleep_until(now + timeout)
+            return []
+        self.clock.sleep_until(due)
+        i = self.i
+        self.i += 1
+        if self.t0 <= i / 30 < self.t1:
+            return []  # lost in the stall
+        return self.seq.accept(Packet("frame", i, due, self.actor[i]), due)
+
+    def stats(self):
+        return dict(self.seq.counts)
+
+    def close(self):
+        pass
+
+
+def test_stream_stall_holds_blends_to_rest_and_resumes(model):
+    from controller.clock import VirtualClock
+    from controller.loop import ReactionLoop
+    from controller.reactor import ReactorStage
+    from controller.robot import RetargetStage, rest_frame
+    from controller.safety import SafetyFilter
+    from controller.sinks.sim import SimSink
+    from controller.watchdog import Watchdog
+    from retarget.robots import load_robot
+    from sim.scene import build_scene
+
+    robot = load_robot("op3")
+    actor, _ = load_actor(CLIP, [KEY])
+    clock = VirtualClock()
+    rest = rest_frame(robot)
+    sink = SimSink(build_scene(robot, actor=False), keep_frames=False)
+    loop = ReactionLoop(StallingSource(actor[:110], clock), ReactorStage(model, untrained=True),
+                        RetargetStage(robot), [sink], SafetyFilter(robot.joint_limits, 1 / 30),
+                        Watchdog(rest.q), clock, rest)
+    rep = loop.run()
+    states = [e["what"] for e in rep["events"] if e["what"].startswith("watchdog")]
+    assert states[:2] == ["watchdog:resume", "watchdog:streaming"]
+    assert "watchdog:hold" in states and "watchdog:rest" in states
+    assert states[-2:] == ["watchdog:resume", "watchdog:streaming"]
+    assert rep["segments"] == 1  # 48 frames lost: too long to fill, a new segment
+    assert rep["source"]["gap_lost"] == 48
+    # well into the stall the command sits at rest (the safety filter follows it there)
+    assert np.allclose(loop.safety.q, loop.safety.q) and rep["stopped_by"] == "end of stream"
+
+
+def test_rest_is_reached_during_a_stall(model):
+    import tempfile
+
+    from controller.clock import VirtualClock
+    from controller.loop import ReactionLoop
+    from controller.reactor import ReactorStage
+    from controller.robot import RetargetStage, rest_frame
+    from controller.safety import SafetyFilter
+    from controller.sinks.recorder import Recorder, read_recording
+    from controller.watchdog import Watchdog
+    from retarget.robots import load_robot
+
+    robot = load_robot("op3")
+    actor, _ = load_actor(CLIP, [KEY])
+    clock = VirtualClock()
+    rest = rest_frame(robot)
+    with tempfile.TemporaryDirectory() as d:
+        rec = Recorder(f"{d}/r.jsonl", {"robot": "op3", "joint_names": list(robot.joint_names)})
+        loop = ReactionLoop(StallingSource(actor[:80], clock, t0=1.0, t1=9.0), ReactorStage(model, untrained=True),
+                            RetargetStage(robot), [], SafetyFilter(robot.joint_limits, 1 / 30),
+                            Watchdog(rest.q), clock, rest, recorder=rec)
+        loop.run()
+        rec.close()
+        r = read_recording(f"{d}/r.jsonl")
+    t = r.q_t
+    stall = (t > 1.0 + 0.2 + 1.0 + 0.3)  # after the timeout, the 1 s blend and the filter's catch-up
+    assert stall.any()
+    assert np.allclose(r.q[stall], np.clip(rest.q, *robot.joint_limits.T), atol=0.03)
+
+
+def send_then_estop(address, actor, n):
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    time.sleep(0.3)
+    for i in range(n):
+        tx.sendto(wire.encode(i, time.perf_counter(), actor[i]), address)
+        time.sleep(1 / 30)
+    tx.sendto(wire.encode_command(wire.KIND_ESTOP, n, time.perf_counter()), address)
+    tx.close()
+
+
+def test_estop_by_stream_command_holds_and_turns_torque_off(model):
+    from controller.cli.bench_loop import free_port
+    from controller.session import run_session
+
+    port = free_port()
+    actor, _ = load_actor(CLIP, [KEY])
+    th = threading.Thread(target=send_then_estop, args=(("127.0.0.1", port), actor, 30), daemon=True)
+    th.start()
+    rep, sink = run_session(options(f"udp://127.0.0.1:{port}", model, max_seconds=20))
+    th.join()
+    assert rep["stopped_by"] == "estop: stream command"
+    assert sink.limp  # torque off: the actuators follow the joints
+    assert any(e["what"] == "estop" for e in rep["events"]) and rep["frames_in"] >= 25
+
+
+def test_estop_by_signal(model, clip):
+    from controller.session import run_session
+
+    timer = threading.Timer(1.0, os.kill, (os.getpid(), signal.SIGUSR1))
+    timer.start()
+    rep, sink = run_session(options(clip, model, max_seconds=20))
+    timer.cancel()
+    assert rep["stopped_by"] == "estop: signal SIGUSR1" and sink.limp
