@@ -41,8 +41,8 @@ class KVCache:
         return torch.cat([self.k, k], 2), torch.cat([self.v, v], 2), torch.cat([self.pos, pos])
 
     def store(self, k: torch.Tensor, v: torch.Tensor, pos: torch.Tensor, window: int) -> None:
-        keep = pos > pos.max() - window if pos.numel() else pos.bool()
-        self.k, self.v, self.pos = k[:, :, keep], v[:, :, keep], pos[keep]
+        """Keep the last `window` positions (positions are consecutive: slicing suffices)."""
+        self.k, self.v, self.pos = k[:, :, -window:], v[:, :, -window:], pos[-window:]
 
     def nbytes(self) -> int:
         return 0 if self.k is None else 2 * self.k.numel() * self.k.element_size()
