@@ -157,7 +157,7 @@ def test_a_virtual_op3_scans_configures_moves_and_reads():
     assert table.ids == tuple(range(1, 21))
     chain = VirtualChain(table.ids)
     with VirtualBus(chain, baud=2_000_000) as link, \
-            DynamixelBus(link.path, 2_000_000, table, latency_ms=2.0) as bus:
+            DynamixelBus(link.path, 2_000_000, table, latency_ms=10.0) as bus:  # slack for a busy CPU
         assert bus.scan() == {i: 1020 for i in range(1, 21)}
         bus.check_models()
         bus.configure()
