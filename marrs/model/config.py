@@ -36,6 +36,9 @@ class VAEConfig:
     causal: bool = True  # left-only padding: tokens depend on past frames only
     kl_weight: float = 1e-4  # on the KL summed over the latent, averaged over tokens
     vel_weight: float = 0.5  # SmoothL1 on frame-to-frame differences
+    # Extra weight of the body unit's 3 root-translation channels: among 153 channels the
+    # VAE otherwise ignores them (measured: nano reconstructed the reactor's root 0.45 m off).
+    transl_weight: float = 10.0
 
     @property
     def frames_per_token(self) -> int:

@@ -107,16 +107,23 @@ class UDVAE(nn.Module):
             recon[u] = self.decode(u, z)
             mus[u], logvars[u] = mu, logvar
             if generator is not None:
-                part = unit_loss(recon[u], x, mu, logvar, self.cfg)
+                part = unit_loss(recon[u], x, mu, logvar, self.cfg, transl=u == "body")
                 loss = part if loss is None else loss + part
         return VAEOutput(recon, mus, logvars), loss
 
 
 def unit_loss(recon: torch.Tensor, x: torch.Tensor, mu: torch.Tensor, logvar: torch.Tensor,
-              cfg: VAEConfig) -> torch.Tensor:
-    """Paper Eq. 1 (SmoothL1, both persons are in the batch) + velocity + small KL."""
-    rec = F.smooth_l1_loss(recon, x)
-    vel = F.smooth_l1_loss(recon[:, 1:] - recon[:, :-1], x[:, 1:] - x[:, :-1])
+              cfg: VAEConfig, transl: bool = False) -> torch.Tensor:
+    """Paper Eq. 1 (SmoothL1, both persons are in the batch) + velocity + small KL; with
+    `transl` the last 3 channels (root translation) count `transl_weight` times more."""
+    def term(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+        out = F.smooth_l1_loss(a, b)
+        if transl and cfg.transl_weight:
+            out = out + cfg.transl_weight * F.smooth_l1_loss(a[..., -3:], b[..., -3:])
+        return out
+
+    rec = term(recon, x)
+    vel = term(recon[:, 1:] - recon[:, :-1], x[:, 1:] - x[:, :-1])
     kl = 0.5 * (mu.pow(2) + logvar.exp() - 1.0 - logvar).sum(-1).mean()
     return rec + cfg.vel_weight * vel + cfg.kl_weight * kl
 
