@@ -24,11 +24,11 @@ _THIN = {j for j in HAND_JOINTS} | {JOINT_INDEX[n] for n in ("jaw", "left_eye", 
 FLOOR_XML = """
 <mujoco>
   <visual><headlight ambient="0.35 0.35 0.35" diffuse="0.5 0.5 0.5"/>
-    <global offwidth="1920" offheight="1080"/></visual>
+    <global offwidth="1920" offheight="1080"/><quality shadowsize="1024" offsamples="2" numslices="12" numstacks="6"/></visual>
   <asset>
     <texture name="grid" type="2d" builtin="checker" rgb1=".82 .82 .80" rgb2=".72 .72 .70"
       width="256" height="256"/>
-    <material name="grid" texture="grid" texrepeat="8 8" reflectance="0.05"/>
+    <material name="grid" texture="grid" texrepeat="8 8"/>
   </asset>
   <worldbody>
     <light pos="0 0 4" dir="0 0 -1" diffuse="0.6 0.6 0.6"/>

@@ -66,10 +66,14 @@ def build_scene(robot: Robot, actor: bool = True, actor_scale: float = 1.0,
     spec.visual.global_.offheight = max(height, 480)
     spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
     spec.visual.headlight.diffuse = [0.5, 0.5, 0.5]
+    # Software GL (EGL on llvmpipe) spends most of a frame on tessellation, the shadow
+    # map and reflections: coarse primitives and a small shadow map render 3-4x faster.
+    spec.visual.quality.numslices, spec.visual.quality.numstacks = 12, 6
+    spec.visual.quality.shadowsize = 1024
     spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D,
                      builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, rgb1=[0.82, 0.82, 0.80],
                      rgb2=[0.72, 0.72, 0.70], width=256, height=256)
-    mat = spec.add_material(name="grid", texrepeat=[8, 8], reflectance=0.02)
+    mat = spec.add_material(name="grid", texrepeat=[8, 8])
     spec.add_texture(name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
                      builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT, rgb1=[0.55, 0.65, 0.8],
                      rgb2=[0.95, 0.95, 0.97], width=256, height=256)
