@@ -64,6 +64,8 @@ def test_labels_of_both_key_styles():
     assert label_name(57, "ntu") == "handshaking" and label_name(4, "chi3d") == "Hug"
     with pytest.raises(DataError, match="has no label"):
         parse_label("clip_without_label")
+    with pytest.raises(DataError, match=r"^x.h5: clip key 'clip' has no label: expected an NTU key"):
+        parse_label("clip", "x.h5")
 
 
 def test_pairing_rule(tmp_path):

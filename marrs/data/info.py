@@ -40,8 +40,8 @@ def describe_file(path: Path) -> dict:
     nonfinite, speed, rot, dmin, dmax = 0, 0.0, 0.0, np.inf, 0.0
     style = None
     for clip in iter_clips(path):
-        style = style or key_style(clip.key)
-        labels[parse_label(clip.key)] += 1
+        style = style or key_style(clip.key, str(path))
+        labels[parse_label(clip.key, str(path))] += 1
         frames.append(clip.frames)
         both = clip.stacked()
         nonfinite += int((~np.isfinite(both)).sum())

@@ -33,20 +33,21 @@ _NTU = re.compile(r"A(\d{3})(?!.*A\d{3})")
 _CHI3D = re.compile(r"_(\d+)$")
 
 
-def key_style(key: str) -> str:
-    """'ntu' or 'chi3d'; raises DataError for keys of neither style."""
+def key_style(key: str, where: str = "") -> str:
+    """'ntu' or 'chi3d'; raises DataError for keys of neither style (`where`, e.g. the
+    file's path, prefixes the message)."""
     if _NTU.search(key):
         return "ntu"
     if _CHI3D.search(key):
         return "chi3d"
     raise DataError(
-        f"clip key {key!r} has no label: expected an NTU key with 'A' + 3 digits "
+        f"{where + ': ' if where else ''}clip key {key!r} has no label: expected an NTU key with 'A' + 3 digits "
         f"(e.g. 'S001C001P001R001A058') or a Chi3D key ending in '_' + an integer (e.g. 's02_Hug_4')")
 
 
-def parse_label(key: str) -> int:
+def parse_label(key: str, where: str = "") -> int:
     """The integer label ReGenNet derives from a clip key."""
-    if key_style(key) == "ntu":
+    if key_style(key, where) == "ntu":
         return int(_NTU.search(key).group(1)) - 1
     return int(_CHI3D.search(key).group(1))
 

@@ -54,7 +54,7 @@ class WindowDataset(torch.utils.data.Dataset):
         fa, fr, _ = clip_features(clip[..., 0:3], clip[..., 3:6])
         out = {f"{p}_{u}": self.stats.normalise(u, getattr(f, u)).astype(np.float32)
                for p, f in (("actor", fa), ("reactor", fr)) for u in ("body", "hands")}
-        out["label"] = np.int64(parse_label(key))
+        out["label"] = np.int64(parse_label(key, str(self.path)))
         return out
 
 
