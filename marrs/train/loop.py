@@ -49,14 +49,21 @@ def step_seed(seed: int, rank: int, step: int) -> int:
     return (seed * 1_000_003 + rank * 7_919 + step) % (2 ** 62)
 
 
+def small_manifest(m: dict[str, Any]) -> dict[str, Any]:
+    """The identifying part of a dataset manifest (not its per-clip table)."""
+    out = {k: m[k] for k in ("name", "version", "seed", "fps") if k in m}
+    if isinstance(m.get("clips"), dict):
+        out["clips"] = len(m["clips"])
+    return out
+
+
 def data_meta(data: str | Path) -> dict[str, Any]:
     manifest = Path(data).with_name("manifest.json")
     out: dict[str, Any] = {"train_file": str(data)}
     if manifest.exists():
         try:
             m = json.loads(manifest.read_text())
-            out["manifest"] = {k: m[k] for k in ("seed", "name", "clips", "version", "generator")
-                               if k in m}
+            out["manifest"] = small_manifest(m)
         except (json.JSONDecodeError, TypeError):
             pass
     return out

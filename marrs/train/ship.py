@@ -15,6 +15,7 @@ from marrs.model import checkpoint
 from marrs.model.errors import CheckpointError
 from marrs.model.model import count_parameters
 from marrs.train.checkup import class_checks
+from marrs.train.loop import small_manifest
 
 CARD = """# MARRS {name} — model card
 
@@ -99,6 +100,9 @@ def ship(run: str | Path, out: str | Path, command: str = "", per_class: int = 5
         raise CheckpointError(f"{best}: no generator checkpoint; train the run to the end first")
     model, gmeta = checkpoint.load(best)
     _, vmeta = checkpoint.read_config(run / "vae" / "best")
+    for meta in (gmeta, vmeta):  # runs before small_manifest kept the per-clip table
+        if isinstance(meta.get("data", {}).get("manifest"), dict):
+            meta["data"]["manifest"] = small_manifest(meta["data"]["manifest"])
     checkpoint.save(out, model, {**gmeta, "shipped_from": str(best)}, dtype=torch.float16)
     size_mb = (out / checkpoint.WEIGHTS).stat().st_size / 1e6
     c, s = model.cfg, model.cfg.sampling
@@ -131,6 +135,7 @@ def ship(run: str | Path, out: str | Path, command: str = "", per_class: int = 5
     res = class_checks(model, test, per_class) if test is not None and test.exists() else {}
     card = card.replace("{checks_table}", _checks_table(res))
     (out / "MODEL_CARD.md").write_text(card)
+    (out / checkpoint.WEIGHTS).chmod(0o644)
     if res:
         (out / "checks.json").write_text(json.dumps(res, indent=2) + "\n")
     return out
