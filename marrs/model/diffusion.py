@@ -20,6 +20,9 @@ from marrs.model.errors import ConfigError
 EpsFn = Callable[[torch.Tensor, torch.Tensor, int], torch.Tensor]
 
 
+X0_CLIP = 6.0  # predicted tokens are clipped to +-X0_CLIP (token std is ~1)
+
+
 def cosine_alphas_cumprod(steps: int, s: float = 0.008, max_beta: float = 0.999) -> np.ndarray:
     """alpha-bar_t for t = 0..steps-1 (float64), betas clipped at max_beta."""
     f = lambda t: math.cos((t / steps + s) / (1 + s) * math.pi / 2) ** 2  # noqa: E731
@@ -62,6 +65,11 @@ def sample(eps_fn: EpsFn, schedule: Schedule, shape: tuple[int, ...], *, method:
         eps = eps_fn(x, t, k)
         a, ap = float(ab[k]), float(ab_prev[k])
         x0 = (x - math.sqrt(1 - a) * eps) / math.sqrt(a)
+        # At the noisiest steps sqrt(alpha-bar) is ~1e-4, so the head's small epsilon error
+        # becomes a huge x0: clip it to the tokens' range (they are normalised to unit std)
+        # and take the epsilon that matches the clipped x0, as DDPM's clip_denoised does.
+        x0 = x0.clamp(-X0_CLIP, X0_CLIP)
+        eps = (x - math.sqrt(a) * x0) / math.sqrt(1 - a)
         if method == "ddim":
             x = math.sqrt(ap) * x0 + math.sqrt(1 - ap) * eps
             continue
