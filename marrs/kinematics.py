@@ -40,13 +40,3 @@ def forward_kinematics(pose: np.ndarray, skeleton: Skeleton | None = None,
         pos[..., j, :] = pos[..., p, :] + rot[..., p, :, :] @ off[j]
     return FKResult(pos, rot)
 
-
-# The human data's world is y-up (SMPL-X); MuJoCo and robots are z-up with x forward.
-# A cyclic permutation maps one onto the other and keeps handedness: a subject facing
-# +z (human) faces +x (MuJoCo), with their left on +y.
-Y_UP_TO_Z_UP = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
-
-
-def y_up_to_z_up(points: np.ndarray) -> np.ndarray:
-    """Points or vectors `(..., 3)` from the human y-up world to MuJoCo's z-up world."""
-    return np.asarray(points)[..., [2, 0, 1]]

@@ -1,13 +1,14 @@
-"""Human skeletons drawn into a MuJoCo scene as capsules, and a video of people.
+"""Human skeletons drawn into a MuJoCo scene as capsules, and frames of people
+(`sim.render.write_video` writes them).
 
-Positions come in MuJoCo's z-up world (`marrs.kinematics.y_up_to_z_up`). The paper's
+Positions come in MuJoCo's z-up world (`retarget.frames.positions_to_mujoco`). The paper's
 colours: the actor blue, the reactor red.
 """
 
 from __future__ import annotations
 
 import os
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterator
 
 import numpy as np
 
@@ -99,21 +100,6 @@ def render_people(people: list[tuple[np.ndarray, tuple]], width: int = 640, heig
             for positions, rgba in people:
                 add_skeleton_geoms(renderer.scene, positions[t], rgba)
             yield renderer.render().copy()
-
-
-def write_video(path: str | os.PathLike, frames: Iterable[np.ndarray], fps: float = 30.0) -> str:
-    """Write frames to MP4 (H.264) or GIF by the file's suffix; returns the path."""
-    import imageio.v2 as imageio
-
-    path = str(path)
-    if path.lower().endswith(".gif"):
-        imageio.mimsave(path, list(frames), duration=1000.0 / fps, loop=0)
-    else:
-        with imageio.get_writer(path, fps=fps, codec="libx264", quality=7,
-                                macro_block_size=8, ffmpeg_log_level="error") as w:
-            for f in frames:
-                w.append_data(f)
-    return path
 
 
 VIEWS = {"side": (90.0, -12.0), "front": (180.0, -10.0), "behind": (0.0, -12.0), "top": (90.0, -75.0)}

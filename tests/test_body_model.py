@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from marrs.kinematics import forward_kinematics, y_up_to_z_up
+from marrs.kinematics import forward_kinematics
 from marrs.skeleton import (
     HAND_JOINTS,
     JOINT_INDEX,
@@ -14,6 +14,7 @@ from marrs.skeleton import (
     Skeleton,
     joint,
 )
+from retarget.frames import positions_to_mujoco
 
 J = JOINT_INDEX
 
@@ -96,7 +97,7 @@ def test_fk_batches_and_rejects_bad_shapes():
 
 
 def test_y_up_to_z_up_keeps_handedness():
-    m = y_up_to_z_up(np.eye(3))
+    m = positions_to_mujoco(np.eye(3))
     assert np.isclose(np.linalg.det(m), 1.0)
-    np.testing.assert_allclose(y_up_to_z_up(np.array([0.0, 0.0, 1.0])), [1.0, 0.0, 0.0])  # forward
-    np.testing.assert_allclose(y_up_to_z_up(np.array([0.0, 1.0, 0.0])), [0.0, 0.0, 1.0])  # up
+    np.testing.assert_allclose(positions_to_mujoco(np.array([0.0, 0.0, 1.0])), [1.0, 0.0, 0.0])  # forward
+    np.testing.assert_allclose(positions_to_mujoco(np.array([0.0, 1.0, 0.0])), [0.0, 0.0, 1.0])  # up

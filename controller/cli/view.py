@@ -69,15 +69,17 @@ def render_clip_with(clips, out: Path, view: str = "side", azimuth=None, elevati
     after another into one video; `sheet` also saves a PNG with the middle frame of each."""
     import numpy as np
 
-    from marrs.kinematics import forward_kinematics, y_up_to_z_up
-    from sim.people import ACTOR_RGBA, REACTOR_RGBA, render_people, view_angles, write_video
+    from marrs.kinematics import forward_kinematics
+    from retarget.frames import positions_to_mujoco
+    from sim.people import ACTOR_RGBA, REACTOR_RGBA, render_people, view_angles
+    from sim.render import write_video
 
     middles = []
 
     def frames():
         for clip, sa, sr in clips:
-            pa = y_up_to_z_up(forward_kinematics(clip.actor, sa).positions)
-            pr = y_up_to_z_up(forward_kinematics(clip.reactor, sr).positions)
+            pa = positions_to_mujoco(forward_kinematics(clip.actor, sa).positions)
+            pr = positions_to_mujoco(forward_kinematics(clip.reactor, sr).positions)
             az, el = view_angles(pa, pr, view)
             for t, f in enumerate(render_people([(pa, ACTOR_RGBA), (pr, REACTOR_RGBA)], width, height,
                                                 azimuth=az if azimuth is None else azimuth,
@@ -107,8 +109,9 @@ def contact_sheet(path: Path, at: float = 0.55, width: int = 400, height: int = 
 
     from marrs.data.labels import key_style, label_name, parse_label
     from marrs.data.regennet import list_keys, read_clip
-    from marrs.kinematics import forward_kinematics, y_up_to_z_up
+    from marrs.kinematics import forward_kinematics
     from marrs.synth.dataset import load_manifest, subject_skeletons
+    from retarget.frames import positions_to_mujoco
     from sim.people import ACTOR_RGBA, REACTOR_RGBA, render_people, view_angles
 
     manifest = load_manifest(path.parent)
@@ -120,8 +123,8 @@ def contact_sheet(path: Path, at: float = 0.55, width: int = 400, height: int = 
         clip = read_clip(path, key)
         sa, sr = subject_skeletons(manifest, key) if manifest and key in manifest["clips"] else (None, None)
         t = min(int(clip.frames * at), clip.frames - 1)
-        pa = y_up_to_z_up(forward_kinematics(clip.actor, sa).positions)
-        pr = y_up_to_z_up(forward_kinematics(clip.reactor, sr).positions)
+        pa = positions_to_mujoco(forward_kinematics(clip.actor, sa).positions)
+        pr = positions_to_mujoco(forward_kinematics(clip.reactor, sr).positions)
         az, el = view_angles(pa, pr, "side")
         img = next(render_people([(pa[t:t + 1], ACTOR_RGBA), (pr[t:t + 1], REACTOR_RGBA)], width, height,
                                  azimuth=az, elevation=el))
