@@ -44,15 +44,9 @@ def register(subparsers) -> None:
                                    "code at that path.")
     p.add_argument("--robot", default="op3", help="robot whose servo ids to emulate (default op3)")
     p.add_argument("--ids", default=None, help="emulate these ids instead, e.g. '1-20'")
-    p.add_argument("--baud", type=int, default=DEFAULT_BAUD,
-                   help=f"baud rate the wire timing models (default {DEFAULT_BAUD})")
-    p.add_argument("--no-wire-timing", action="store_true",
-                   help="answer as fast as the pty allows instead of at the baud rate")
-    p.add_argument("--return-delay", type=int, default=None,
-                   help="Return Delay Time register of every servo, 2 us units (default: factory 250)")
-    p.add_argument("--fault", action="append", default=[], metavar="SPEC",
-                   help="inject a fault (repeatable): drop:ID[:COUNT], corrupt:ID[:COUNT], "
-                        "delay:ID:SECONDS[:COUNT], offline:ID, overload:ID, overheat:ID")
+    from sim.dxl.__main__ import add_chain_arguments  # the emulator's own options, defined once
+
+    add_chain_arguments(p, DEFAULT_BAUD)
     p.set_defaults(func=_emulate)
 
     p = sub.add_parser("bench", help="measure the sustained control rate against the virtual chain (JSON)",
@@ -141,7 +135,7 @@ def _emulate(a) -> int:
 
         ids = list(load_servo_table(a.robot).ids)
     try:
-        return serve(ids, a.baud, not a.no_wire_timing, a.return_delay, a.fault)
+        return serve(ids, a.baud, not a.no_wire_timing, a.return_delay, a.fault, batch_s=a.batch_us * 1e-6)
     except KeyboardInterrupt:
         return 0
 

@@ -95,19 +95,11 @@ def _info(args: argparse.Namespace) -> int:
 def _sheet(args: argparse.Namespace) -> int:
     import imageio.v2 as imageio
 
-    from controller.cli.view import contact_sheet
+    from controller.cli.view import contact_sheet, frame_size
 
-    imageio.imwrite(args.out, contact_sheet(Path(args.file), args.at, *_cell(args.cell)))
+    imageio.imwrite(args.out, contact_sheet(Path(args.file), args.at, *frame_size(args.cell, "--cell")))
     print(f"wrote {args.out}")
     return 0
-
-
-def _cell(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise SystemExit(f"reactor dataset sheet: --cell {text!r} must look like 400x300") from None
-    return w, h
 
 
 def _stats(args: argparse.Namespace) -> int:

@@ -38,17 +38,20 @@ def run(args: argparse.Namespace) -> int:
         key = args.key
     clip = read_clip(args.file, key)
     out = Path(args.out or f"{key}.mp4")
-    w, h = _size(args.size)
+    w, h = frame_size(args.size)
     render_clip(clip, Path(args.file).parent, out, args.view, args.azimuth, args.elevation, w, h)
     print(f"wrote {out} ({clip.frames} frames, {key})")
     return 0
 
 
-def _size(text: str) -> tuple[int, int]:
+def frame_size(text: str, option: str = "--size") -> tuple[int, int]:
+    """'640x480' -> (640, 480); a bad value exits naming the option and the expected form."""
     try:
         w, h = (int(v) for v in text.lower().split("x"))
     except ValueError:
-        raise SystemExit(f"reactor view: --size {text!r} must look like 640x480") from None
+        raise SystemExit(f"reactor: {option} {text!r} must look like 640x480") from None
+    if w < 16 or h < 16:
+        raise SystemExit(f"reactor: {option} {text!r} is too small; use at least 16x16")
     return w, h
 
 

@@ -19,11 +19,10 @@ from sim.dxl.link import SUPPORTED_BAUDS, VirtualBus, ids_from_text
 from sim.dxl.protocol import HardwareError
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m sim.dxl", description=__doc__.splitlines()[0])
-    p.add_argument("--ids", default="1-20", help="servo ids, e.g. '1-20' or '1,2,5-7' (default 1-20)")
-    p.add_argument("--baud", type=int, default=2_000_000, choices=SUPPORTED_BAUDS,
-                   help="baud rate the wire timing models (default 2000000)")
+def add_chain_arguments(p: argparse.ArgumentParser, baud: int = 2_000_000) -> None:
+    """The emulator's options, shared by `python -m sim.dxl` and `reactor bus emulate`."""
+    p.add_argument("--baud", type=int, default=baud, choices=SUPPORTED_BAUDS, metavar="BAUD",
+                   help=f"baud rate the wire timing models (default {baud})")
     p.add_argument("--no-wire-timing", action="store_true",
                    help="answer as fast as the pty allows instead of at the baud rate")
     p.add_argument("--return-delay", type=int, default=None,
@@ -34,6 +33,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--batch-us", type=float, default=0.0,
                    help="least time between writes to the host [us]; replies due meanwhile go out "
                         "together, late by at most this, never early (default 0)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m sim.dxl", description=__doc__.splitlines()[0])
+    p.add_argument("--ids", default="1-20", help="servo ids, e.g. '1-20' or '1,2,5-7' (default 1-20)")
+    add_chain_arguments(p)
     p.add_argument("--watch-stdin", action="store_true", help="exit when stdin closes")
     return p
 
