@@ -5,12 +5,18 @@ Positions enter only as the distance i - j between query and key tokens (a bias 
 and distance), so a sliding window over a stream of any length computes exactly what the
 whole clip computes: nothing depends on absolute time. Keys and values can be projected
 once and cached (streaming), see `project_kv` / `attend`.
+
+Which keys a query sees and at which distance depends on the positions alone, and every
+attention of a stack shares them: `Layout` computes them once per forward (or streaming
+step) for all layers. At streaming sizes (a few queries of width 128) the model is bound
+by per-op overhead, so this and the explicit softmax below are what keep a token cheap.
 """
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import torch
-import torch.nn.functional as F
 from torch import nn
 
 
@@ -21,11 +27,28 @@ def allowed(q_pos: torch.Tensor, k_pos: torch.Tensor, window: int, causal: bool)
     return ok & (d >= 0) if causal else ok
 
 
+class Layout(NamedTuple):
+    """Query/key geometry shared by every attention over the same positions."""
+
+    index: torch.Tensor  # (Lq, Lk) long: column of the relative-position bias table
+    hidden: torch.Tensor  # (Lq, Lk) float: 0 where visible, -inf where not
+
+    @staticmethod
+    def of(q_pos: torch.Tensor, k_pos: torch.Tensor, window: int, causal: bool,
+           dtype: torch.dtype = torch.float32) -> Layout:
+        """`window` is also the bias table's clipping distance (`Attention.max_distance`)."""
+        d = q_pos[:, None] - k_pos[None, :]
+        vis = allowed(q_pos, k_pos, window, causal)
+        hidden = torch.zeros(vis.shape, dtype=dtype, device=vis.device).masked_fill_(~vis, float("-inf"))
+        return Layout(d.clamp(-window, window) + window, hidden)
+
+
 class Attention(nn.Module):
     def __init__(self, width: int, heads: int, max_distance: int):
         super().__init__()
         self.heads = heads
         self.max_distance = max_distance
+        self.scale = (width // heads) ** -0.5
         self.q = nn.Linear(width, width)
         self.kv = nn.Linear(width, 2 * width)
         self.proj = nn.Linear(width, width)
@@ -38,18 +61,17 @@ class Attention(nn.Module):
         k, v = self.kv(context).view(b, s, 2, self.heads, w // self.heads).permute(2, 0, 3, 1, 4)
         return k, v
 
-    def attend(self, x: torch.Tensor, k: torch.Tensor, v: torch.Tensor, q_pos: torch.Tensor,
-               k_pos: torch.Tensor, visible: torch.Tensor) -> torch.Tensor:
-        """x (B, Lq, w) attends keys k, v (B, H, Lk, dh); visible (Lq, Lk) bool."""
+    def attend(self, x: torch.Tensor, k: torch.Tensor, v: torch.Tensor, layout: Layout) -> torch.Tensor:
+        """x (B, Lq, w) attends keys k, v (B, H, Lk, dh) as `layout` (Lq, Lk) allows."""
         b, lq, w = x.shape
         q = self.q(x).view(b, lq, self.heads, w // self.heads).transpose(1, 2)
-        dist = (q_pos[:, None] - k_pos[None, :]).clamp(-self.max_distance, self.max_distance)
-        bias = self.rel_bias[:, dist + self.max_distance]  # (H, Lq, Lk)
-        bias = bias.masked_fill(~visible, float("-inf"))
-        out = F.scaled_dot_product_attention(q, k, v, attn_mask=bias.to(q.dtype))
-        return self.proj(out.transpose(1, 2).reshape(b, lq, w))
+        bias = self.rel_bias[:, layout.index] + layout.hidden.to(q.dtype)  # (H, Lq, Lk)
+        att = torch.baddbmm(bias.expand(b, -1, -1, -1).reshape(-1, lq, k.shape[2]),
+                            q.reshape(-1, lq, q.shape[-1]), k.reshape(-1, k.shape[2], k.shape[3]).mT,
+                            alpha=self.scale)
+        out = torch.bmm(att.softmax(-1), v.reshape(-1, v.shape[2], v.shape[3]))
+        return self.proj(out.view(b, self.heads, lq, -1).transpose(1, 2).reshape(b, lq, w))
 
-    def forward(self, x: torch.Tensor, context: torch.Tensor, q_pos: torch.Tensor,
-                k_pos: torch.Tensor, visible: torch.Tensor) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, context: torch.Tensor, layout: Layout) -> torch.Tensor:
         k, v = self.project_kv(context)
-        return self.attend(x, k, v, q_pos, k_pos, visible)
+        return self.attend(x, k, v, layout)

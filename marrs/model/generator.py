@@ -14,7 +14,8 @@ from typing import NamedTuple
 import torch
 from torch import nn
 
-from marrs.model.acf import ACF, KVCache
+from marrs.model.acf import ACF
+from marrs.model.acf_stream import KVCache, StepLayout, stacked_acf
 from marrs.model.aum import AUM
 from marrs.model.config import UNITS, GeneratorConfig
 from marrs.model.diffloss import DiffusionHead
@@ -81,19 +82,24 @@ class Generator(nn.Module):
         return GeneratorOutput(z, mask, losses), losses["body"] + losses["hands"]
 
     # -- streaming -------------------------------------------------------------------------
-    def new_cache(self) -> dict[str, list[dict[str, KVCache]]]:
-        return {u: self.acf[u].new_cache() for u in UNITS}
+    def _stacked(self):
+        return stacked_acf(self, [self.acf[u] for u in UNITS])
 
-    def step(self, cache: dict, actor: Tokens, pos: int, reactor_prev: Tokens | None) -> Tokens:
+    def new_cache(self) -> list[dict[str, KVCache]]:
+        return self._stacked().new_cache()
+
+    def step(self, cache: list[dict[str, KVCache]], actor: Tokens, pos: int,
+             reactor_prev: Tokens | None) -> Tokens:
         """Conditions (B, w) for the masked reactor token at `pos`, given the actor's token
         at `pos` (B, d) and the reactor's now-known token at pos - 1 (B, d) or None."""
+        acf = self._stacked()
         y_pos = torch.tensor([pos], device=actor["body"].device)
         x_pos = torch.arange(pos - (reactor_prev is not None), pos + 1, device=y_pos.device)
-        fused = {}
-        for u in UNITS:
-            y = self.actor_in[u](actor[u][:, None])
-            m = self.mask_token[u].to(y.dtype).expand(y.shape[0], 1, -1)
-            x = m if reactor_prev is None else torch.cat([self.reactor_in[u](reactor_prev[u][:, None]), m], 1)
-            fused[u] = self.acf[u].step(y, y_pos, x, x_pos, x.shape[1] - 1, cache[u])[:, -1]
-        body, hands = self.aum(fused["body"], fused["hands"])
+        layout = StepLayout.of(cache[0], y_pos, x_pos, self.cfg.context_tokens, self.cfg.causal)
+        y = torch.stack([self.actor_in[u](actor[u][:, None]) for u in UNITS])  # (G, B, 1, w)
+        m = torch.stack([self.mask_token[u].to(y.dtype).expand(y.shape[1], 1, -1) for u in UNITS])
+        x = m if reactor_prev is None else torch.cat(
+            [torch.stack([self.reactor_in[u](reactor_prev[u][:, None]) for u in UNITS]), m], 2)
+        fused = acf.step(y, x, x.shape[2] - 1, cache, layout)[:, :, -1]  # (G, B, w)
+        body, hands = self.aum(*fused.unbind(0))
         return {"body": body, "hands": hands}

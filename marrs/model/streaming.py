@@ -91,7 +91,7 @@ class StreamingReactor:
         return np.concatenate(out) if out else np.zeros((0, N_ROWS, 3), np.float32)
 
     def state_nbytes(self) -> int:
-        kv = sum(c.nbytes() for caches in self.cache.values() for layer in caches for c in layer.values())
+        kv = sum(c.nbytes() for layer in self.cache for c in layer.values())
         return (kv + self.enc_state.nbytes() + self.dec_state.nbytes()
                 + self.actor_hist.nbytes + self.reactor_hist.nbytes)
 
