@@ -26,6 +26,13 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--ckpt-every", type=int, default=200)
     p.add_argument("--aum", default=None, help="AUM ablation: both, none, body_to_hands, hands_to_body")
     p.add_argument("--offline", action="store_true", help="train the offline (bidirectional) model")
+    p.add_argument("--head", default=None, choices=("diffusion", "l2"),
+                   help="ablation: 'l2' regresses tokens with an L2 loss instead of the diffusion head")
+    p.add_argument("--fuse", default=None, choices=("acf", "concat"),
+                   help="ablation: 'concat' = ReGenNet's concatenate fuse instead of ACF")
+    p.add_argument("--units", default=None, choices=("body_hands", "whole"),
+                   help="ablation: 'whole' = one whole-body unit (no unit division); give it to "
+                        "both stages (the VAE changes too)")
     p.add_argument("--resume", action="store_true", help="continue from OUT/<stage>/last exactly")
 
 
@@ -75,7 +82,8 @@ def _config(args: argparse.Namespace, steps: int, batch: int):
                        threads=args.threads, workers=args.workers, device=args.device,
                        log_every=args.log_every, val_every=args.val_every,
                        ckpt_every=args.ckpt_every, aum=args.aum,
-                       causal=False if args.offline else None)
+                       causal=False if args.offline else None, head=args.head, fuse=args.fuse,
+                       units=args.units)
 
 
 def run(args: argparse.Namespace) -> int:

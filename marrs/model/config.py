@@ -19,7 +19,15 @@ from marrs.model.errors import ConfigError
 FORMAT_VERSION = 1
 AUM_MODES = ("both", "none", "body_to_hands", "hands_to_body")
 SAMPLERS = ("ddpm", "ddim")
-UNITS = ("body", "hands")
+UNITS = ("body", "hands")  # the data's units (features, statistics)
+# How the model divides the whole body (ModelConfig.units): the paper's two units, or
+# one whole-body unit (the "w.o. Unit Division" ablation, paper Tab. 2).
+UNIT_DIVISIONS = {"body_hands": UNITS, "whole": ("whole",)}
+HEADS = ("diffusion", "l2")  # per-token loss: MAR's diffusion loss, or plain L2 regression (Tab. 5)
+FUSES = ("acf", "concat")  # actor -> reactor: ACF, or ReGenNet's concatenate fuse (Tab. 3)
+# Fields added after format 1 was first written, with the value older configs meant.
+ADDED_FIELDS = {"ModelConfig": {"units": "body_hands"},
+                "GeneratorConfig": {"head": "diffusion", "fuse": "acf"}}
 
 
 @dataclass(frozen=True)
@@ -45,7 +53,8 @@ class VAEConfig:
         return 2 ** self.down_t
 
     def unit_dim(self, unit: str) -> int:
-        return {"body": self.body_dim, "hands": self.hands_dim}[unit]
+        return {"body": self.body_dim, "hands": self.hands_dim,
+                "whole": self.body_dim + self.hands_dim}[unit]
 
 
 @dataclass(frozen=True)
@@ -62,6 +71,8 @@ class GeneratorConfig:
     diffusion_steps: int = 1000  # training steps of the cosine schedule
     batch_mul: int = 4  # (t, noise) draws per token and step; only the head runs k times
     aum: str = "both"  # one of AUM_MODES
+    head: str = "diffusion"  # one of HEADS
+    fuse: str = "acf"  # one of FUSES
     causal: bool = True  # online: reactor token i sees actor <= i and reactor <= i
     context_tokens: int = 15  # attention window [tokens]; 15 tokens = 60 frames
     prefix_prob: float = 0.5  # share of training masks that are "known prefix, rest masked"
@@ -87,6 +98,7 @@ class ModelConfig:
     sampling: SamplingConfig = field(default_factory=SamplingConfig)
     window: int = 60  # training window [frames]
     fps: int = 30
+    units: str = "body_hands"  # a key of UNIT_DIVISIONS
     format_version: int = FORMAT_VERSION
 
     def __post_init__(self) -> None:
@@ -95,6 +107,11 @@ class ModelConfig:
     @property
     def frames_per_token(self) -> int:
         return self.vae.frames_per_token
+
+    @property
+    def unit_names(self) -> tuple[str, ...]:
+        """The model's units (VAEs, token streams, heads)."""
+        return UNIT_DIVISIONS[self.units]
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -128,7 +145,10 @@ def _from_dict(cls: type, d: dict[str, Any], where: str) -> Any:
     _check_keys(cls, d, where)
     nested = {"vae": VAEConfig, "generator": GeneratorConfig, "sampling": SamplingConfig}
     kwargs = {}
+    added = ADDED_FIELDS.get(cls.__name__, {})
     for f in fields(cls):
+        if f.name not in d and f.name in added:
+            d = {**d, f.name: added[f.name]}
         if f.name not in d:
             raise ConfigError(f"{where}: field {f.name!r} is missing (written by other code?)")
         v = d[f.name]
@@ -140,6 +160,13 @@ def validate(cfg: ModelConfig) -> None:
     v, g, s = cfg.vae, cfg.generator, cfg.sampling
     if g.aum not in AUM_MODES:
         raise ConfigError(f"generator.aum {g.aum!r} is not one of: {', '.join(AUM_MODES)}")
+    for name, value, allowed in (("generator.head", g.head, HEADS), ("generator.fuse", g.fuse, FUSES),
+                                 ("units", cfg.units, tuple(UNIT_DIVISIONS))):
+        if value not in allowed:
+            raise ConfigError(f"{name} {value!r} is not one of: {', '.join(allowed)}")
+    if len(cfg.unit_names) == 1 and g.aum != "none":
+        raise ConfigError(f"units {cfg.units!r} has one unit: AUM modulates one unit by another, "
+                          f"so generator.aum must be 'none', not {g.aum!r}")
     if s.method not in SAMPLERS:
         raise ConfigError(f"sampling.method {s.method!r} is not one of: {', '.join(SAMPLERS)}")
     if g.token_dim != v.latent:

@@ -14,11 +14,13 @@ from typing import NamedTuple
 import torch
 from torch import nn
 
+from marrs.model.ablations import ConcatFuse, L2Head
 from marrs.model.acf import ACF
 from marrs.model.acf_stream import KVCache, StepLayout, stacked_acf
 from marrs.model.aum import AUM
 from marrs.model.config import UNITS, GeneratorConfig
 from marrs.model.diffloss import DiffusionHead
+from marrs.model.errors import ConfigError
 from marrs.model.masking import training_mask
 
 Tokens = dict[str, torch.Tensor]  # unit -> (B, L, d)
@@ -31,23 +33,26 @@ class GeneratorOutput(NamedTuple):
 
 
 class Generator(nn.Module):
-    def __init__(self, cfg: GeneratorConfig):
+    def __init__(self, cfg: GeneratorConfig, units: tuple[str, ...] = UNITS):
         super().__init__()
-        self.cfg = cfg
+        self.cfg, self.units = cfg, units
         d, w = cfg.token_dim, cfg.width
-        self.actor_in = nn.ModuleDict({u: nn.Linear(d, w) for u in UNITS})
-        self.reactor_in = nn.ModuleDict({u: nn.Linear(d, w) for u in UNITS})
-        self.mask_token = nn.ParameterDict({u: nn.Parameter(torch.zeros(w)) for u in UNITS})
-        self.acf = nn.ModuleDict({u: ACF(cfg) for u in UNITS})
+        self.actor_in = nn.ModuleDict({u: nn.Linear(d, w) for u in self.units})
+        self.reactor_in = nn.ModuleDict({u: nn.Linear(d, w) for u in self.units})
+        self.mask_token = nn.ParameterDict({u: nn.Parameter(torch.zeros(w)) for u in self.units})
+        fuse = ACF if cfg.fuse == "acf" else ConcatFuse
+        self.acf = nn.ModuleDict({u: fuse(cfg) for u in self.units})
         for m in [*self.actor_in.values(), *self.reactor_in.values(), *self.acf.modules()]:
             if isinstance(m, nn.Linear):
                 nn.init.xavier_uniform_(m.weight)
                 nn.init.zeros_(m.bias)
         for p in self.mask_token.values():
             nn.init.normal_(p, std=0.02)
-        self.aum = AUM(w, cfg.aum)
-        self.heads = nn.ModuleDict({u: DiffusionHead(d, w, cfg.head_width, cfg.head_depth,
-                                                     cfg.diffusion_steps) for u in UNITS})
+        # One unit (no unit division) has nothing to modulate it: LN alone, as AUM "none".
+        self.aum = AUM(w, cfg.aum) if len(units) == 2 else nn.LayerNorm(w, elementwise_affine=False)
+        self.heads = nn.ModuleDict({u: DiffusionHead(d, w, cfg.head_width, cfg.head_depth, cfg.diffusion_steps)
+                                    if cfg.head == "diffusion" else L2Head(d, w, cfg.head_width, cfg.head_depth)
+                                    for u in self.units})
 
     def _reactor_embed(self, unit: str, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         h = self.reactor_in[unit](x)
@@ -55,8 +60,9 @@ class Generator(nn.Module):
 
     def actor_states(self, actor: Tokens) -> dict[str, list[torch.Tensor]]:
         """Per unit, each ACF layer's actor output (B, L, w); reusable across sampling steps."""
-        pos = torch.arange(actor["body"].shape[1], device=actor["body"].device)
-        return {u: self.acf[u].actor_states(self.actor_in[u](actor[u]), pos) for u in UNITS}
+        first = actor[self.units[0]]
+        pos = torch.arange(first.shape[1], device=first.device)
+        return {u: self.acf[u].actor_states(self.actor_in[u](actor[u]), pos) for u in self.units}
 
     def fuse(self, actor: Tokens, reactor: Tokens, mask: torch.Tensor,
              states: dict[str, list[torch.Tensor]] | None = None) -> Tokens:
@@ -67,23 +73,31 @@ class Generator(nn.Module):
         fused = {u: self.acf[u](None if states else self.actor_in[u](actor[u]),
                                 self._reactor_embed(u, reactor[u], mask), pos,
                                 states[u] if states else None)
-                 for u in UNITS}
+                 for u in self.units}
+        return self._modulate(fused)
+
+    def _modulate(self, fused: Tokens) -> Tokens:
+        if len(self.units) == 1:
+            return {u: self.aum(x) for u, x in fused.items()}
         body, hands = self.aum(fused["body"], fused["hands"])
         return {"body": body, "hands": hands}
 
     def forward(self, actor: Tokens, reactor: Tokens, mask: torch.Tensor | None = None,
                 generator: torch.Generator | None = None) -> tuple[GeneratorOutput, torch.Tensor]:
-        b, length, _ = actor["body"].shape
+        b, length, _ = actor[self.units[0]].shape
         if mask is None:
-            mask = training_mask(b, length, self.cfg, generator, actor["body"].device)
+            mask = training_mask(b, length, self.cfg, generator, actor[self.units[0]].device)
         z = self.fuse(actor, reactor, mask)
         losses = {u: self.heads[u].loss(reactor[u][mask], z[u][mask], self.cfg.batch_mul, generator)
-                  for u in UNITS}
-        return GeneratorOutput(z, mask, losses), losses["body"] + losses["hands"]
+                  for u in self.units}
+        return GeneratorOutput(z, mask, losses), sum(losses.values())
 
     # -- streaming -------------------------------------------------------------------------
     def _stacked(self):
-        return stacked_acf(self, [self.acf[u] for u in UNITS])
+        if self.cfg.fuse != "acf":
+            raise ConfigError(f"streaming runs ACF only; this generator has fuse={self.cfg.fuse!r} "
+                              "(an ablation): sample it whole-clip with marrs.model.sampling")
+        return stacked_acf(self, [self.acf[u] for u in self.units])
 
     def new_cache(self) -> list[dict[str, KVCache]]:
         return self._stacked().new_cache()
@@ -93,13 +107,12 @@ class Generator(nn.Module):
         """Conditions (B, w) for the masked reactor token at `pos`, given the actor's token
         at `pos` (B, d) and the reactor's now-known token at pos - 1 (B, d) or None."""
         acf = self._stacked()
-        y_pos = torch.tensor([pos], device=actor["body"].device)
+        y_pos = torch.tensor([pos], device=actor[self.units[0]].device)
         x_pos = torch.arange(pos - (reactor_prev is not None), pos + 1, device=y_pos.device)
         layout = StepLayout.of(cache[0], y_pos, x_pos, self.cfg.context_tokens, self.cfg.causal)
-        y = torch.stack([self.actor_in[u](actor[u][:, None]) for u in UNITS])  # (G, B, 1, w)
-        m = torch.stack([self.mask_token[u].to(y.dtype).expand(y.shape[1], 1, -1) for u in UNITS])
+        y = torch.stack([self.actor_in[u](actor[u][:, None]) for u in self.units])  # (G, B, 1, w)
+        m = torch.stack([self.mask_token[u].to(y.dtype).expand(y.shape[1], 1, -1) for u in self.units])
         x = m if reactor_prev is None else torch.cat(
-            [torch.stack([self.reactor_in[u](reactor_prev[u][:, None]) for u in UNITS]), m], 2)
+            [torch.stack([self.reactor_in[u](reactor_prev[u][:, None]) for u in self.units]), m], 2)
         fused = acf.step(y, x, x.shape[2] - 1, cache, layout)[:, :, -1]  # (G, B, w)
-        body, hands = self.aum(*fused.unbind(0))
-        return {"body": body, "hands": hands}
+        return self._modulate(dict(zip(self.units, fused.unbind(0), strict=True)))

@@ -18,7 +18,7 @@ from marrs.model.config import UNITS, ModelConfig
 from marrs.model.conv import StreamState
 from marrs.model.errors import ConfigError
 from marrs.model.generator import Generator
-from marrs.model.vae import UDVAE
+from marrs.model.vae import UDVAE, from_units, to_units
 
 Feats = dict[str, torch.Tensor]  # unit -> (B, T, D) normalised features
 
@@ -31,14 +31,15 @@ class MARRS(nn.Module):
                 raise ConfigError(f"config's {u} feature width {cfg.vae.unit_dim(u)} does not match "
                                   f"the data features' {UNIT_DIMS[u]}")
         self.cfg = cfg
-        self.vae = UDVAE(cfg.vae)
-        self.generator = Generator(cfg.generator)
+        self.units = cfg.unit_names  # the model's units; the data's are always UNITS
+        self.vae = UDVAE(cfg.vae, self.units)
+        self.generator = Generator(cfg.generator, self.units)
         for u in UNITS:
-            d, z = UNIT_DIMS[u], cfg.vae.latent
-            self.register_buffer(f"feat_mean_{u}", torch.zeros(d))
-            self.register_buffer(f"feat_std_{u}", torch.ones(d))
-            self.register_buffer(f"latent_mean_{u}", torch.zeros(z))
-            self.register_buffer(f"latent_std_{u}", torch.ones(z))
+            self.register_buffer(f"feat_mean_{u}", torch.zeros(UNIT_DIMS[u]))
+            self.register_buffer(f"feat_std_{u}", torch.ones(UNIT_DIMS[u]))
+        for u in self.units:
+            self.register_buffer(f"latent_mean_{u}", torch.zeros(cfg.vae.latent))
+            self.register_buffer(f"latent_std_{u}", torch.ones(cfg.vae.latent))
 
     @property
     def r(self) -> int:
@@ -55,7 +56,7 @@ class MARRS(nn.Module):
                             {u: getattr(self, f"feat_std_{u}").cpu().numpy() for u in UNITS})
 
     def set_latent_stats(self, mean: dict[str, torch.Tensor], std: dict[str, torch.Tensor]) -> None:
-        for u in UNITS:
+        for u in self.units:
             getattr(self, f"latent_mean_{u}").copy_(mean[u])
             getattr(self, f"latent_std_{u}").copy_(std[u])
 
@@ -80,17 +81,20 @@ class MARRS(nn.Module):
 
     # -- tokens ----------------------------------------------------------------------------
     def encode(self, feats: Feats, state: StreamState | None = None) -> dict[str, torch.Tensor]:
-        """Normalised features (B, T, D) -> generator tokens (B, T/r, d) (posterior means)."""
-        out = {}
-        for u in UNITS:
+        """Normalised body and hands features (B, T, D) -> generator tokens (B, T/r, d)
+        (posterior means) per model unit."""
+        feats, out = to_units(feats, self.units), {}
+        for u in self.units:
             mu, _ = self.vae.encode(u, feats[u], state)
             out[u] = (mu - getattr(self, f"latent_mean_{u}")) / getattr(self, f"latent_std_{u}")
         return out
 
     def decode(self, tokens: dict[str, torch.Tensor], state: StreamState | None = None) -> Feats:
-        """Generator tokens (B, L, d) -> normalised features (B, L*r, D)."""
-        return {u: self.vae.decode(u, tokens[u] * getattr(self, f"latent_std_{u}")
-                                   + getattr(self, f"latent_mean_{u}"), state) for u in UNITS}
+        """Generator tokens (B, L, d) per model unit -> normalised body and hands features
+        (B, L*r, D)."""
+        return from_units({u: self.vae.decode(u, tokens[u] * getattr(self, f"latent_std_{u}")
+                                              + getattr(self, f"latent_mean_{u}"), state)
+                           for u in self.units}, self.cfg.vae)
 
 
 def count_parameters(module: nn.Module) -> int:

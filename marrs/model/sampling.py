@@ -15,8 +15,8 @@ import math
 import numpy as np
 import torch
 
-from marrs.model.config import UNITS, SamplingConfig
-from marrs.model.diffloss import sample_grouped
+from marrs.model.config import SamplingConfig
+from marrs.model.diffloss import DiffusionHead, sample_grouped
 from marrs.model.errors import InputError
 from marrs.model.model import MARRS
 from marrs.skeleton import N_ROWS, TRANSL_ROW
@@ -32,10 +32,13 @@ def _opts(model: MARRS, **kw) -> SamplingConfig:
 
 def _draw(model: MARRS, z: Tokens, o: SamplingConfig, generator: torch.Generator | None) -> Tokens:
     """One token per condition row: z[u] (N, w) -> (N, d); both units' heads in lockstep."""
-    heads = [model.generator.heads[u] for u in UNITS]
-    out = sample_grouped(heads, [z[u] for u in UNITS], method=o.method, steps=o.steps,
+    heads = [model.generator.heads[u] for u in model.units]
+    if not all(isinstance(h, DiffusionHead) for h in heads):  # the L2 ablation
+        return {u: h.sample(z[u], method=o.method, steps=o.steps, temperature=o.temperature,
+                            generator=generator) for u, h in zip(model.units, heads, strict=True)}
+    out = sample_grouped(heads, [z[u] for u in model.units], method=o.method, steps=o.steps,
                          temperature=o.temperature, generator=generator)
-    return dict(zip(UNITS, out, strict=True))
+    return dict(zip(model.units, out, strict=True))
 
 
 @torch.inference_mode()
@@ -43,19 +46,19 @@ def sample_causal(model: MARRS, actor: Tokens, generator: torch.Generator | None
                   **overrides) -> Tokens:
     """Reactor tokens (B, L, d) for actor tokens (B, L, d), left to right."""
     o = _opts(model, **overrides)
-    b, length, d = actor["body"].shape
-    reactor = {u: actor[u].new_zeros(b, length, d) for u in UNITS}
-    pos = torch.arange(length, device=actor["body"].device)
+    b, length, d = next(iter(actor.values())).shape
+    reactor = {u: actor[u].new_zeros(b, length, d) for u in model.units}
+    pos = torch.arange(length, device=next(iter(actor.values())).device)
     states = model.generator.actor_states(actor)
     for i in range(length):
         # Causal attention: positions after i cannot change position i, so leave them out.
         mask = (pos[: i + 1] >= i)[None].expand(b, -1)
-        z = model.generator.fuse({u: actor[u][:, : i + 1] for u in UNITS},
-                                 {u: reactor[u][:, : i + 1] for u in UNITS}, mask,
-                                 {u: [s[:, : i + 1] for s in states[u]] for u in UNITS}
+        z = model.generator.fuse({u: actor[u][:, : i + 1] for u in model.units},
+                                 {u: reactor[u][:, : i + 1] for u in model.units}, mask,
+                                 {u: [s[:, : i + 1] for s in states[u]] for u in model.units}
                                  if model.cfg.generator.causal else None)
-        tok = _draw(model, {u: z[u][:, i] for u in UNITS}, o, generator)
-        for u in UNITS:
+        tok = _draw(model, {u: z[u][:, i] for u in model.units}, o, generator)
+        for u in model.units:
             reactor[u][:, i] = tok[u]
     return reactor
 
@@ -65,9 +68,9 @@ def sample_offline(model: MARRS, actor: Tokens, generator: torch.Generator | Non
                    **overrides) -> Tokens:
     """Reactor tokens (B, L, d) by MAR's iterative masked decoding in random order."""
     o = _opts(model, **overrides)
-    b, length, d = actor["body"].shape
-    dev = actor["body"].device
-    reactor = {u: actor[u].new_zeros(b, length, d) for u in UNITS}
+    b, length, d = next(iter(actor.values())).shape
+    dev = next(iter(actor.values())).device
+    reactor = {u: actor[u].new_zeros(b, length, d) for u in model.units}
     rank = torch.rand(b, length, generator=generator, device=dev).argsort(1).argsort(1)
     n_masked = length
     iterations = max(1, min(o.iterations, length))
@@ -78,8 +81,8 @@ def sample_offline(model: MARRS, actor: Tokens, generator: torch.Generator | Non
         masked = rank < n_masked
         z = model.generator.fuse(actor, reactor, masked, states)
         reveal = masked & (rank >= n_next)
-        tok = _draw(model, {u: z[u][reveal] for u in UNITS}, o, generator)
-        for u in UNITS:
+        tok = _draw(model, {u: z[u][reveal] for u in model.units}, o, generator)
+        for u in model.units:
             reactor[u][reveal] = tok[u]
         n_masked = n_next
     return reactor

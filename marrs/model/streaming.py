@@ -98,7 +98,7 @@ class StreamingReactor:
     # -- internals -------------------------------------------------------------------------
     def _feats(self, pose: np.ndarray) -> dict[str, torch.Tensor]:
         f = self.model.pose_features(pose[None], self.anchor[None])
-        return {u: torch.as_tensor(f[u], device=self.device, dtype=self.dtype) for u in UNITS}
+        return {u: torch.as_tensor(f[u], device=self.device, dtype=self.dtype) for u in UNITS}  # data units
 
     def _token_step(self, chunk: np.ndarray) -> np.ndarray:
         m = self.model
@@ -110,7 +110,7 @@ class StreamingReactor:
         actor = {u: t[:, -1] for u, t in m.encode(self._feats(chunk), self.enc_state).items()}
         z = m.generator.step(self.cache, actor, self.token, self.prev)
         tok = _draw(m, z, self.opts, self.generator)  # (1, d) per unit
-        feats = m.decode({u: tok[u][:, None] for u in UNITS}, self.dec_state)
+        feats = m.decode({u: tok[u][:, None] for u in m.units}, self.dec_state)
         pose = m.features_to_pose(feats, self.anchor[None])[0]  # (r, 56, 3)
         self.reactor_hist = np.concatenate([self.reactor_hist, pose])[-self.history_frames:]
         self.prev = tok
@@ -138,7 +138,7 @@ class StreamingReactor:
         self.cache = m.generator.new_cache()
         first = self.token - n_tok  # absolute index of the history's first token
         for j in range(start, n_tok):
-            prev = None if j == start else {u: reactor[u][:, j - 1] for u in UNITS}
-            m.generator.step(self.cache, {u: actor[u][:, j] for u in UNITS}, first + j, prev)
-        self.prev = {u: reactor[u][:, n_tok - 1] for u in UNITS}
+            prev = None if j == start else {u: reactor[u][:, j - 1] for u in m.units}
+            m.generator.step(self.cache, {u: actor[u][:, j] for u in m.units}, first + j, prev)
+        self.prev = {u: reactor[u][:, n_tok - 1] for u in m.units}
         self.reanchors += 1

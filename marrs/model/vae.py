@@ -74,12 +74,13 @@ class VAEOutput(NamedTuple):
 
 
 class UDVAE(nn.Module):
-    """The two unit VAEs. `forward(features, generator)` -> (VAEOutput, loss)."""
+    """One VAE per unit (body and hands; or one whole-body unit for the "w.o. Unit
+    Division" ablation). `forward(features, generator)` -> (VAEOutput, loss)."""
 
-    def __init__(self, cfg: VAEConfig):
+    def __init__(self, cfg: VAEConfig, units: tuple[str, ...] = UNITS):
         super().__init__()
         self.cfg = cfg
-        self.units = nn.ModuleDict({u: UnitVAE(cfg.unit_dim(u), cfg) for u in UNITS})
+        self.units = nn.ModuleDict({u: UnitVAE(cfg.unit_dim(u), cfg) for u in units})
 
     def encode(self, unit: str, x: torch.Tensor, state: StreamState | None = None
                ) -> tuple[torch.Tensor, torch.Tensor]:
@@ -90,14 +91,16 @@ class UDVAE(nn.Module):
 
     def forward(self, feats: dict[str, torch.Tensor], generator: torch.Generator | None = None
                 ) -> tuple[VAEOutput, torch.Tensor | None]:
-        """Reconstruct both units of a batch (actor and reactor stacked on the batch axis).
+        """Reconstruct a batch (actor and reactor stacked on the batch axis) of the data's
+        unit features (body, hands); `recon` is in the same units, mu/logvar per VAE unit.
 
         With a generator the latent is sampled (training) and the loss returned; without
         one the posterior mean is decoded and the loss is None.
         """
         recon, mus, logvars = {}, {}, {}
         loss = None
-        for u in UNITS:
+        feats = to_units(feats, tuple(self.units))
+        for u in self.units:
             x = feats[u]
             mu, logvar = self.encode(u, x)
             z = mu
@@ -107,19 +110,37 @@ class UDVAE(nn.Module):
             recon[u] = self.decode(u, z)
             mus[u], logvars[u] = mu, logvar
             if generator is not None:
-                part = unit_loss(recon[u], x, mu, logvar, self.cfg, transl=u == "body")
+                part = unit_loss(recon[u], x, mu, logvar, self.cfg, transl=u in ("body", "whole"))
                 loss = part if loss is None else loss + part
-        return VAEOutput(recon, mus, logvars), loss
+        return VAEOutput(from_units(recon, self.cfg), mus, logvars), loss
+
+
+def to_units(feats: dict[str, torch.Tensor], units: tuple[str, ...]) -> dict[str, torch.Tensor]:
+    """The data's body and hands features (..., D) -> the model's units."""
+    if units == ("whole",):
+        return {"whole": torch.cat([feats["body"], feats["hands"]], -1)}
+    return {u: feats[u] for u in units}
+
+
+def from_units(feats: dict[str, torch.Tensor], cfg: VAEConfig) -> dict[str, torch.Tensor]:
+    """The inverse of `to_units`."""
+    if "whole" in feats:
+        body, hands = feats["whole"].split([cfg.body_dim, cfg.hands_dim], -1)
+        return {"body": body, "hands": hands}
+    return dict(feats)
 
 
 def unit_loss(recon: torch.Tensor, x: torch.Tensor, mu: torch.Tensor, logvar: torch.Tensor,
               cfg: VAEConfig, transl: bool = False) -> torch.Tensor:
     """Paper Eq. 1 (SmoothL1, both persons are in the batch) + velocity + small KL; with
-    `transl` the last 3 channels (root translation) count `transl_weight` times more."""
+    `transl` the body features' last 3 channels (root translation) count `transl_weight`
+    times more."""
+    root = slice(cfg.body_dim - 3, cfg.body_dim)
+
     def term(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
         out = F.smooth_l1_loss(a, b)
         if transl and cfg.transl_weight:
-            out = out + cfg.transl_weight * F.smooth_l1_loss(a[..., -3:], b[..., -3:])
+            out = out + cfg.transl_weight * F.smooth_l1_loss(a[..., root], b[..., root])
         return out
 
     rec = term(recon, x)

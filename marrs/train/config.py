@@ -32,6 +32,9 @@ class TrainConfig:
     device: str = "auto"  # auto = cuda when available
     aum: str | None = None  # generator ablations: override the size's AUM mode
     causal: bool | None = None  # override online (True) / offline (False)
+    head: str | None = None  # generator ablation: "l2" instead of the diffusion head
+    fuse: str | None = None  # generator ablation: "concat" instead of ACF
+    units: str | None = None  # ablation: "whole" = no unit division (VAE and generator)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)

@@ -14,6 +14,7 @@ from marrs.model.config import UNITS
 from marrs.model.data import WindowDataset
 from marrs.model.errors import CheckpointError
 from marrs.model.model import MARRS
+from marrs.model.vae import to_units
 from marrs.train.config import TrainConfig
 from marrs.train.dist import DistEnv, setup
 from marrs.train.loop import load_stats, train_stage
@@ -48,17 +49,19 @@ def latent_stats(model: MARRS, data: str, window: int, n: int = 512
     windows (fixed crops), both persons; the same on every rank."""
     ds = WindowDataset(data, model.feature_stats(), window, seed=0)
     p = next(model.parameters())
-    acc = {u: [] for u in UNITS}
+    acc = {u: [] for u in model.units}
     idx = list(range(min(n, len(ds))))
     for s in range(0, len(idx), 64):
         items = [ds[(i, 0)] for i in idx[s:s + 64]]
-        for u in UNITS:
-            x = torch.as_tensor(np.stack([it[f"{q}_{u}"] for it in items for q in ("actor", "reactor")]),
-                                device=p.device, dtype=p.dtype)
-            mu, _ = model.vae.encode(u, x)
+        feats = to_units({u: torch.as_tensor(np.stack([it[f"{q}_{u}"] for it in items
+                                                       for q in ("actor", "reactor")]),
+                                             device=p.device, dtype=p.dtype) for u in UNITS},
+                         model.units)
+        for u in model.units:
+            mu, _ = model.vae.encode(u, feats[u])
             acc[u].append(mu.reshape(-1, mu.shape[-1]))
-    mean = {u: torch.cat(acc[u]).mean(0) for u in UNITS}
-    std = {u: torch.cat(acc[u]).std(0).clamp_min(1e-3) for u in UNITS}
+    mean = {u: torch.cat(acc[u]).mean(0) for u in model.units}
+    std = {u: torch.cat(acc[u]).std(0).clamp_min(1e-3) for u in model.units}
     return mean, std
 
 

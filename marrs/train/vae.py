@@ -22,13 +22,15 @@ from marrs.train.loop import load_stats, train_stage
 
 def build_model(cfg: TrainConfig) -> MARRS:
     mc = model_config(cfg.size)
-    changes: dict[str, Any] = {}
-    if cfg.aum is not None:
-        changes["aum"] = cfg.aum
-    if cfg.causal is not None:
-        changes["causal"] = cfg.causal
-    if changes:
-        mc = mc.replace(generator=changes)
+    changes: dict[str, Any] = {k: getattr(cfg, k) for k in ("aum", "causal", "head", "fuse")
+                               if getattr(cfg, k) is not None}
+    top: dict[str, Any] = {}
+    if cfg.units is not None:
+        top["units"] = cfg.units
+        if cfg.units == "whole":
+            changes["aum"] = "none"  # one unit: nothing to modulate
+    if changes or top:
+        mc = mc.replace(generator=changes, **top)
     torch.manual_seed(cfg.seed)  # init only; training randomness uses explicit generators
     return MARRS(mc)
 
