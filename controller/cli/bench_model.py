@@ -1,6 +1,7 @@
 """`reactor bench model`: MARRS speed per size, printed as JSON.
 
-Per size: streaming latency per token and per pushed frame (p50, p99), offline samples
+Per size: streaming latency per token and per pushed frame (p50, p99; medians over
+--runs fresh streams, every run listed), offline samples
 per second at batch 1 and 64 (60-frame clips), FLOPs per streamed token (torch's flop
 counter) and the achieved fraction of the machine's measured fp32 matmul throughput.
 Weights are random unless --model points at a checkpoint (speed does not depend on them).
@@ -19,7 +20,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--sizes", default="nano", help="comma-separated sizes (default: nano)")
     p.add_argument("--model", default=None, help="checkpoint folder to time instead of --sizes")
     p.add_argument("--threads", type=int, default=2, help="torch threads (default: 2)")
-    p.add_argument("--tokens", type=int, default=120, help="streamed tokens to time (default: 120)")
+    p.add_argument("--tokens", type=int, default=240, help="streamed tokens to time per run (default: 240)")
+    p.add_argument("--runs", type=int, default=3,
+                   help="streaming runs, each a fresh reactor; the JSON gives every run's p50/p99 "
+                        "and their medians (default: 3)")
     p.add_argument("--repeats", type=int, default=5, help="offline repetitions (default: 5)")
     p.add_argument("--batches", default="1,64", help="offline batch sizes (default: 1,64)")
     p.add_argument("--frames", type=int, default=60, help="offline clip length (default: 60)")
@@ -61,22 +65,27 @@ def bench_one(model, args, peak: float) -> dict:
     frames = args.tokens * r + 8 * r
     actor = (rng.normal(size=(frames, 56, 3)) * 0.05).astype(np.float32)
     actor[:, 55] = [0.0, 0.9, 0.0]
-    s = StreamingReactor(model, seed=0, reanchor_distance=None)
-    for f in actor[: 8 * r]:  # warm-up
-        s.push(f)
-    per_frame, per_token = [], []
-    for f in actor[8 * r:]:
-        t0 = time.perf_counter()
-        out = s.push(f)
-        dt = time.perf_counter() - t0
-        per_frame.append(dt)
-        if len(out):
-            per_token.append(dt)
+    runs = []
+    for k in range(args.runs):
+        s = StreamingReactor(model, seed=k, reanchor_distance=None)
+        for f in actor[: 8 * r]:  # warm-up
+            s.push(f)
+        per_frame, per_token = [], []
+        for f in actor[8 * r:]:
+            t0 = time.perf_counter()
+            out = s.push(f)
+            dt = time.perf_counter() - t0
+            per_frame.append(dt)
+            if len(out):
+                per_token.append(dt)
+        runs.append({"token_p50": _pct(per_token, 50), "token_p99": _pct(per_token, 99),
+                     "frame_p50": _pct(per_frame, 50), "frame_p99": _pct(per_frame, 99)})
     with FlopCounterMode(display=False) as fc:
         for f in actor[:r]:
             s.push(f)
     flops = fc.get_total_flops()
-    p50 = float(np.percentile(per_token, 50))
+    med = {k: round(float(np.median([x[k] for x in runs])), 3) for k in runs[0]}
+    p50 = med["token_p50"] / 1e3
     offline = {}
     clip = actor[: args.frames]
     for b in [int(x) for x in args.batches.split(",") if x]:
@@ -95,9 +104,10 @@ def bench_one(model, args, peak: float) -> dict:
         "parameters": {"total": count_parameters(model), "generator": count_parameters(model.generator),
                        "vae": count_parameters(model.vae)},
         "sampling": {"method": o.method, "steps": o.steps, "iterations": o.iterations},
-        "stream_token_ms": {"p50": _pct(per_token, 50), "p99": _pct(per_token, 99),
+        "stream_token_ms": {"p50": med["token_p50"], "p99": med["token_p99"],
                             "budget": round(1e3 * r / model.cfg.fps, 1)},
-        "stream_frame_ms": {"p50": _pct(per_frame, 50), "p99": _pct(per_frame, 99)},
+        "stream_frame_ms": {"p50": med["frame_p50"], "p99": med["frame_p99"]},
+        "stream_runs": runs,
         "offline": offline,
         "flops_per_token": int(flops),
         "achieved_gflops": round(flops / p50 / 1e9, 3),
@@ -124,6 +134,8 @@ def run(args: argparse.Namespace) -> int:
     with torch.inference_mode():
         for m in models:
             results.append(bench_one(m, args, peak))
-    print(json.dumps({"threads": torch.get_num_threads(), "device": str(device),
+    from controller.cli.bench import hardware
+
+    print(json.dumps({"hardware": hardware(), "threads": torch.get_num_threads(), "device": str(device),
                       "matmul_gflops": round(peak, 2), "results": results}, indent=2))
     return 0
