@@ -7,9 +7,17 @@ earliest a causal model with tokens of r frames can answer every frame (100 ms a
 r = 4), plus compute. After a burst only the newest frame's answer is sent (the ones in
 between are in the past); the sink's interpolation smooths the step.
 
+The model stage may run in its own process (controller/model_process.py, the default of
+the commands): each tick sends the frames that arrived and takes whatever reactor frames
+have come back; while an answer is due the loop also wakes for it (in 1 ms slices, real
+time even on a virtual clock, since the worker computes in real time), and commands the
+newest reactor frame not yet commanded that answers an actor frame at least r - 1 frames
+old. In-process, the stage computes inside the tick and the answer is there at once.
+
 Latency of a command = the time from the arrival of the actor frame it answers to the
-moment the safe command is handed to the sinks. A deadline miss = a tick whose work
-(receive to sinks) took longer than one frame period.
+moment the safe command is handed to the sinks (model compute included, wherever it
+runs). A deadline miss = a tick whose work (receive to sinks: every tick that took frames
+in or commanded a reactor frame) took longer than one frame period.
 """
 
 from __future__ import annotations
@@ -20,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from controller.errors import ControllerError
 from controller.estop import EStop
 from controller.safety import SafetyFilter
 from controller.watchdog import Watchdog
@@ -53,11 +62,15 @@ class ReactionLoop:
         self.deadline_misses = 0
         self.late_commands = 0
         self.commands = 0
-        self.ticks = 0
+        self.ticks = 0  # ticks that took actor frames in
+        self.work_ticks = 0  # ticks that took frames in or commanded a reactor frame
         self.frames_in = 0
         self.segments = 0
         self._reactor_frames: deque = deque(maxlen=64)  # (actor index, pose)
         self._arrival: dict[int, float] = {}
+        self._last_index: int | None = None  # newest actor frame index in
+        self._last_cmd = -1  # reactor frame last commanded
+        self._segment_start = 0  # answers to frames before it (a worker's, late) are not commanded
         self._root = (np.asarray(rest.root_pos), np.asarray(rest.root_quat))
         self._actor_pos = None
         self.stopped_by: str | None = None
@@ -104,8 +117,8 @@ class ReactionLoop:
                 if fault:
                     self.estop.trigger(f"sink fault: {fault}")
                     continue
-                frames = self.source.poll(max(0.0, next_wake - clock.now()))
-                if not frames and self.source.ended:
+                frames = self._wait(next_wake)
+                if not frames and self.source.ended and not self.reactor.pending:
                     self.stopped_by = "end of stream"
                     break
                 self._tick(frames)
@@ -113,9 +126,29 @@ class ReactionLoop:
                 for _, state in self.watchdog.events[wd_seen:]:
                     self._event(f"watchdog:{state}")
                 wd_seen = len(self.watchdog.events)
+        except ControllerError as e:  # the model worker died or failed: stop safely, then say so
+            if not self.estop.active:
+                self.estop.trigger(f"error: {e}".splitlines()[0])
+                self._stop_all(self.estop.reason)
+            raise
         finally:
             metrics = [s.close() for s in self.sinks]
         return self.report(metrics)
+
+    def _wait(self, next_wake: float) -> list:
+        """Actor frames, waiting until `next_wake` at most; returns early, possibly with no
+        frames, when reactor frames come back from a model worker."""
+        if not self.reactor.pending:
+            return self.source.poll(max(0.0, next_wake - self.clock.now()))
+        while True:  # an answer is due: watch for it and for frames, in real time
+            frames = self.source.poll(0.0)
+            if frames or self.reactor.wait(0.0):
+                return frames
+            left = next_wake - self.clock.now()
+            if left <= 0 or not self.reactor.pending:
+                return self.source.poll(max(0.0, left))
+            if self.reactor.wait(min(left, 0.001)):
+                return self.source.poll(0.0)
 
     def _tick(self, frames) -> None:
         clock, tm = self.clock, {}
@@ -128,6 +161,7 @@ class ReactionLoop:
                 first = next(f for f in frames if f.new_segment)
                 frames = [f for f in frames if f.index >= first.index]
                 self.reactor.reset(first.index)
+                self._segment_start = first.index
                 self.retarget.reset()
                 self._reactor_frames.clear()
                 self.segments += 1
@@ -139,31 +173,44 @@ class ReactionLoop:
             self.frames_in += len(frames)
             self.watchdog.frame_arrived(t_start)
             t = clock.now()
-            out = self.reactor.push(frames[0].index, np.stack([f.pose for f in frames]))
+            self.reactor.submit(frames[0].index, np.stack([f.pose for f in frames]))
             tm["model"] = clock.now() - t
-            self._reactor_frames.extend(out)
-            if self.recorder is not None:
-                for k, pose in out:
-                    self.recorder.reactor(self._arrival.get(k, t) - self.t0, k, pose)
-            want = frames[-1].index - self.delay
-            pose = next((p for k, p in reversed(self._reactor_frames) if k == want), None)
+            self._last_index = frames[-1].index
+            if self.placer is not None:
+                self._actor_pos = self.placer(frames[-1].pose)
+        t = clock.now()
+        out = self.reactor.collect()
+        if frames or out:
+            tm["model"] = tm.get("model", 0.0) + clock.now() - t
+        self._reactor_frames.extend(out)
+        if self.recorder is not None:
+            for k, pose in out:
+                self.recorder.reactor(self._arrival.get(k, t) - self.t0, k, pose)
+        if (frames or out) and self._last_index is not None:
+            # the newest reactor frame not yet commanded that answers an actor frame r - 1 old
+            want = self._last_index - self.delay
+            k, pose = next(((k, p) for k, p in reversed(self._reactor_frames)
+                            if max(self._last_cmd + 1, self._segment_start) <= k <= want), (None, None))
             if pose is not None:
+                self._last_cmd = k
                 t = clock.now()
                 frame = self.retarget(pose)
                 tm["retarget"] = clock.now() - t
                 if frame is not None:
-                    cmd_index = want
+                    cmd_index = k
                     self._root = (frame.root_pos, frame.root_quat)
                 else:
-                    self._event("retarget_failed", frame=want, error=self.retarget.last_error)
-            if self.placer is not None:
-                self._actor_pos = self.placer(frames[-1].pose)
-            for k in [k for k in self._arrival if k < frames[-1].index - 4 * self.reactor.r]:
+                    self._event("retarget_failed", frame=k, error=self.retarget.last_error)
+        if frames:  # arrivals still needed: those not older than the last command (bounded)
+            cut = max(min(self._last_cmd, frames[-1].index - 4 * self.reactor.r),
+                      frames[-1].index - 256)
+            for k in [k for k in self._arrival if k < cut]:
                 del self._arrival[k]
         now = clock.now()
         target = self.watchdog(now, frame.q if frame is not None else None)
+        work = bool(frames or out)
         if target is None:
-            self._account(tm, t_start, frames)
+            self._account(tm, t_start, work)
             return
         t = clock.now()
         q = self.safety(target)
@@ -185,14 +232,16 @@ class ReactionLoop:
                                   None if latency is None else round(latency, 6),
                                   {k: round(v * 1e3, 3) for k, v in tm.items()}, self.watchdog.state)
             tm["record"] = clock.now() - t
-        self._account(tm, t_start, frames)
+        self._account(tm, t_start, work)
 
-    def _account(self, tm: dict, t_start: float, frames) -> None:
-        if not frames and not tm:
+    def _account(self, tm: dict, t_start: float, work: bool) -> None:
+        if not work and not tm:
             return
         tm["tick"] = self.clock.now() - t_start
-        if frames and tm["tick"] > self.period:
-            self.deadline_misses += 1
+        if work:
+            self.work_ticks += 1
+            if tm["tick"] > self.period:
+                self.deadline_misses += 1
         for k, v in tm.items():
             self.timings[k].append(v)
 
@@ -216,6 +265,8 @@ class ReactionLoop:
             "deadline_ms": round(self.period * 1e3, 2),
             "deadline_misses": int(self.deadline_misses),
             "ticks_with_frames": self.ticks,
+            "work_ticks": self.work_ticks,
+            "model_stage": self.reactor.stats(),
             "stages_ms": {k: pct(self.timings[k]) for k in STAGES if self.timings.get(k)},
             "source": self.source.stats(),
             "safety": dict(self.safety.counts),

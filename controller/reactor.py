@@ -71,11 +71,13 @@ class ReactorStage:
         # of the actor's first frame. Trained models are passed through untouched.
         self.untrained = untrained
         self._root: np.ndarray | None = None
+        self._done: list[tuple[int, object]] = []  # computed, not yet collected
 
     def reset(self, start: int) -> None:
         self.stream.reset()
         self.start = start
         self._root = None
+        self._done = []
 
     def push(self, first_index: int, poses) -> list[tuple[int, object]]:
         if self.stream.frames_in == 0:
@@ -93,3 +95,23 @@ class ReactorStage:
         # the m frames out are the ones of the tokens completed now, ending at frames_in
         k0 = self.start + (self.stream.frames_in // self.r) * self.r - len(out)
         return [(k0 + j, out[j]) for j in range(len(out))]
+
+    # -- the loop's stage surface (shared with controller.model_process.ModelProcess) -----
+    in_process = True
+    pending = 0  # computed at once: nothing is ever outstanding
+
+    def submit(self, first_index: int, poses) -> None:
+        self._done += self.push(first_index, poses)
+
+    def collect(self) -> list[tuple[int, object]]:
+        out, self._done = self._done, []
+        return out
+
+    def wait(self, timeout: float) -> bool:
+        return bool(self._done)
+
+    def stats(self) -> dict:
+        return {"process": "loop (in-process)"}
+
+    def close(self) -> dict:
+        return self.stats()

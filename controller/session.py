@@ -51,6 +51,7 @@ class SessionOptions:
     watchdog: WatchdogConfig = field(default_factory=WatchdogConfig)
     model_obj: object = None  # an already built MARRS model (tests)
     model_trained: bool = True  # whether model_obj is trained (False: outputs made retargetable)
+    model_process: bool = True  # the model in a worker process (False: inside the loop's process)
 
 
 def hardware() -> dict:
@@ -69,12 +70,7 @@ def hardware() -> dict:
 
 def run_session(o: SessionOptions) -> tuple[dict, object]:
     """Run one session; (report, the sink holding video frames or None)."""
-    from controller.reactor import ModelInfo, ReactorStage, load_model
-    from controller.robot import ActorPlacer, RetargetStage, rest_frame
-    from controller.sinks.recorder import Recorder
-    from controller.sources import open_source
     from retarget.robots import load_robot
-    from sim.scene import build_scene
 
     bad = [s for s in o.sinks if s not in SINKS]
     if bad or not o.sinks:
@@ -86,10 +82,30 @@ def run_session(o: SessionOptions) -> tuple[dict, object]:
     if "virtual" in o.sinks and o.fast:
         raise ControllerError("the virtual servo chain runs in real time; drop --fast")
     clock = VirtualClock() if o.fast else RealClock()
-    robot = load_robot(o.robot)
-    if {"dynamixel", "virtual"} & set(o.sinks) and not robot.servos:
-        raise ControllerError(f"robot {robot.name!r} has no servo table; the bus sinks need one "
-                              "(use --robot op3)")
+    estop = EStop()  # from the start: an e-stop while loading latches and stops the loop at once
+    estop.install_signal()
+    try:
+        robot = load_robot(o.robot)
+        if {"dynamixel", "virtual"} & set(o.sinks) and not robot.servos:
+            raise ControllerError(f"robot {robot.name!r} has no servo table; the bus sinks need one "
+                                  "(use --robot op3)")
+        return _run_with_model(o, clock, robot, estop)
+    finally:
+        estop.close()
+
+
+def _run_with_model(o: SessionOptions, clock, robot, estop: EStop) -> tuple[dict, object]:
+    from controller.reactor import ModelInfo, ReactorStage, load_model
+
+    if o.model_process:
+        # started first: it loads the model while this process builds the rest
+        from controller.model_process import ModelProcess
+
+        reactor = ModelProcess(o.model, seed=o.seed, model_obj=o.model_obj, model_trained=o.model_trained)
+        try:
+            return _run_session(o, clock, robot, reactor, None, estop)
+        finally:
+            reactor.close()
     if o.model_obj is not None:
         import torch
 
@@ -101,12 +117,24 @@ def run_session(o: SessionOptions) -> tuple[dict, object]:
     else:
         model, info = load_model(o.model, seed=o.seed)
     reactor = ReactorStage(model, seed=o.seed, reanchor=info.trained, untrained=not info.trained)
+    return _run_session(o, clock, robot, reactor, info, estop)
+
+
+def _run_session(o: SessionOptions, clock, robot, reactor, info, estop: EStop) -> tuple[dict, object]:
+    from controller.reactor import ModelInfo
+    from controller.robot import ActorPlacer, RetargetStage, rest_frame
+    from controller.sinks.recorder import Recorder
+    from controller.sources import open_source
+    from sim.scene import build_scene
+
     retarget = RetargetStage(robot)
     rest = rest_frame(robot)
     scale = retarget.root_scale
     scene = build_scene(robot, actor=True, actor_scale=scale, skeleton=o.actor_skeleton,
                         width=o.width, height=o.height)
     placer = ActorPlacer(scale, o.actor_skeleton)
+    if info is None:  # the worker's model: ready once loaded
+        info = ModelInfo(**reactor.wait_ready())
     source = open_source(o.source, clock, keys=o.keys, loop=o.loop_clip)
     sinks, video_sink = [], None
     try:
@@ -129,8 +157,6 @@ def run_session(o: SessionOptions) -> tuple[dict, object]:
 
             bus = DynamixelBus(o.port, o.baud, ServoTable.from_robot(robot), latency_ms=1.0).open()
             sinks.append(BusSink(bus, rate_hz=o.bus_hz, takeover=o.takeover))
-        estop = EStop()
-        estop.install_signal()
         if o.keyboard:
             estop.watch_keys()
         recorder = None
@@ -148,7 +174,6 @@ def run_session(o: SessionOptions) -> tuple[dict, object]:
         try:
             report = loop.run()
         finally:
-            estop.close()
             if recorder is not None:
                 recorder.close({"stopped_by": loop.stopped_by, "commands": loop.commands})
     finally:
@@ -157,6 +182,7 @@ def run_session(o: SessionOptions) -> tuple[dict, object]:
             bus = getattr(s, "bus", None)
             if bus is not None and not hasattr(s, "link"):
                 bus.close()
+    report["model_stage"] = reactor.close()
     report = {"robot": robot.name, "model": info._asdict(), "sinks_used": list(o.sinks), **report}
     if o.record:
         report["recording"] = o.record

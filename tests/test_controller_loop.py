@@ -28,6 +28,7 @@ KEY = "S001C001P005R019A058"
 def model():
     import torch
 
+    torch.set_num_threads(1)  # as the model stage does; the in-process tests below run it here
     return random_model(micro_config(), dtype=torch.float32)
 
 
@@ -233,9 +234,23 @@ def test_rest_is_reached_during_a_stall(model):
     assert np.allclose(r.q[stall], np.clip(rest.q, *robot.joint_limits.T), atol=0.03)
 
 
+def wait_until_bound(address, timeout=60.0):
+    """Until the controller listens on `address` (the session binds it once the model is in)."""
+    deadline = time.perf_counter() + timeout
+    while time.perf_counter() < deadline:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+            try:
+                probe.bind(address)
+            except OSError:
+                return
+        time.sleep(0.02)
+    raise TimeoutError(f"nothing listens on {address}")
+
+
 def send_then_estop(address, actor, n):
     tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    time.sleep(0.3)
+    wait_until_bound(address)
+    time.sleep(0.1)
     for i in range(n):
         tx.sendto(wire.encode(i, time.perf_counter(), actor[i]), address)
         time.sleep(1 / 30)

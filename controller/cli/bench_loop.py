@@ -2,9 +2,12 @@
 
 A sender process streams the bundled actor clip in a loop over UDP (127.0.0.1) at 30 Hz
 for --minutes of wall-clock time (no virtual time); the controller runs the full loop
-(model, retargeting, watchdog, safety, sink). Prints JSON: latency from an actor frame's
-arrival to the joint command answering it (p50/p99), per-stage timings, deadline misses at
-30 Hz, CPU use of the controller and the sender, thread count, hardware and load.
+(model, retargeting, watchdog, safety, sink); the model runs in its own worker process
+unless --no-model-process. Prints JSON: latency from an actor frame's arrival to the joint
+command answering it (p50/p99; model compute included), per-stage timings of the loop's
+ticks, the worker's compute per token, deadline misses at 30 Hz (ticks whose work took
+longer than 33.3 ms), CPU use of the controller, the model worker and the sender, thread
+counts, hardware and load before and after.
 """
 
 from __future__ import annotations
@@ -21,6 +24,9 @@ def register(sub) -> None:
     p.add_argument("--robot", default="op3", help="robot (default: op3)")
     p.add_argument("--sink", default="sim", help="sink(s) as for reactor run (default: sim)")
     p.add_argument("--model", help="checkpoint folder (default: the shipped weights)")
+    p.add_argument("--model-process", action=argparse.BooleanOptionalAction, default=True,
+                   help="run the model in a worker process, off the loop's interpreter lock "
+                        "(default); --no-model-process runs it inside the loop's ticks")
     p.add_argument("--out", help="also write the JSON here")
     p.set_defaults(func=run)
 
@@ -54,14 +60,20 @@ def run(args) -> int:
     threads = []
     stop = threading.Event()
 
+    from controller.model_process import _os_threads
+
+    os_threads = []
+
     def count_threads():
         while not stop.wait(1.0):
             threads.append(threading.active_count())
+            os_threads.append(_os_threads() or 0)
     threading.Thread(target=count_threads, daemon=True).start()
     r0 = resource.getrusage(resource.RUSAGE_SELF)
     t0 = time.perf_counter()
     opts = SessionOptions(source=f"udp://127.0.0.1:{port}", robot=args.robot,
                           sinks=tuple(args.sink.split(",")), model=args.model,
+                          model_process=args.model_process,
                           max_seconds=seconds + 20.0)
     sender = None
 
@@ -84,6 +96,9 @@ def run(args) -> int:
     r1 = resource.getrusage(resource.RUSAGE_SELF)
     rc = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+    stage = report["model_stage"]
+    worker_cpu = stage.get("cpu_s") or 0.0  # the worker's own figure; it is also a child
+    children = rc.ru_utime + rc.ru_stime
     out = {
         "benchmark": "reactor bench loop",
         "stream": f"UDP 127.0.0.1, binary frames at 30 Hz from a sender process, {args.minutes} min "
@@ -92,14 +107,21 @@ def run(args) -> int:
         "latency_ms": report["latency_ms"], "latency_target_ms": report["latency_target_ms"],
         "late_commands": report["late_commands"],
         "deadline_ms": report["deadline_ms"], "deadline_misses": report["deadline_misses"],
-        "ticks_with_frames": report["ticks_with_frames"],
+        "ticks_with_frames": report["ticks_with_frames"], "work_ticks": report["work_ticks"],
         "frames_in": report["frames_in"], "commands": report["commands"],
         "stages_ms": report["stages_ms"], "source": report["source"],
+        "model_stage": stage,
         "cpu": {"controller_s": round(cpu, 2), "controller_cores": round(cpu / wall, 3),
-                "sender_s": round(rc.ru_utime + rc.ru_stime, 2), "wall_s": round(wall, 2)},
+                "model_worker_s": round(worker_cpu, 2), "model_worker_cores": round(worker_cpu / wall, 3),
+                "sender_s": round(children - worker_cpu, 2), "wall_s": round(wall, 2)},
         "threads": {"max": max(threads, default=threading.active_count()),
-                    "names": "main (loop), udp-source, recorder-fsync if recording, bus-sink and the "
-                             "virtual chain's pty thread with bus sinks, torch intra-op threads: 1"},
+                    "os_max": max(os_threads, default=0),
+                    "model_worker_os": stage.get("os_threads"),
+                    "torch_threads": stage.get("torch_threads", 1),
+                    "names": "loop process: main (loop), udp-source, this counter, recorder-fsync if "
+                             "recording, bus-sink and the virtual chain's pty thread with bus sinks "
+                             "(os_max adds native ones); the model worker process (default): its main "
+                             "thread and torch's, intra-op threads 1"},
         "hardware": {**hw_before, "load_average_1min_after": round(os.getloadavg()[0], 2)},
         "stopped_by": report["stopped_by"],
     }

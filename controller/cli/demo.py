@@ -8,7 +8,8 @@ tracking error) and demo.jsonl (the session recording), and prints a summary.
 
 By default the replay runs in virtual time: waits between frames are skipped, the work
 itself takes its real time, so latencies are those of a real-time stream as long as the
-work keeps up with 30 Hz. --realtime paces the clip at 30 Hz on the wall clock. --bus
+work keeps up with 30 Hz. The model runs in a worker process (--no-model-process: inside
+the loop's ticks); the video is rendered after the loop, from the states it kept. --realtime paces the clip at 30 Hz on the wall clock. --bus
 sends the commands through the real dynamixel-sdk and driver to the virtual XM430 chain
 backed by the simulation (the OP3, in real time).
 """
@@ -39,6 +40,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--model", default=None, help="checkpoint folder (default: the shipped marrs/weights/nano)")
     p.add_argument("--realtime", action="store_true", help="pace the replay on the wall clock")
     p.add_argument("--seed", type=int, default=0, help="sampling seed (default: 0)")
+    p.add_argument("--model-process", action=argparse.BooleanOptionalAction, default=True,
+                   help="run the model in a worker process, off the loop's interpreter lock "
+                        "(default); --no-model-process runs it inside the loop's ticks")
     p.add_argument("--width", type=int, default=480, help="video width (default: 480)")
     p.add_argument("--height", type=int, default=360, help="video height (default: 360)")
     p.add_argument("--every", type=int, default=2, help="render every n-th 30 Hz frame (default: 2, "
@@ -73,7 +77,8 @@ def run(args: argparse.Namespace) -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     opts = SessionOptions(source=args.clip, keys=keys, robot=robot,
                           sinks=("virtual",) if args.bus else ("sim",), model=args.model,
-                          seed=args.seed, fast=not (args.realtime or args.bus),
+                          seed=args.seed, model_process=args.model_process,
+                          fast=not (args.realtime or args.bus),
                           record=str(out.with_suffix(".jsonl")), video=str(out),
                           width=args.width, height=args.height, video_every=args.every,
                           video_fast=True,
@@ -89,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
           f"{report['commands']} commands, {'virtual' if report['virtual_time'] else 'real'} time")
     print(f"  latency arrival->command p50 {lat.get('p50')} ms, p99 {lat.get('p99')} ms "
           f"(target {report['latency_target_ms']} ms); deadline misses {report['deadline_misses']}"
-          f"/{report['ticks_with_frames']} ticks")
+          f"/{report['work_ticks']} ticks; model {report['model_stage']['process']}")
     print("  stages p50/p99 [ms]: " + ", ".join(f"{k} {v['p50']}/{v['p99']}" for k, v in st.items()))
     print(f"  tracking error RMS {sink['tracking_rms_rad']:.4f} rad, max {sink['tracking_max_rad']:.3f} rad; "
           f"safety {report['safety']}; retarget failures {report['retarget_failures']}")

@@ -3,10 +3,12 @@
     reactor run --source udp://127.0.0.1:9000 --robot op3 --sink dynamixel --port /dev/ttyUSB0
 
 Actor frames (UDP: see README "Running the controller" for the frame format; or a clip
-file) -> online MARRS -> retargeting -> watchdog -> safety filter -> sinks. E-stop: SIGUSR1,
-the key 'e' or space (with --keys), or an e-stop packet on the stream: the loop holds, turns
-torque off and exits (status 3). Ctrl-C / SIGTERM stop cleanly, torque off. Prints the
-session report as JSON at the end.
+file) -> online MARRS -> retargeting -> watchdog -> safety filter -> sinks. The model runs
+in a worker process by default (frames in, reactor frames out over a pipe; the loop never
+waits on it); if the worker dies or stops answering, the loop holds, turns torque off and
+exits with an error (status 2). E-stop: SIGUSR1, the key 'e' or space (with --keys), or an
+e-stop packet on the stream: the loop holds, turns torque off and exits (status 3).
+Ctrl-C / SIGTERM stop cleanly, torque off. Prints the session report as JSON at the end.
 """
 
 from __future__ import annotations
@@ -35,6 +37,9 @@ def register(subparsers) -> None:
                    help="configure servos even if their torque is already on (a live robot)")
     p.add_argument("--model", help="checkpoint folder (default: the shipped marrs/weights/nano)")
     p.add_argument("--seed", type=int, default=0, help="sampling seed (default: 0)")
+    p.add_argument("--model-process", action=argparse.BooleanOptionalAction, default=True,
+                   help="run the model in a worker process, off the loop's interpreter lock "
+                        "(default); --no-model-process runs it inside the loop's ticks")
     p.add_argument("--key", action="append", dest="keys",
                    help="HDF5 clip key to replay (repeatable; default: the first clip)")
     p.add_argument("--loop", action="store_true", help="replay the clip in a loop")
@@ -63,7 +68,7 @@ def run(args) -> int:
     opts = SessionOptions(
         source=args.source, robot=args.robot, sinks=tuple(s.strip() for s in args.sink.split(",") if s.strip()),
         port=args.port, baud=args.baud, bus_hz=args.bus_hz, takeover=args.takeover, model=args.model,
-        seed=args.seed, fast=args.fast, keys=args.keys, loop_clip=args.loop, max_seconds=args.seconds,
+        seed=args.seed, model_process=args.model_process, fast=args.fast, keys=args.keys, loop_clip=args.loop, max_seconds=args.seconds,
         record=args.record, video=args.video, keyboard=args.keyboard,
         safety=SafetyConfig(max_velocity=args.max_velocity, max_acceleration=args.max_acceleration),
         watchdog=WatchdogConfig(timeout=args.watchdog_ms / 1e3))
