@@ -1,9 +1,10 @@
+import numpy as np
 import torch
 from model_util import micro_config, random_model
 
 from marrs.model.aum import AUM
 from marrs.model.config import GeneratorConfig
-from marrs.model.diffusion import Schedule, sample
+from marrs.model.diffusion import SIGMA_MAX, Schedule, sample
 from marrs.model.masking import training_mask
 
 torch.set_num_threads(1)
@@ -78,8 +79,11 @@ def test_diffusion_schedule_and_samplers():
     s = Schedule(1000)
     ab = s.alphas_cumprod
     assert ab[0] > 0.999 and ab[-1] < 1e-4 and (ab[1:] < ab[:-1]).all()
-    ts, _ = s.respaced(25)
-    assert len(ts) == 25 and ts[0] == 0 and ts[-1] == 999
+    ts, ab_ts = s.respaced(25)
+    sigma = np.sqrt((1 - ab) / ab)
+    # from t = 0 up to the noisiest step within EDM's sigma_max, and no further
+    assert len(ts) == 25 and ts[0] == 0 and sigma[ts[-1]] <= SIGMA_MAX < sigma[ts[-1] + 1]
+    np.testing.assert_array_equal(ab_ts, ab[ts])
     # A perfect noise predictor for data at 0.5: samples land on 0.5.
     def eps(x, t, k):
         a = torch.as_tensor(ab, dtype=x.dtype)[t][:, None]

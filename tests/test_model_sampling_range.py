@@ -13,7 +13,7 @@ SHIPPED = Path(__file__).resolve().parents[1] / "marrs" / "weights" / "nano"
 
 @pytest.mark.parametrize("method", ["ddim", "ddpm"])
 def test_a_slightly_wrong_predictor_cannot_blow_tokens_up(method):
-    # At t ~ 999 sqrt(alpha-bar) ~ 1e-4: an epsilon error of 0.05 would give x0 ~ 500.
+    # At the first step sqrt(alpha-bar) ~ 0.0125 (sigma 80): a 5% epsilon error makes x0 ~ 4 x_t.
     eps = lambda x, t, k: x * 0.95  # noqa: E731
     x = sample(eps, Schedule(1000), (64, 16), method=method, steps=10, temperature=1.0,
                generator=torch.Generator().manual_seed(0), device=torch.device("cpu"),

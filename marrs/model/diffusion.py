@@ -21,6 +21,13 @@ EpsFn = Callable[[torch.Tensor, torch.Tensor, int], torch.Tensor]
 
 
 X0_CLIP = 6.0  # predicted tokens are clipped to +-X0_CLIP (token std is ~1)
+# Sampling starts at the last training timestep whose noise-to-signal ratio
+# sigma = sqrt((1 - ab) / ab) is at most SIGMA_MAX (EDM's sigma_max, Karras et al. 2022).
+# The cosine schedule's final steps reach sigma ~ 2e4: x_t there is noise alone, and the
+# x0 estimate (x_t - sqrt(1 - ab) eps) / sqrt(ab) divides the head's error by ~1e-4.
+# Measured on the shipped nano (DDIM 10, 80 test windows): the streamed reactor's root
+# 0.89 m from the real one when sampling from t = 999, 0.53 m from sigma <= 80.
+SIGMA_MAX = 80.0
 
 
 def cosine_alphas_cumprod(steps: int, s: float = 0.008, max_beta: float = 0.999) -> np.ndarray:
@@ -41,10 +48,13 @@ class Schedule:
         return ab.sqrt() * x0 + (1 - ab).sqrt() * noise
 
     def respaced(self, n: int) -> tuple[np.ndarray, np.ndarray]:
-        """n evenly spaced original timesteps (ascending) and their alpha-bars."""
+        """n evenly spaced original timesteps (ascending) from 0 to the last one with
+        sigma <= SIGMA_MAX, and their alpha-bars."""
         if not 1 <= n <= self.steps:
             raise ConfigError(f"diffusion steps {n} must be in 1..{self.steps}")
-        ts = np.unique(np.round(np.linspace(0, self.steps - 1, n)).astype(np.int64))
+        ab = self.alphas_cumprod
+        t_max = int(np.nonzero(ab >= 1.0 / (1.0 + SIGMA_MAX ** 2))[0].max())
+        ts = np.unique(np.round(np.linspace(0, t_max, n)).astype(np.int64))
         return ts, self.alphas_cumprod[ts]
 
 
