@@ -22,6 +22,7 @@ in or commanded a reactor frame) took longer than one frame period.
 
 from __future__ import annotations
 
+import gc
 import time
 from collections import defaultdict, deque
 from dataclasses import dataclass
@@ -41,6 +42,7 @@ class LoopConfig:
     fps: float = 30.0  # motion frame rate [Hz]
     max_seconds: float | None = None  # stop after this much loop time
     latency_target: float | None = None  # [s]; default one token period + 20 ms
+    freeze_gc: bool = True  # move everything built before the loop out of the collector's way
 
 
 class ReactionLoop:
@@ -74,6 +76,8 @@ class ReactionLoop:
         self._root = (np.asarray(rest.root_pos), np.asarray(rest.root_quat))
         self._actor_pos = None
         self.stopped_by: str | None = None
+        self.gc_pauses: dict[int, list[float]] = defaultdict(list)  # per generation [s]
+        self._gc_t: float | None = None
 
     # -- helpers -----------------------------------------------------------------------------
     def _event(self, what: str, **info) -> None:
@@ -91,6 +95,30 @@ class ReactionLoop:
 
     # -- the loop ----------------------------------------------------------------------------
     def run(self) -> dict:
+        # A full collection scans every object the session built (the scene, the IK, the
+        # sinks: ~60k objects, ~25 ms on a shared core), and Python starts one whenever
+        # enough survivors pile up, inside whichever tick allocates then. Frozen, they are
+        # left out of every collection; the pauses that remain are counted in the report.
+        if self.config.freeze_gc:
+            gc.collect()
+            gc.freeze()
+        gc.callbacks.append(self._gc_timer)
+        try:
+            return self._run()
+        finally:
+            gc.callbacks.remove(self._gc_timer)
+            if self.config.freeze_gc:
+                gc.unfreeze()
+
+    def _gc_timer(self, phase: str, info: dict) -> None:
+        if phase == "start":
+            self._gc_t = time.perf_counter()
+        elif self._gc_t is not None:
+            g = info.get("generation", 0)
+            self.gc_pauses[g].append(time.perf_counter() - self._gc_t)
+            self._gc_t = None
+
+    def _run(self) -> dict:
         clock = self.clock
         self.t0 = clock.now()
         # Sinks that measure a real pose (the servo bus) start first: the commands begin
@@ -267,6 +295,8 @@ class ReactionLoop:
             "ticks_with_frames": self.ticks,
             "work_ticks": self.work_ticks,
             "model_stage": self.reactor.stats(),
+            "gc_pauses_ms": {f"gen{g}": pct(self.gc_pauses[g]) for g in sorted(self.gc_pauses)},
+            "gc_frozen": self.config.freeze_gc,
             "stages_ms": {k: pct(self.timings[k]) for k in STAGES if self.timings.get(k)},
             "source": self.source.stats(),
             "safety": dict(self.safety.counts),

@@ -72,6 +72,10 @@ def _worker(conn, model_path, model_obj, model_trained, size: str, seed: int, th
         else:
             model, info = load_model(model_path, size=size, seed=seed, threads=threads)
         stage = ReactorStage(model, seed=seed, reanchor=info.trained, untrained=not info.trained)
+        import gc
+
+        gc.collect()
+        gc.freeze()  # torch and the model: out of every later collection (as the loop does)
         conn.send(("ready", info._asdict(), os.getpid()))
     except BaseException as e:  # noqa: BLE001 - everything goes back to the loop
         try:

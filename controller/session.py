@@ -52,6 +52,7 @@ class SessionOptions:
     model_obj: object = None  # an already built MARRS model (tests)
     model_trained: bool = True  # whether model_obj is trained (False: outputs made retargetable)
     model_process: bool = True  # the model in a worker process (False: inside the loop's process)
+    freeze_gc: bool = True  # keep the session's objects out of the collector while the loop runs
 
 
 def hardware() -> dict:
@@ -170,7 +171,7 @@ def _run_session(o: SessionOptions, clock, robot, reactor, info, estop: EStop) -
                             SafetyFilter(robot.joint_limits, 1.0 / 30.0, o.safety),
                             Watchdog(rest.q, o.watchdog), clock, rest, estop=estop,
                             recorder=recorder, placer=placer,
-                            config=LoopConfig(max_seconds=o.max_seconds))
+                            config=LoopConfig(max_seconds=o.max_seconds, freeze_gc=o.freeze_gc))
         try:
             report = loop.run()
         finally:

@@ -281,3 +281,55 @@ def test_estop_by_signal(model, clip):
     rep, sink = run_session(options(clip, model, max_seconds=20))
     timer.cancel()
     assert rep["stopped_by"] == "estop: signal SIGUSR1" and sink.limp
+
+
+class ProbeSink:
+    """A sink that notes, at every command, how many objects the collector leaves frozen."""
+
+    name = "probe"
+
+    def __init__(self):
+        self.frozen = []
+
+    def start(self, q, root_pos, root_quat, now):
+        return np.asarray(q)
+
+    def command(self, now, q, root_pos, root_quat, actor=None):
+        import gc
+
+        self.frozen.append(gc.get_freeze_count())
+
+    def torque_off(self, now):
+        pass
+
+    def close(self):
+        return {"sink": self.name}
+
+
+@pytest.mark.parametrize("freeze", [True, False])
+def test_the_loop_keeps_what_it_was_built_with_out_of_the_collector(model, clip, freeze):
+    import gc
+
+    from controller.clock import VirtualClock
+    from controller.loop import LoopConfig, ReactionLoop
+    from controller.reactor import ReactorStage
+    from controller.robot import RetargetStage, rest_frame
+    from controller.safety import SafetyFilter
+    from controller.sources import open_source
+    from controller.watchdog import Watchdog
+    from retarget.robots import load_robot
+
+    robot = load_robot("op3")
+    rest, clock, sink = rest_frame(robot), VirtualClock(), ProbeSink()
+    before = gc.get_freeze_count()
+    loop = ReactionLoop(open_source(clip, clock), ReactorStage(model, untrained=True), RetargetStage(robot),
+                        [sink], SafetyFilter(robot.joint_limits, 1 / 30), Watchdog(rest.q), clock, rest,
+                        config=LoopConfig(freeze_gc=freeze))
+    rep = loop.run()
+    assert rep["stopped_by"] == "end of stream" and len(sink.frozen) > 50
+    if freeze:  # the session's objects (robot, IK, model) are frozen during the run only
+        assert min(sink.frozen) > 10_000
+    else:
+        assert max(sink.frozen) == before
+    assert gc.get_freeze_count() == before and rep["gc_frozen"] is freeze
+    assert set(rep["gc_pauses_ms"]) <= {"gen0", "gen1", "gen2"}
