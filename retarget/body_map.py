@@ -16,6 +16,7 @@ import numpy as np
 from marrs.skeleton import JOINT_INDEX, JOINT_NAMES
 from retarget.errors import RetargetError
 from retarget.filtering import OneEuroConfig
+from retarget.smoothing import SmootherConfig
 
 FRAME_TYPES = ("body", "site")
 
@@ -57,9 +58,12 @@ class BodyMap:
     frames: tuple[FrameMap, ...]
     feet: tuple[str, ...]  # foot geoms (for foot sliding)
     collision_pairs: tuple[tuple[tuple[str, ...], tuple[str, ...]], ...]
+    collision_avoidance: bool  # the IK's default: avoid the collision pairs
+    collision_distance: float  # [m] the gap it keeps between them
     direct: dict[str, tuple[str, ...]]  # robot joint -> chain of human joints
     fingers: tuple[FingerMap, ...]
     filter: OneEuroConfig  # the robot's default output filter (tuned per robot)
+    smoother: SmootherConfig  # its offline (whole-clip) smoother, tuned per robot
 
 
 def _human(name: str, where: str) -> str:
@@ -109,9 +113,12 @@ def load_body_map(path: Path, model: mujoco.MjModel) -> BodyMap:
             velocity_limit=float(raw.get("velocity_limit", 6.0)),
             frames=frames, feet=tuple(raw.get("feet", ())),
             collision_pairs=tuple((tuple(a), tuple(b)) for a, b in raw.get("collision_pairs", ())),
+            collision_avoidance=bool(raw.get("collision_avoidance", False)),
+            collision_distance=float(raw.get("collision_distance", 0.005)),
             direct={k: tuple(v) for k, v in raw.get("direct", {}).items()},
             fingers=fingers,
             filter=OneEuroConfig(**raw.get("filter", {})),
+            smoother=SmootherConfig(**raw.get("smoother", {})),
         )
     except (KeyError, TypeError, ValueError) as e:
         raise RetargetError(f"{where}: malformed body map ({type(e).__name__}: {e})") from None

@@ -25,8 +25,16 @@ class IKConfig:
     solver: str = "daqp"
     damping: float = 1e-3  # Levenberg-Marquardt damping on every dof
     lm_damping: float = 0.5  # per frame task, keeps unreachable targets well-posed
-    collision_avoidance: bool = False
-    min_collision_distance: float = 0.005  # [m]
+    # Self-collision avoidance on the body map's geom pairs; None: the robot's default
+    # (body_map.json "collision_avoidance", "collision_distance").
+    collision_avoidance: bool | None = None
+    min_collision_distance: float | None = None  # [m]
+    collision_detection_distance: float = 0.05  # [m] pairs closer than this are constrained
+    collision_gain: float = 0.85  # fraction of a pair's gap it may close per QP step
+
+
+HELD_VELOCITY = 1e-6  # [rad/s] velocity limit of a joint the solver must not move
+FIRST_STEP = 0.1  # [rad] per QP on the first frame, with collision avoidance
 
 
 class IKSolver:
@@ -48,16 +56,44 @@ class IKSolver:
         self.posture = mink.PostureTask(model, cost=bmap.posture_cost)
         self.posture.set_target(model.qpos0)
         self.tasks = [*self.frame_tasks, self.posture]
+        # With collision avoidance the fingers are held where the hand mapping puts them
+        # (`hold`), so the solver sees the hand's real shape and cannot dodge a contact by
+        # opening a finger that is then overwritten; it has to move the arm.
+        avoid = self.config.collision_avoidance
+        avoid = bmap.collision_avoidance if avoid is None else avoid
+        avoid = bool(avoid and bmap.collision_pairs)
+        min_dist = self.config.min_collision_distance
+        self.min_collision_distance = bmap.collision_distance if min_dist is None else min_dist
+        held = {f.joint for f in bmap.fingers} if avoid else set()
+        vmax = {j: (HELD_VELOCITY if j in held else bmap.velocity_limit)
+                for j in robot.joint_names}
         self.limits: list[mink.Limit] = [
             mink.ConfigurationLimit(model),
-            mink.VelocityLimit(model, {j: bmap.velocity_limit for j in robot.joint_names}),
+            mink.VelocityLimit(model, vmax),
         ]
-        if self.config.collision_avoidance and bmap.collision_pairs:
+        self.holds_fingers = bool(held)
+        # The first frame goes without the frame rate's velocity limit, but held joints
+        # stay held and, with collision avoidance, no joint moves more than
+        # FIRST_STEP per QP: the collision limit is a linearisation and only a small
+        # step keeps a limb swinging down from the T-pose out of the body.
+        first_v = {j: HELD_VELOCITY for j in held}
+        if avoid:
+            first_v |= {j: FIRST_STEP * self.config.first_iterations * 30.0
+                        for j in robot.joint_names if j not in held}
+        self._first_limits = self.limits[:1] + (
+            [mink.VelocityLimit(model, first_v)] if first_v else [])
+        self._held: tuple[np.ndarray, np.ndarray] | None = None
+        self.collision_limit: mink.CollisionAvoidanceLimit | None = None
+        self.collision_fallbacks = 0  # QPs where the collision limit had to be relaxed
+        if avoid:
             pairs = [(list(a), list(b)) for a, b in bmap.collision_pairs]
-            self.limits.append(mink.CollisionAvoidanceLimit(
+            self.collision_limit = mink.CollisionAvoidanceLimit(
                 model, geom_pairs=pairs,
-                minimum_distance_from_collisions=self.config.min_collision_distance,
-                collision_detection_distance=0.02))
+                gain=self.config.collision_gain,
+                minimum_distance_from_collisions=self.min_collision_distance,
+                collision_detection_distance=self.config.collision_detection_distance)
+            self.limits.append(self.collision_limit)
+            self._first_limits.append(self.collision_limit)
         self._lo = robot.joint_limits[:, 0]
         self._hi = robot.joint_limits[:, 1]
         # The frame that follows the human pelvis on the root body: its target places the
@@ -71,6 +107,10 @@ class IKSolver:
         """Start again from `q` (nq,) or the model's qpos0."""
         q = self.robot.model.qpos0 if q is None else np.asarray(q, dtype=float)
         self.configuration.update(q.copy())
+
+    def hold(self, qpos_index: np.ndarray, values: np.ndarray) -> None:
+        """Put these joints (qpos indices) at `values` before the next solve."""
+        self._held = (np.asarray(qpos_index), np.asarray(values, dtype=float))
 
     @property
     def q(self) -> np.ndarray:
@@ -101,6 +141,11 @@ class IKSolver:
         not depend on how far the first pose is from the robot's zero pose.
         """
         cfg = self.configuration
+        if self._held is not None:
+            q0 = cfg.data.qpos.copy()
+            q0[self._held[0]] = self._held[1]
+            cfg.update(q0)
+            self._held = None
         if first and self._root_task is not None:
             # Start the root at its target: a subject facing away from the robot's zero
             # heading (a reactor facing the actor) otherwise makes the solver turn the
@@ -111,19 +156,35 @@ class IKSolver:
                 q0[0:3] = t.translation()
                 q0[3:7] = t.rotation().wxyz
                 cfg.update(q0)
-        n = self.config.first_iterations if first else self.config.iterations
-        limits = self.limits[:1] + self.limits[2:] if first else self.limits
-        dt = frame_dt / n
-        for _ in range(n):
-            v = mink.solve_ik(cfg, self.tasks, dt, solver=self.config.solver,
-                              damping=self.config.damping, limits=limits)
-            cfg.integrate_inplace(v, dt)
+        if first:
+            # Converge from the zero pose without the frame-rate velocity limit (see
+            # _first_limits: with collision avoidance, in steps of FIRST_STEP).
+            dt = frame_dt / self.config.first_iterations
+            for _ in range(self.config.first_iterations):
+                cfg.integrate_inplace(self._solve_once(self._first_limits, dt), dt)
+        else:
+            dt = frame_dt / self.config.iterations
+            for _ in range(self.config.iterations):
+                cfg.integrate_inplace(self._solve_once(self.limits, dt), dt)
         # The QP keeps joints inside their ranges up to integration round-off; make it exact.
         q = cfg.data.qpos
         idx = self.robot.qpos_index
         q[idx] = np.clip(q[idx], self._lo, self._hi)
         cfg.update()
         return cfg.q.copy()
+
+    def _solve_once(self, limits, dt: float) -> np.ndarray:
+        """One QP. When the collision limit cannot be met together with the joint and
+        velocity limits, this QP goes without it (counted in `collision_fallbacks`)."""
+        kw = dict(solver=self.config.solver, damping=self.config.damping)
+        try:
+            return mink.solve_ik(self.configuration, self.tasks, dt, limits=limits, **kw)
+        except mink.NoSolutionFound:
+            if self.collision_limit is None or self.collision_limit not in limits:
+                raise
+        self.collision_fallbacks += 1
+        rest = [lim for lim in limits if lim is not self.collision_limit]
+        return mink.solve_ik(self.configuration, self.tasks, dt, limits=rest, **kw)
 
     def frame_errors(self) -> np.ndarray:
         """Position error of each frame task [m], (F,)."""

@@ -3,6 +3,8 @@
 Per frame: validate -> scale the human to the robot -> IK (or the direct fallback) warm
 started from the previous frame -> fingers -> filter -> clip to the joint ranges. The
 object keeps the IK configuration and the filter between calls; `reset()` forgets both.
+`step` is the streaming path (causal filter). `run(clip, offline=True)` is the clip
+path: per-frame IK unfiltered, then the zero-phase trajectory smoother (`smoothing.py`).
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from retarget.hands import HandMapper
 from retarget.ik import IKConfig, IKSolver
 from retarget.robots import Robot, load_robot
 from retarget.scaling import scale_human
+from retarget.smoothing import SmootherConfig, smooth_trajectory
 from retarget.validate import check_pose, check_positions
 
 METHODS = ("ik", "direct")
@@ -34,6 +37,9 @@ class RetargetConfig:
     ik: IKConfig = field(default_factory=IKConfig)
     # The output filter: ROBOT_FILTER (the body map's tuned one), a config, or None (off).
     filter: OneEuroConfig | str | None = ROBOT_FILTER
+    # The offline smoother of `run(clip, offline=True)`: ROBOT_FILTER (the body map's
+    # tuned one), a config, or None (offline = per-frame IK, unfiltered).
+    smoother: SmootherConfig | str | None = ROBOT_FILTER
 
 
 class RobotFrame(NamedTuple):
@@ -82,6 +88,16 @@ class Retargeter:
             raise RetargetError(f"filter must be {ROBOT_FILTER!r}, a OneEuroConfig or None; "
                                 f"got {fcfg!r}")
         self._filter = OneEuroFilter(self.dt, fcfg) if fcfg is not None else None
+        scfg = self.config.smoother
+        if scfg == ROBOT_FILTER:
+            scfg = self.robot.body_map.smoother
+        elif scfg is not None and not isinstance(scfg, SmootherConfig):
+            raise RetargetError(f"smoother must be {ROBOT_FILTER!r}, a SmootherConfig or None; "
+                                f"got {scfg!r}")
+        if scfg is not None and self.config.method != "ik":
+            # The direct mapping is not a fit to the targets: smooth it against itself.
+            scfg = SmootherConfig(**{**scfg.__dict__, "track_targets": False})
+        self._smoother = scfg
         self._root_f = next(i for i, f in enumerate(self.robot.body_map.frames)
                             if f.human == "pelvis")
         self._lo, self._hi = self.robot.joint_limits[:, 0], self.robot.joint_limits[:, 1]
@@ -120,11 +136,14 @@ class Retargeter:
         else:
             raise RetargetError(f"frame {frame}: expected a pose (56, 3) or joint positions "
                                 f"(55, 3), got shape {x.shape}")
+        fingers = self.hands(pose) if pose is not None and len(self.hands) else None
+        if fingers is not None and self.ik is not None and self.ik.holds_fingers:
+            self.ik.hold(self.hands.qpos_index, fingers)
         q_full = self._solve(pose, targets, rots)
         q = q_full[self.robot.qpos_index]
         root_pos, root_quat = q_full[0:3].copy(), q_full[3:7].copy()
-        if pose is not None and len(self.hands):
-            q[self.hands.robot_index] = self.hands(pose)
+        if fingers is not None:
+            q[self.hands.robot_index] = fingers
         if self._last_quat is not None and np.dot(root_quat, self._last_quat) < 0:
             root_quat = -root_quat  # keep the quaternion on one hemisphere for filtering
         if self._filter is not None:
@@ -150,9 +169,27 @@ class Retargeter:
         q_full[3:7] = _quat(rotations_to_mujoco(rot_h[0]))
         return q_full
 
-    def run(self, clip: np.ndarray) -> Trajectory:
-        """Retarget a whole clip (T, 56, 3) or (T, 55, 3) from a fresh start."""
+    def run(self, clip: np.ndarray, offline: bool = False) -> Trajectory:
+        """Retarget a whole clip (T, 56, 3) or (T, 55, 3) from a fresh start.
+
+        offline=False: frame by frame as a stream would (`step`, the causal filter).
+        offline=True: per-frame IK without the causal filter, then the zero-phase
+        trajectory smoother over the whole clip (no lag; joints clipped to the ranges).
+        """
         clip = np.asarray(clip)
+        if offline:
+            causal, self._filter = self._filter, None
+            try:
+                traj = self.run(clip)
+            finally:
+                self._filter = causal
+                self.reset()
+            if self._smoother is None:
+                return traj
+            lim = self.ik.collision_limit if self.ik is not None else None
+            collisions = ((lim.geom_id_pairs, self.ik.min_collision_distance)
+                          if lim is not None else None)
+            return smooth_trajectory(self.robot, traj, self._smoother, collisions)
         self.reset()
         frames = [self.step(x) for x in clip]
         return Trajectory(

@@ -35,6 +35,8 @@ def test_retarget_writes_npz_csv_and_a_video(tmp_path, capsys):
     assert args.func(args) == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["quality"]["limit_violations"] == 0
+    assert summary["smoothing"] == "offline"  # a clip is retargeted as a whole
+    assert summary["collision_avoidance"] is False  # the OP3's default
     data = np.load(summary["npz"])
     assert data["q"].shape == (12, 20)
     assert list(data["joint_names"])[0] == "r_sho_pitch"
@@ -44,12 +46,29 @@ def test_retarget_writes_npz_csv_and_a_video(tmp_path, capsys):
     assert (tmp_path / "out" / "wave.op3.mp4").stat().st_size > 1000
 
 
+def test_retarget_causal_is_the_streaming_path(tmp_path, capsys):
+    clip = tmp_path / "reach.npy"
+    np.save(clip, motion(10).astype(np.float32))
+    out = {}
+    for flag in ("--causal", "--no-filter", None):
+        argv = ["retarget", str(clip), "--robot", "humanoid", "--out", str(tmp_path / "o"),
+                "--no-video", *([flag] if flag else [])]
+        args = parse(argv)
+        assert args.func(args) == 0
+        summary = json.loads(capsys.readouterr().out)
+        out[summary["smoothing"]] = np.load(summary["npz"])["q"]
+        assert summary["collision_avoidance"] is True  # the humanoid's default
+        assert summary["quality"]["limit_violations"] == 0
+    assert set(out) == {"causal", "none", "offline"}
+    assert not np.allclose(out["causal"], out["offline"])
+
+
 def test_bench_retarget_prints_timing_and_quality(capsys):
     args = parse(["bench", "retarget", "--robots", "op3", "--timing-frames", "20",
                   "--repeats", "2", "--sim-seconds", "0.5", "--all-cores"])
     assert args.func(args) == 0
     report = json.loads(capsys.readouterr().out)
-    assert report["machine"]["cpu"] and report["machine"]["threads"] == 1
+    assert report["hardware"]["cpu"] and report["hardware"]["threads"] == 1
     op3 = report["robots"]["op3"]
     ik = op3["timing"]["ik"]
     assert len(ik["runs"]) == 2 and ik["median"]["ik_ms_p50"] > 0
@@ -57,4 +76,10 @@ def test_bench_retarget_prints_timing_and_quality(capsys):
     assert op3["quality"]["limit_violations"] == 0
     assert op3["quality_noisy"]["noise_rad"] == 0.02
     assert op3["quality_noisy"]["jitter_ratio"] > 2  # the filter removes input noise
+    modes = op3["quality_noisy"]["modes"]
+    assert modes["offline"]["jitter_ratio"] > 2 and modes["causal"]["jitter_ratio"] > 2
+    assert modes["offline"]["keypoint_error_vs_clean_change"] < 0.1
+    assert {"jitter_ratio", "keypoint_error_change", "jitter_ratio_body"} <= set(
+        op3["quality"]["modes"]["offline"])
+    assert op3["timing"]["offline_smoother"]["cpu_ms_per_frame"] > 0
     assert op3["sim"]["pinned"]["realtime_factor"] > 0

@@ -123,11 +123,13 @@ def test_one_euro_filter_passes_constants_and_follows_steps():
         OneEuroFilter(0.0)
 
 
-@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(seed=st.integers(0, 2**32 - 1), name=st.sampled_from(ROBOTS),
-       method=st.sampled_from(["ik", "direct"]), spread=st.floats(0.0, np.pi))
-def test_targets_never_leave_the_joint_limits(seed, name, method, spread, robots):
-    """Random, often anatomically absurd, poses: every output is inside the ranges."""
+       method=st.sampled_from(["ik", "direct"]), spread=st.floats(0.0, np.pi),
+       offline=st.booleans())
+def test_targets_never_leave_the_joint_limits(seed, name, method, spread, offline, robots):
+    """Random, often anatomically absurd, poses: every output is inside the ranges,
+    streamed (causal filter) or retargeted as a whole clip (offline smoother)."""
     rng = np.random.default_rng(seed)
     clip = hold(tpose(), 4)
     axes = rng.normal(size=(4, 55, 3))
@@ -135,7 +137,7 @@ def test_targets_never_leave_the_joint_limits(seed, name, method, spread, robots
     clip[:, :55] = axes * rng.uniform(0, spread, size=(4, 55, 1))
     clip[:, 55] += rng.normal(scale=0.3, size=(4, 3))
     robot = robots[name]
-    traj = Retargeter(robot, RetargetConfig(method=method)).run(clip)
+    traj = Retargeter(robot, RetargetConfig(method=method)).run(clip, offline=offline)
     lo, hi = robot.joint_limits[:, 0], robot.joint_limits[:, 1]
     assert np.all(traj.q >= lo) and np.all(traj.q <= hi)
 

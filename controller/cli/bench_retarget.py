@@ -7,9 +7,14 @@ medians and the quietest run. Quality, on the reactors of a ReGenNet file (the s
 test split, `--per-class` clips of each class, each with its subject's skeleton when the
 dataset's manifest knows it) or a built-in motion: keypoint error after scaling (head,
 elbows, wrists, feet; over robot height), limit violations, and jitter (RMS joint
-acceleration) with and without the filter, on the clean reactors and with `--noise`
-[rad] of Gaussian noise on the body joint rotations (errors then against the clean
-motion). Simulation: simulated seconds per wall-clock second, pinned and free root.
+acceleration) of each mode against the unfiltered per-frame IK: the causal filter (what
+a stream gets, `Retargeter.step`) and the offline whole-clip smoother (what `reactor
+retarget` uses, `Retargeter.run(clip, offline=True)`), as the jitter ratio and the
+keypoint error change, on all joints and on the body alone (no fingers), on the clean
+reactors and with `--noise` [rad] of Gaussian noise on the body joint rotations (errors
+then also against the clean motion). Simulation: simulated seconds per wall-clock
+second, pinned and free root, self-collision ticks; "hardware": CPU model, cores and the
+one thread the bench runs on, load average before and after.
 """
 
 from __future__ import annotations
@@ -38,6 +43,8 @@ def register(bench_subparsers) -> None:
                         "joint rotations (pose-estimator-like input), errors against the clean "
                         "motion (0: clean only)")
     p.add_argument("--seed", type=int, default=0, help="seed of the noise")
+    p.add_argument("--collisions", action=argparse.BooleanOptionalAction, default=None,
+                   help="self-collision avoidance in the IK (default: each robot's own)")
     p.add_argument("--all-cores", action="store_true", help="do not pin to one core")
     p.add_argument("--out", help="also write the JSON here")
     p.set_defaults(func=run)
@@ -113,7 +120,14 @@ def machine() -> dict:
             "load_average_1_5_15": [round(x, 2) for x in os.getloadavg()]}
 
 
-def _timing(robot, motion, frames: int) -> dict:
+def _ik(collisions) -> dict:
+    """RetargetConfig keywords for --collisions / --no-collisions (None: the robot's)."""
+    from retarget.ik import IKConfig
+
+    return {} if collisions is None else {"ik": IKConfig(collision_avoidance=collisions)}
+
+
+def _timing(robot, motion, frames: int, ik=None) -> dict:
     """One timing run per method: wall and CPU time per frame [ms]."""
     import numpy as np
 
@@ -121,7 +135,7 @@ def _timing(robot, motion, frames: int) -> dict:
 
     out = {}
     for method in ("ik", "direct"):
-        rt = Retargeter(robot, RetargetConfig(method=method))
+        rt = Retargeter(robot, RetargetConfig(method=method, **_ik(ik)))
         step_t, step_c, ik_t = [], [], []
         if rt.ik is not None:
             solve = rt.ik.solve
@@ -154,12 +168,12 @@ def _timing(robot, motion, frames: int) -> dict:
     return out
 
 
-def _timings(robot, motion, frames: int, repeats: int) -> dict:
+def _timings(robot, motion, frames: int, repeats: int, ik=None) -> dict:
     """`repeats` runs; per figure the median over runs, and the quietest run (lowest
     median step time: other processes on the machine only ever slow a run down)."""
     import numpy as np
 
-    runs = [_timing(robot, motion, frames) for _ in range(max(1, repeats))]
+    runs = [_timing(robot, motion, frames, ik) for _ in range(max(1, repeats))]
     out = {}
     for method in runs[0]:
         per = [r[method] for r in runs]
@@ -171,80 +185,123 @@ def _timings(robot, motion, frames: int, repeats: int) -> dict:
     return out
 
 
-def _quality(robot, clips, noise: float = 0.0, seed: int = 0) -> dict:
+def _quality(robot, clips, noise: float = 0.0, seed: int = 0, ik=None) -> dict:
+    """Quality of each mode on the clips: unfiltered per-frame IK, the causal (streaming)
+    filter, the offline (whole-clip) smoother, the direct fallback. Means are weighted by
+    frames; with noise, errors also against the clean motion."""
     import numpy as np
 
     from marrs.data.labels import parse_label
     from retarget.quality import evaluate, jitter, keypoint_error
     from retarget.retargeter import RetargetConfig, Retargeter
 
-    filt = Retargeter(robot)
-    raw = Retargeter(robot, RetargetConfig(filter=None))
-    direct = Retargeter(robot, RetargetConfig(method="direct"))
+    kw = _ik(ik)
+    rts = {"unfiltered": Retargeter(robot, RetargetConfig(filter=None, **kw)),
+           "causal": Retargeter(robot, RetargetConfig(**kw)),
+           "offline": Retargeter(robot, RetargetConfig(**kw)),
+           "direct": Retargeter(robot, RetargetConfig(method="direct"))}
+    hand = [robot.joint_index(f.joint) for f in robot.body_map.fingers]
+    body = np.setdiff1d(np.arange(robot.n_joints), hand)
     rng = np.random.default_rng(seed)
-    rows, per_class, clean_err = [], {}, []
+    acc: dict[str, list] = {m: [] for m in rts}
+    per_class: dict[str, dict[str, list]] = {}
+    frames, violations = [], 0
     for key, clean, skeleton in clips:
-        for rt in (filt, raw, direct):
-            rt.set_skeleton(skeleton)
         motion = clean
         if noise > 0:
             motion = clean.copy()
             motion[:, :22] += rng.normal(scale=noise, size=motion[:, :22].shape)
-        tf, qr = filt.run(motion), raw.run(motion)
-        qf, qr_eval = evaluate(robot, tf), evaluate(robot, qr)
+        truth = None
+        for mode, rt in rts.items():
+            rt.set_skeleton(skeleton)
+            if truth is None and noise > 0:
+                truth = rt.scaled.targets(clean)[0]
+            traj = rt.run(motion, offline=mode == "offline")
+            q = evaluate(robot, traj)
+            violations += q.limit_violations
+            row = [q.keypoint_error, q.jitter, jitter(traj.q[:, body], traj.fps)]
+            if truth is not None:
+                row.append(keypoint_error(robot, traj._replace(targets=truth))[0])
+            acc[mode].append(row)
+            try:
+                label = f"A{parse_label(key) + 1:03d}"
+            except Exception:
+                label = "?"
+            per_class.setdefault(mode, {}).setdefault(label, []).append(q.keypoint_error)
+        frames.append(len(motion))
+    w = np.array(frames, float) / sum(frames)  # frame-weighted means
+    mean = {m: w @ np.array(v) for m, v in acc.items()}
+    base = mean["unfiltered"]
+
+    def mode_entry(m):
+        e = {"keypoint_error": float(mean[m][0]), "keypoint_error_m": float(mean[m][0] * robot.height),
+             "jitter": float(mean[m][1]), "jitter_body": float(mean[m][2]),
+             "keypoint_error_per_class": {k: float(np.mean(v))
+                                          for k, v in sorted(per_class[m].items())}}
+        if m != "unfiltered":
+            e |= {"jitter_ratio": float(base[1] / mean[m][1]) if mean[m][1] else None,
+                  "jitter_ratio_body": float(base[2] / mean[m][2]) if mean[m][2] else None,
+                  "keypoint_error_change": float(mean[m][0] / base[0] - 1) if base[0] else None}
         if noise > 0:
-            truth = raw.scaled.targets(clean)[0]
-            clean_err.append((keypoint_error(robot, tf._replace(targets=truth))[0],
-                              keypoint_error(robot, qr._replace(targets=truth))[0]))
-        qd = evaluate(robot, direct.run(motion))
-        rows.append((qf.keypoint_error, qr_eval.keypoint_error, qf.jitter,
-                     jitter(qr.q, qr.fps), qf.limit_violations + qr_eval.limit_violations
-                     + qd.limit_violations, qd.keypoint_error, len(motion)))
-        try:
-            label = f"A{parse_label(key) + 1:03d}"
-        except Exception:
-            label = "?"
-        per_class.setdefault(label, []).append(qf.keypoint_error)
-    a = np.array(rows)
-    w = a[:, 6] / a[:, 6].sum()  # frame-weighted means
-    kp_f, kp_r = float(w @ a[:, 0]), float(w @ a[:, 1])
-    j_f, j_r = float(w @ a[:, 2]), float(w @ a[:, 3])
-    extra = {}
-    if clean_err:
-        c = np.array(clean_err)
-        e_f, e_r = float(w @ c[:, 0]), float(w @ c[:, 1])
-        extra = {"noise_rad": noise, "keypoint_error_vs_clean": e_f,
-                 "keypoint_error_vs_clean_unfiltered": e_r,
-                 "keypoint_error_vs_clean_change": e_f / e_r - 1 if e_r else None}
-    return extra | {
-        "clips": len(clips), "frames": int(a[:, 6].sum()),
-        "subject_skeletons": sum(sk is not None for _, _, sk in clips),
-        "keypoint_error": kp_f, "keypoint_error_m": kp_f * robot.height,
-        "keypoint_error_unfiltered": kp_r, "keypoint_error_direct": float(w @ a[:, 5]),
-        "jitter": j_f, "jitter_unfiltered": j_r, "jitter_ratio": j_r / j_f if j_f else None,
-        "keypoint_error_change": kp_f / kp_r - 1 if kp_r else None,
-        "limit_violations": int(a[:, 4].sum()),
-        "keypoint_error_per_class": {k: float(np.mean(v)) for k, v in sorted(per_class.items())},
-    }
+            e["keypoint_error_vs_clean"] = float(mean[m][3])
+            if m != "unfiltered":
+                e["keypoint_error_vs_clean_change"] = float(mean[m][3] / base[3] - 1)
+        return e
+
+    modes = {m: mode_entry(m) for m in rts}
+    c = modes["causal"]
+    out = {"clips": len(clips), "frames": int(sum(frames)),
+           "subject_skeletons": sum(sk is not None for _, _, sk in clips),
+           "collision_avoidance": rts["unfiltered"].ik.collision_limit is not None,
+           "limit_violations": int(violations),  # every mode, every frame
+           "modes": modes,
+           # The figures of earlier versions of this report: the causal filter's.
+           "keypoint_error": c["keypoint_error"], "keypoint_error_m": c["keypoint_error_m"],
+           "keypoint_error_unfiltered": modes["unfiltered"]["keypoint_error"],
+           "keypoint_error_direct": modes["direct"]["keypoint_error"],
+           "jitter": c["jitter"], "jitter_unfiltered": modes["unfiltered"]["jitter"],
+           "jitter_ratio": c["jitter_ratio"], "keypoint_error_change": c["keypoint_error_change"],
+           "keypoint_error_per_class": c["keypoint_error_per_class"]}
+    if noise > 0:
+        out["noise_rad"] = noise
+    return out
 
 
-def _sim_speed(robot, motion, seconds: float, skeleton=None) -> dict:
-    from retarget.retargeter import Retargeter
+def _sim_speed(robot, motion, seconds: float, skeleton=None, ik=None) -> dict:
+    from retarget.retargeter import RetargetConfig, Retargeter
     from sim.scene import build_scene
     from sim.simulate import SimConfig, simulate
 
-    traj = Retargeter(robot, skeleton=skeleton).run(motion[: int(seconds * 30) + 1])
+    rt = Retargeter(robot, RetargetConfig(**_ik(ik)), skeleton=skeleton)
+    clip = motion[: int(seconds * 30) + 1]
+    trajs = {"causal": rt.run(clip), "offline": rt.run(clip, offline=True)}
     scene = build_scene(robot, actor=False)
     out = {}
-    for mode in ("pinned", "free"):
+    for mode, smoothing in (("pinned", "causal"), ("free", "causal"), ("pinned", "offline")):
         t0 = time.perf_counter()
-        res = simulate(scene, traj, config=SimConfig(mode=mode))
+        res = simulate(scene, trajs[smoothing], config=SimConfig(mode=mode))
         wall = time.perf_counter() - t0
-        out[mode] = {"realtime_factor": res.metrics.duration / wall,
-                     "tracking_rms": res.metrics.tracking_rms, "fell": res.metrics.fell,
-                     "foot_slide": res.metrics.foot_slide,
-                     "self_collision_ticks": res.metrics.self_collision_ticks}
+        out[mode if smoothing == "causal" else f"{mode}_{smoothing}"] = {
+            "realtime_factor": res.metrics.duration / wall,
+            "tracking_rms": res.metrics.tracking_rms, "fell": res.metrics.fell,
+            "foot_slide": res.metrics.foot_slide, "ticks": res.metrics.ticks,
+            "self_collision_ticks": res.metrics.self_collision_ticks,
+            "self_collision_pairs": list(res.metrics.self_collision_pairs)}
     return out
+
+
+def _smoother_time(robot, motion, skeleton=None, ik=None) -> dict:
+    """CPU time of the offline smoother alone, per frame of the clip [ms]."""
+    from retarget.retargeter import RetargetConfig, Retargeter
+    from retarget.smoothing import smooth_trajectory
+
+    rt = Retargeter(robot, RetargetConfig(filter=None, **_ik(ik)), skeleton=skeleton)
+    traj = rt.run(motion)
+    lim = rt.ik.collision_limit
+    collisions = (lim.geom_id_pairs, rt.ik.min_collision_distance) if lim is not None else None
+    c0 = time.thread_time()
+    smooth_trajectory(robot, traj, robot.body_map.smoother, collisions)
+    return {"frames": len(motion), "cpu_ms_per_frame": (time.thread_time() - c0) * 1e3 / len(motion)}
 
 
 def run(args) -> int:
@@ -255,16 +312,18 @@ def run(args) -> int:
     clips = _clips(args)
     longest = max(clips, key=lambda c: len(c[1]))
     report = {"data": args.data or "builtin", "one_core": not args.all_cores,
-              "machine": machine(), "robots": {}}
+              "hardware": machine(), "robots": {}}
     for name in args.robots:
         robot = load_robot(name)
-        entry = {"timing": _timings(robot, longest[1], args.timing_frames, args.repeats),
-                 "quality": _quality(robot, clips, 0.0, args.seed)}
+        ik = args.collisions
+        entry = {"timing": _timings(robot, longest[1], args.timing_frames, args.repeats, ik)
+                 | {"offline_smoother": _smoother_time(robot, longest[1], longest[2], ik)},
+                 "quality": _quality(robot, clips, 0.0, args.seed, ik)}
         if args.noise > 0:
-            entry["quality_noisy"] = _quality(robot, clips, args.noise, args.seed)
-        entry["sim"] = _sim_speed(robot, longest[1], args.sim_seconds, longest[2])
+            entry["quality_noisy"] = _quality(robot, clips, args.noise, args.seed, ik)
+        entry["sim"] = _sim_speed(robot, longest[1], args.sim_seconds, longest[2], ik)
         report["robots"][name] = entry
-    report["machine"]["load_average_after"] = [round(x, 2) for x in os.getloadavg()]
+    report["hardware"]["load_average_after"] = [round(x, 2) for x in os.getloadavg()]
     text = json.dumps(report, indent=1)
     print(text)
     if args.out:

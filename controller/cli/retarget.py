@@ -2,6 +2,11 @@
 
 Writes the joint trajectory (NPZ and CSV), a video of the robot facing the actor in
 simulation, and prints a JSON summary of retargeting quality and simulation metrics.
+
+The clip is retargeted as a whole (offline): per-frame IK, then the zero-phase
+trajectory smoother (retarget/smoothing.py), no lag. `--causal` retargets it as the
+controller does a stream, frame by frame with the causal filter; `--no-filter` gives
+the raw per-frame IK.
 """
 
 from __future__ import annotations
@@ -22,8 +27,15 @@ def register(subparsers) -> None:
                    help="whom to put on the robot; the other one is drawn as the actor")
     p.add_argument("--out", default="runs/retarget", help="output folder")
     p.add_argument("--method", choices=("ik", "direct"), default="ik")
-    p.add_argument("--no-filter", action="store_true", help="no One-Euro filter on the output")
-    p.add_argument("--collisions", action="store_true", help="self-collision avoidance in IK")
+    smooth = p.add_mutually_exclusive_group()
+    smooth.add_argument("--causal", action="store_true",
+                        help="frame by frame with the causal (streaming) filter instead of the "
+                             "offline whole-clip smoother")
+    smooth.add_argument("--no-filter", action="store_true",
+                        help="neither: the per-frame IK as it comes")
+    p.add_argument("--collisions", action=argparse.BooleanOptionalAction, default=None,
+                   help="self-collision avoidance in the IK (default: the robot's, on for "
+                        "the humanoid)")
     p.add_argument("--mode", choices=("pinned", "free"), default="pinned",
                    help="pinned: root follows the retargeted root; free: balance is the robot's")
     p.add_argument("--no-video", action="store_true")
@@ -108,9 +120,11 @@ def run(args) -> int:
     robot = load_robot(args.robot)
     config = RetargetConfig(method=args.method, fps=args.fps,
                             ik=IKConfig(collision_avoidance=args.collisions),
-                            filter=None if args.no_filter else ROBOT_FILTER)
+                            filter=ROBOT_FILTER if args.causal else None,
+                            smoother=None if args.no_filter else ROBOT_FILTER)
     rt = Retargeter(robot, config, skeleton=skel_p)
-    traj = rt.run(person)
+    smoothing = "none" if args.no_filter else "causal" if args.causal else "offline"
+    traj = rt.run(person, offline=smoothing == "offline")
     quality = evaluate(robot, traj)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -123,6 +137,8 @@ def run(args) -> int:
     sim = simulate(scene, traj, actor_pos, SimConfig(mode=args.mode))
     summary = {"clip": name, "robot": robot.name, "frames": len(traj.q),
                "subject_height_m": rt.skeleton.height, "subject_known": skel_p is not None,
+               "smoothing": smoothing,
+               "collision_avoidance": rt.ik is not None and rt.ik.collision_limit is not None,
                "npz": str(npz), "csv": str(csv),
                "quality": quality.as_dict(), "sim": sim.metrics.as_dict()}
     if not args.no_video:
