@@ -17,7 +17,8 @@ motion that does is kept. It is zero-phase (no lag), and its data term is the ta
 not q_ik: it can end closer to them than the one-QP-per-frame IK. Unknowns are the
 actuated joints and the root translation (its rotation stays as the IK had it). Fingers
 move no keypoint; they get a plain second-order smoother with the body map's cutoff.
-The system is banded (5 frame-blocks wide) and sparse: ~50 ms per 100-frame clip.
+The system is banded (5 frame-blocks wide) and sparse: 0.4 (OP3) to 0.7 ms (humanoid) CPU
+per frame, 1.9 ms with the humanoid's collision passes (docs/retarget.md).
 
 The joint ranges are applied after the solve by clipping: every output is inside them.
 """
