@@ -34,7 +34,7 @@ from controller.estop import EStop
 from controller.safety import SafetyFilter
 from controller.watchdog import Watchdog
 
-STAGES = ("receive", "model", "retarget", "safety", "sinks", "record", "tick")
+STAGES = ("receive", "model", "retarget", "safety", "sinks", "sinks_idle", "record", "tick")
 
 
 @dataclass(frozen=True)
@@ -238,6 +238,12 @@ class ReactionLoop:
         target = self.watchdog(now, frame.q if frame is not None else None)
         work = bool(frames or out)
         if target is None:
+            idle = [s for s in self.sinks if hasattr(s, "idle")]
+            if idle:  # nothing new to send: simulated sinks still keep up with the clock
+                t = clock.now()
+                for s in idle:
+                    s.idle(t)
+                tm["sinks_idle"] = clock.now() - t
             self._account(tm, t_start, work)
             return
         t = clock.now()

@@ -298,6 +298,8 @@ class ProbeSink:
         import gc
 
         self.frozen.append(gc.get_freeze_count())
+        if len(self.frozen) == 10:
+            gc.collect(0)  # one collection the loop must see
 
     def torque_off(self, now):
         pass
@@ -332,4 +334,37 @@ def test_the_loop_keeps_what_it_was_built_with_out_of_the_collector(model, clip,
     else:
         assert max(sink.frozen) == before
     assert gc.get_freeze_count() == before and rep["gc_frozen"] is freeze
-    assert set(rep["gc_pauses_ms"]) <= {"gen0", "gen1", "gen2"}
+    assert set(rep["gc_pauses_ms"]) <= {"gen0", "gen1", "gen2"} and rep["gc_pauses_ms"]["gen0"]["n"] >= 1
+
+
+def test_an_idle_simulation_keeps_up_with_the_clock(model):
+    """Before the first frame the loop commands nothing; the simulated robot's physics
+    still advances on those idle ticks, so the first command simulates no long wait."""
+    from controller.clock import VirtualClock
+    from controller.loop import ReactionLoop
+    from controller.reactor import ReactorStage
+    from controller.robot import RetargetStage, rest_frame
+    from controller.safety import SafetyFilter
+    from controller.sinks.sim import SimSink
+    from controller.watchdog import Watchdog
+    from retarget.robots import load_robot
+    from sim.scene import build_scene
+
+    robot = load_robot("op3")
+    actor, _ = load_actor(CLIP, [KEY])
+    clock, rest = VirtualClock(), rest_frame(robot)
+    sink = SimSink(build_scene(robot, actor=False), keep_frames=False)
+    src = StallingSource(actor[:40], clock, t0=0.0, t1=0.5)  # the first 15 frames never come
+    loop = ReactionLoop(src, ReactorStage(model, untrained=True), RetargetStage(robot), [sink],
+                        SafetyFilter(robot.joint_limits, 1 / 30), Watchdog(rest.q), clock, rest)
+    ticks = []
+    first = sink.command
+
+    def command(now, *a, **k):
+        ticks.append(sink.ticks)
+        first(now, *a, **k)
+    sink.command = command
+    rep = loop.run()
+    assert rep["stages_ms"]["sinks_idle"]["n"] >= 10
+    assert ticks[0] >= 0.5 * 125 - 5  # 0.5 s of physics done before the first command
+    assert sink.ticks >= 0.9 * rep["seconds"] * 125

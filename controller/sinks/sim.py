@@ -1,7 +1,9 @@
 """The MuJoCo sink: the robot in physics under position control, root pinned to the
 retargeted root; commands interpolated to `control_hz` (125 Hz, 4 physics steps each at
 500 Hz). Physics catches up with the loop clock on each command (at most `max_catchup`
-[s] at once, so a stalled host does not make it spin). Keeps the configuration and the
+[s] at once, so a stalled host does not make it spin), and on the loop's idle ticks (waiting
+for the first frame or the model), so no command has to simulate a long wait at once.
+Keeps the configuration and the
 actor's joint positions at every command for the video, and the tracking error."""
 
 from __future__ import annotations
@@ -54,6 +56,11 @@ class SimSink:
             self.physics.forward()
             self.frames_qpos.append(self.physics.qpos())
             self.frames_actor.append(None if actor is None else np.asarray(actor))
+
+    def idle(self, now: float) -> None:
+        """A tick with nothing to command: physics keeps up with the clock anyway, so the
+        next command does not have to simulate the whole wait at once."""
+        self._advance(now)
 
     def _advance(self, now: float) -> None:
         p = self.physics
