@@ -78,6 +78,7 @@ class ReactionLoop:
         self.stopped_by: str | None = None
         self.gc_pauses: dict[int, list[float]] = defaultdict(list)  # per generation [s]
         self._gc_t: float | None = None
+        self._slowest: tuple = (0.0, None, None, None)  # [s], at [s], work tick?, its stages [ms]
 
     # -- helpers -----------------------------------------------------------------------------
     def _event(self, what: str, **info) -> None:
@@ -272,6 +273,8 @@ class ReactionLoop:
         if not work and not tm:
             return
         tm["tick"] = self.clock.now() - t_start
+        if tm["tick"] > self._slowest[0]:
+            self._slowest = (tm["tick"], t_start - self.t0, work, {k: round(v * 1e3, 3) for k, v in tm.items()})
         if work:
             self.work_ticks += 1
             if tm["tick"] > self.period:
@@ -301,6 +304,9 @@ class ReactionLoop:
             "ticks_with_frames": self.ticks,
             "work_ticks": self.work_ticks,
             "model_stage": self.reactor.stats(),
+            "slowest_tick": {"ms": round(self._slowest[0] * 1e3, 3),
+                             "at_s": None if self._slowest[1] is None else round(self._slowest[1], 3),
+                             "work": self._slowest[2], "stages_ms": self._slowest[3]},
             "gc_pauses_ms": {f"gen{g}": pct(self.gc_pauses[g]) for g in sorted(self.gc_pauses)},
             "gc_frozen": self.config.freeze_gc,
             "stages_ms": {k: pct(self.timings[k]) for k in STAGES if self.timings.get(k)},

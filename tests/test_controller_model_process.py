@@ -105,6 +105,7 @@ def test_a_session_records_the_same_reaction_with_the_worker_and_in_process(tmp_
     for rep in (w, i):
         assert 99.0 <= rep["latency_ms"]["p50"] < rep["latency_target_ms"]
         assert rep["latency_ms"]["n"] >= rep["frames_in"] // 2  # (a burst answers only its newest)
+        assert rep["slowest_tick"]["ms"] == rep["stages_ms"]["tick"]["max"]
     # the worker's compute is not in the loop's tick: sending and taking frames is cheap
     assert w["stages_ms"]["model"]["p50"] < 0.5 * w["model_stage"]["compute_ms"]["p50"]
 
