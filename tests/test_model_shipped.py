@@ -24,22 +24,23 @@ def test_shipped_nano_loads_with_this_code():
 
 
 @needs_weights
-@pytest.mark.slow
-@pytest.mark.xfail(reason="open: the random-motion actor is far outside the training data and the "
-                          "nano reactor's root runs away (median 27 m/frame) before re-anchoring "
-                          "can be judged; needs a long walking actor built from real clips")
 def test_reactor_root_stays_continuous_across_reanchoring():
+    """A 5.8 m walk forces re-anchoring; the root step at each one is within the steps the
+    stream makes at ordinary token boundaries (without the carried-over gap it was 13-28
+    cm against a median boundary step of 2.5 cm)."""
     model, _ = checkpoint.load(SHIPPED)
-    actor = random_motion(480, seed=3, walk=0.012)  # walks 5.8 m
+    actor = random_motion(480, seed=3, walk=0.012)
     s = StreamingReactor(model, seed=0, reanchor_distance=1.0)
     out, marks = [], []
     for k in range(0, len(actor), 4):
         before = s.reanchors
         out.append(s.push(actor[k:k + 4]))
         if s.reanchors > before:
-            marks.append(k)
+            marks.append(k - 1)  # the step from the last frame before into the first after
     root = np.concatenate(out)[:, -1]
     step = np.linalg.norm(np.diff(root, axis=0), axis=-1)  # [m / frame]
-    assert marks, "the walk should force re-anchoring"
-    jumps = [step[k - 1] for k in marks]
-    assert max(jumps) < 4 * np.median(step) + 0.05, (jumps, np.median(step))
+    assert len(marks) >= 5, "the walk should force re-anchoring"
+    jumps = step[marks]
+    others = np.delete(step[3::4], [(m - 3) // 4 for m in marks])  # other token boundaries
+    assert jumps.max() <= others.max(), (jumps.round(3), others.max())
+    assert np.median(jumps) < 3 * np.median(others), (jumps.round(3), np.median(others))

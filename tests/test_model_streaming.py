@@ -76,6 +76,15 @@ def test_state_is_bounded_and_reanchoring_keeps_streams_going(model):
     assert np.linalg.norm(s.anchor[[0, 2]] - actor[-1, -1, [0, 2]]) < 1.0 + 0.5
 
 
+def test_an_actor_standing_still_never_reanchors(model):
+    """Wherever the (random-weight) reactor wanders, only the actor's drift moves the
+    anchor: each re-anchoring rebuilds every cache (15 token steps)."""
+    s = StreamingReactor(model, seed=1, reanchor_distance=0.5)
+    out = np.concatenate([s.push(f) for f in random_motion(240, seed=2)])
+    assert np.linalg.norm(out[:, -1, [0, 2]] - out[:1, -1, [0, 2]], axis=-1).max() > 0.5
+    assert s.reanchors == 0
+
+
 def test_offline_sampling_shapes(model):
     actor = random_motion(30)  # not a whole number of tokens: padded, trimmed
     out = generate(model, actor, "offline", seed=0, iterations=3)

@@ -10,9 +10,9 @@ both. Without re-anchoring the output equals `sample_causal` over the whole clip
 same seed (a test holds it to that).
 
 Re-anchoring: features carry translation relative to an anchor (in training the actor's
-root at the window's first frame). When the actor or the reactor wanders more than
-`reanchor_distance` [m] (horizontally) from the anchor, the anchor moves to the actor's
-root at the start of the current context window and every cache is rebuilt from the raw
+root at the window's first frame). When the actor wanders more than `reanchor_distance`
+[m] (horizontally) from the anchor, the anchor moves to the actor's root at the start of
+the current context window and every cache is rebuilt from the raw
 history in the new frame; the emitted reactor frames are in world coordinates, so the
 reactor's root stays continuous.
 """
@@ -30,6 +30,7 @@ from marrs.model.vae import decoder_history_tokens, encoder_history_frames
 from marrs.skeleton import N_ROWS, TRANSL_ROW
 
 HORIZONTAL = [0, 2]  # x and z; y is up
+FADE_S = 1.0  # [s] over which a re-anchoring's root gap is faded out
 
 
 class StreamingReactor:
@@ -64,6 +65,8 @@ class StreamingReactor:
         self.frames_in = 0
         self.anchor: np.ndarray | None = None
         self.reanchors = 0
+        self.root_offset = np.zeros(3)  # [m] root gap at the last re-anchoring, being faded out
+        self.fade_done = 0  # frames emitted since then
 
     # -- public ----------------------------------------------------------------------------
     @torch.inference_mode()
@@ -112,17 +115,32 @@ class StreamingReactor:
         tok = _draw(m, z, self.opts, self.generator)  # (1, d) per unit
         feats = m.decode({u: tok[u][:, None] for u in m.units}, self.dec_state)
         pose = m.features_to_pose(feats, self.anchor[None])[0]  # (r, 56, 3)
+        if self.root_offset.any():
+            pose = self._continue_root(pose)
         self.reactor_hist = np.concatenate([self.reactor_hist, pose])[-self.history_frames:]
         self.prev = tok
         self.token += 1
         return pose
 
+    def _continue_root(self, pose: np.ndarray) -> np.ndarray:
+        """Add the re-anchoring gap to the root, faded out linearly over FADE_S."""
+        fade = max(1, round(self.model.cfg.fps * FADE_S))
+        k = self.fade_done + np.arange(1, len(pose) + 1)  # frames since re-anchoring
+        pose = pose.copy()
+        pose[:, TRANSL_ROW] += np.clip(1.0 - k / fade, 0.0, 1.0)[:, None] * self.root_offset
+        self.fade_done += len(pose)
+        if self.fade_done >= fade:
+            self.root_offset = np.zeros(3)
+        return pose
+
     def _drifted(self, chunk: np.ndarray) -> bool:
         if self.reanchor_distance is None:
             return False
-        roots = np.stack([chunk[-1, TRANSL_ROW], self.reactor_hist[-1, TRANSL_ROW]])
-        d = np.linalg.norm(roots[:, HORIZONTAL] - self.anchor[HORIZONTAL], axis=-1)
-        return bool(d.max() > self.reanchor_distance)
+        # The actor alone: the anchor is its root, as in training. The reactor stands about
+        # a metre from the actor, and re-anchoring to the actor cannot bring it closer, so
+        # judging it too re-anchored (and rebuilt every cache) on nearly every token.
+        d = np.linalg.norm(chunk[-1, TRANSL_ROW, HORIZONTAL] - self.anchor[HORIZONTAL])
+        return bool(d > self.reanchor_distance)
 
     def _reanchor(self) -> None:
         """Move the anchor to the actor's root at the start of the context window and
@@ -134,7 +152,12 @@ class StreamingReactor:
         self.enc_state, self.dec_state = StreamState(), StreamState()
         actor = m.encode(self._feats(self.actor_hist), self.enc_state)  # (1, n_tok, d)
         reactor = m.encode(self._feats(self.reactor_hist))
-        m.decode(reactor, self.dec_state)  # fills the decoder caches; frames already out
+        # Fill the decoder caches (the frames are out already). The re-encoded history
+        # decodes close to, not exactly onto, what was emitted: the gap at the last frame
+        # is carried forward and faded out so the reactor's root stays continuous.
+        seen = m.features_to_pose(m.decode(reactor, self.dec_state), self.anchor[None])[0]
+        self.root_offset = (self.reactor_hist[-1, TRANSL_ROW] - seen[-1, TRANSL_ROW]).astype(np.float64)
+        self.fade_done = 0
         self.cache = m.generator.new_cache()
         first = self.token - n_tok  # absolute index of the history's first token
         for j in range(start, n_tok):
