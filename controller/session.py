@@ -5,8 +5,6 @@ and `bench loop` are thin layers over `run_session`."""
 from __future__ import annotations
 
 import json
-import os
-import platform
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -53,20 +51,6 @@ class SessionOptions:
     model_trained: bool = True  # whether model_obj is trained (False: outputs made retargetable)
     model_process: bool = True  # the model in a worker process (False: inside the loop's process)
     freeze_gc: bool = True  # keep the session's objects out of the collector while the loop runs
-
-
-def hardware() -> dict:
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return {"cpu": cpu, "cores": os.cpu_count(), "machine": platform.machine(),
-            "os": f"{platform.system()} {platform.release()}", "python": platform.python_version(),
-            "load_average_1min": round(os.getloadavg()[0], 2)}
 
 
 def run_session(o: SessionOptions) -> tuple[dict, object]:

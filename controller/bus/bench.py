@@ -23,6 +23,7 @@ from controller.bus.control_table import Reg
 from controller.bus.driver import DynamixelBus
 from controller.bus.errors import BusError
 from controller.bus.testing import demo_table
+from marrs.hardware import describe
 from sim.dxl.protocol import BITS_PER_BYTE, INSTRUCTION_OVERHEAD, STATUS_OVERHEAD
 
 SYNC_HEADER = 4  # start address (2) + data length (2) in SYNC_READ / SYNC_WRITE
@@ -35,16 +36,6 @@ def cycle_bytes(n: int, write_len: int, read_len: int) -> dict[str, int]:
     status = n * (STATUS_OVERHEAD + read_len)
     return {"sync_write": sync_write, "sync_read": sync_read, "status_packets": status,
             "total": sync_write + sync_read + status}
-
-
-def _cpu_name() -> str:
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 def _proc_cpu_s(pid: int) -> float | None:
@@ -156,9 +147,8 @@ def run_bench(bauds=(1_000_000, 2_000_000), n: int = 20, seconds: float = 1.0, r
         "benchmark": "reactor bus bench",
         "cycle": "sync write goal_position (4 B) + sync read present_current..present_position (10 B), "
                  "through DynamixelBus.cycle (checks, clamp, step cap, retries)",
-        "hardware": {"cpu": _cpu_name(), "cores": os.cpu_count(), "machine": platform.machine(),
-                     "os": f"{platform.system()} {platform.release()}",
-                     "load_average_1min_before_after": [round(load_before[0], 2), round(load_after[0], 2)]},
+        "hardware": describe(load_average_1min_before_after=[round(load_before[0], 2),
+                                                             round(load_after[0], 2)]),
         "python": platform.python_version(),
         "dynamixel_sdk": _sdk_version(),
         "emulator": "sim.dxl in a child process on a pty, wire timing at the baud rate, "

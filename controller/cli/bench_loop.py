@@ -48,11 +48,12 @@ def run(args) -> int:
     import time
 
     from controller.cli.demo import DEMO_CLIP, DEMO_KEYS
-    from controller.session import SessionOptions, dump, hardware, run_session
+    from controller.session import SessionOptions, dump, run_session
+    from marrs.hardware import describe
 
     port = free_port()
     seconds = args.minutes * 60.0
-    hw_before = hardware()
+    hw_before = describe()
     cmd = [sys.executable, "-m", "controller.cli", "send", str(DEMO_CLIP), "--to", f"127.0.0.1:{port}",
            "--loop", "--seconds", f"{seconds}", "--end"]
     for k in DEMO_KEYS:

@@ -134,8 +134,8 @@ def run(args: argparse.Namespace) -> int:
     with torch.inference_mode():
         for m in models:
             results.append(bench_one(m, args, peak))
-    from controller.cli.bench import hardware
+    from marrs.hardware import describe
 
-    print(json.dumps({"hardware": hardware(), "threads": torch.get_num_threads(), "device": str(device),
+    print(json.dumps({"hardware": describe(), "threads": torch.get_num_threads(), "device": str(device),
                       "matmul_gflops": round(peak, 2), "results": results}, indent=2))
     return 0

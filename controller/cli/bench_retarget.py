@@ -100,24 +100,11 @@ def _clips(args):
 
 
 def machine() -> dict:
-    """What the figures were measured on."""
-    import platform
+    """What the figures were measured on (the bench runs one thread)."""
+    from marrs.hardware import describe
 
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    threads = {k: os.environ[k] for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS",
-                                          "MKL_NUM_THREADS") if k in os.environ}
-    return {"cpu": cpu, "cpus_online": os.cpu_count(),
-            "cores_used": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
-            else os.cpu_count(), "threads": 1, "thread_env": threads,
-            "python": platform.python_version(),
-            "load_average_1_5_15": [round(x, 2) for x in os.getloadavg()]}
+    return describe(threads=1, thread_env={k: os.environ[k] for k in (
+        "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS") if k in os.environ})
 
 
 def _ik(collisions) -> dict:

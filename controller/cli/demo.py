@@ -67,8 +67,9 @@ def actor_skeleton(path: str, key: str):
 
 def run(args: argparse.Namespace) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from controller.session import SessionOptions, dump, hardware, run_session
+    from controller.session import SessionOptions, dump, run_session
     from marrs.data.regennet import list_keys
+    from marrs.hardware import describe
 
     t0 = time.perf_counter()
     robot = args.robot or ("op3" if args.bus else "humanoid")
@@ -85,7 +86,7 @@ def run(args: argparse.Namespace) -> int:
                           actor_skeleton=actor_skeleton(args.clip, keys[0]))
     report, _ = run_session(opts)
     report = {"demo": "reactor demo" + (" --bus" if args.bus else ""), "clip": args.clip, "keys": keys,
-              "hardware": hardware(), **report, "wall_s": round(time.perf_counter() - t0, 2)}
+              "hardware": describe(), **report, "wall_s": round(time.perf_counter() - t0, 2)}
     dump(report, out.with_suffix(".json"))
     lat, st = report["latency_ms"] or {}, report["stages_ms"]
     sink = report["sinks"][0]

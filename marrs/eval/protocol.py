@@ -13,7 +13,6 @@ real reactors of A, so its FID measures two independent real draws.
 
 from __future__ import annotations
 
-import platform
 import time
 from collections import defaultdict
 from dataclasses import asdict, dataclass
@@ -31,6 +30,7 @@ from marrs.eval.joint_errors import joint_errors
 from marrs.eval.kinematics import forward_kinematics
 from marrs.eval.methods import Method
 from marrs.eval.success import has_checks, passed
+from marrs.hardware import describe
 from marrs.skeleton import Skeleton
 
 SPLITS = ("train", "test")
@@ -84,11 +84,7 @@ class Skeletons:
 
 
 def hardware() -> dict[str, Any]:
-    import os
-
-    return {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(),
-            "torch_threads": torch.get_num_threads(), "torch": torch.__version__,
-            "load_average": [round(x, 2) for x in os.getloadavg()]}
+    return describe(torch_threads=torch.get_num_threads(), torch=torch.__version__)
 
 
 def _log(msg: str) -> None:

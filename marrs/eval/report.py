@@ -73,8 +73,9 @@ def markdown(results: dict[str, Any]) -> str:
            f"confidence interval of the mean (1.96 std / sqrt(repeats)); ReGenNet's ±1.96 var is in the JSON.",
            "", table1(results), "", "Test-conditioned joint errors (paper Table 6) and interaction success:", "",
            table6(results), "", "Rows:", "", rows_table(results), "",
-           f"Wall time {results['wall_s']} s on {hw['cores']} cores ({hw['torch_threads']} torch threads, "
-           f"load average {hw['load_average']}); shared work {results['shared_time_s']}."]
+           f"Wall time {results['wall_s']} s on {hw.get('cpus_online', hw.get('cores'))} cores "
+           f"({hw['torch_threads']} torch threads, load average "
+           f"{hw.get('load_average_1_5_15', hw.get('load_average'))}); shared work {results['shared_time_s']}."]
     for key, title in (("per_class_accuracy", "Per-class accuracy (test-conditioned)"),
                        ("success_per_class", "Per-class interaction success (test-conditioned)")):
         t = per_class(results, key)

@@ -10,8 +10,6 @@ and a resumed run takes the same steps as an uninterrupted one.
 from __future__ import annotations
 
 import json
-import os
-import platform
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -23,6 +21,7 @@ from torch.nn.parallel import DistributedDataParallel
 
 from marrs.data.labels import test_path
 from marrs.data.stats import STATS_NAME, FeatureStats
+from marrs.hardware import describe
 from marrs.model import checkpoint
 from marrs.model.data import StepBatches, WindowDataset
 from marrs.model.model import MARRS
@@ -70,10 +69,9 @@ def data_meta(data: str | Path) -> dict[str, Any]:
 
 
 def hardware(env: DistEnv) -> dict[str, Any]:
-    return {"device": str(env.device), "processes": env.world, "threads": torch.get_num_threads(),
-            "cpu": platform.processor() or platform.machine(), "cpus": os.cpu_count(),
-            "gpu": torch.cuda.get_device_name(env.device) if env.device.type == "cuda" else None,
-            "torch": torch.__version__}
+    return describe(device=str(env.device), processes=env.world, threads=torch.get_num_threads(),
+                    gpu=torch.cuda.get_device_name(env.device) if env.device.type == "cuda" else None,
+                    torch=torch.__version__)
 
 
 def _to(batch: dict[str, torch.Tensor], device: torch.device) -> dict[str, torch.Tensor]:
