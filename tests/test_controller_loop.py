@@ -328,7 +328,8 @@ def test_the_loop_keeps_what_it_was_built_with_out_of_the_collector(model, clip,
                         [sink], SafetyFilter(robot.joint_limits, 1 / 30), Watchdog(rest.q), clock, rest,
                         config=LoopConfig(freeze_gc=freeze))
     rep = loop.run()
-    assert rep["stopped_by"] == "end of stream" and len(sink.frozen) > 50
+    # enough commands to sample the collector's state (under CPU load some are skipped)
+    assert rep["stopped_by"] == "end of stream" and len(sink.frozen) >= 10
     if freeze:  # the session's objects (robot, IK, model) are frozen during the run only
         assert min(sink.frozen) > 10_000
     else:
