@@ -177,21 +177,29 @@ def sample_grouped(heads: list[DiffusionHead], zs: list[torch.Tensor], *, method
         out = torch.baddbmm(wb[1], silu_c.reshape(g, s * n, k), wb[0]).reshape(g, s, n, -1)
         return out.chunk(parts, -1)
 
-    mods = [ada(wb, 3) for wb in w["ada"]]
-    fmod = ada(w["final_ada"], 2)
-    w_in, mlp, w_out, norm_w, norm_b = w["in"], w["mlp"], w["out"], w["norm_w"], w["norm_b"]
+    # Everything that depends on (step, condition) alone, per step: the blocks' LN affine
+    # folded into their adaLN modulation, LN(h) * w * (1 + scale) + (b * (1 + scale) + shift),
+    # so each block is one addcmul, two matmuls and one gated addcmul per sampling step.
+    blocks = []
+    for (shift, scale, gate), nw, nb in zip((ada(wb, 3) for wb in w["ada"]), w["norm_w"], w["norm_b"],
+                                            strict=True):
+        one_scale = 1 + scale
+        mul, add = nw[:, None] * one_scale, torch.addcmul(shift, nb[:, None], one_scale)
+        blocks.append(list(zip(mul.unbind(1), add.unbind(1), gate.unbind(1), strict=True)))
+    f_shift, f_scale = ada(w["final_ada"], 2)
+    final = list(zip((1 + f_scale).unbind(1), f_shift.unbind(1), strict=True))
+    w_in, mlp, w_out = w["in"], w["mlp"], w["out"]
     eps_ln = g0.blocks[0].norm.eps if g0.blocks else 1e-6
 
     def eps(x: torch.Tensor, _t: torch.Tensor, k: int) -> torch.Tensor:
         h = torch.baddbmm(w_in[1], x, w_in[0])  # (G, N, w)
-        for i, m in enumerate(mods):
-            shift, scale, gate = (part[:, k] for part in m)
-            u = F.layer_norm(h, h.shape[-1:], eps=eps_ln) * norm_w[i] + norm_b[i]
-            (w1, b1), (w2, b2) = mlp[i]
-            u = torch.baddbmm(b2, F.silu(torch.baddbmm(b1, modulate(u, shift, scale), w1)), w2)
-            h = h + gate * u
-        shift, scale = (part[:, k] for part in fmod)
-        u = modulate(F.layer_norm(h, h.shape[-1:], eps=1e-6), shift, scale)
+        for per_step, ((w1, b1), (w2, b2)) in zip(blocks, mlp, strict=True):
+            mul, add, gate = per_step[k]
+            u = torch.addcmul(add, F.layer_norm(h, h.shape[-1:], eps=eps_ln), mul)
+            u = torch.baddbmm(b2, F.silu(torch.baddbmm(b1, u, w1)), w2)
+            h = torch.addcmul(h, gate, u)
+        mul, add = final[k]
+        u = torch.addcmul(add, F.layer_norm(h, h.shape[-1:], eps=1e-6), mul)
         return torch.baddbmm(w_out[1], u, w_out[0])
 
     x = sample(eps, g0.schedule, (len(heads), zs[0].shape[0], g0.token_dim), method=method,
