@@ -46,6 +46,36 @@ def grouped_bars(path: str | Path, title: str, classes: list[str], series: dict[
     return path
 
 
+def summary_bars(path: str | Path, panels: list[tuple[str, dict[str, float | None]]],
+                 width: int = 1100, row_h: int = 22) -> Path:
+    """Side-by-side horizontal bar panels, one bar per method, the value printed."""
+    names = list(panels[0][1])
+    font = ImageFont.load_default()
+    label_w, top = 8 + 7 * max(len(n) for n in names), 30
+    height = top + row_h * len(names) + 10
+    img = Image.new("RGB", (width, height), "white")
+    d = ImageDraw.Draw(img)
+    pw = (width - label_w) // len(panels)
+    for pi, (title, vals) in enumerate(panels):
+        x0 = label_w + pi * pw
+        d.text((x0, 8), title, fill="black", font=font)
+        vmax = max((v for v in vals.values() if v is not None), default=1.0) or 1.0
+        for ri, n in enumerate(names):
+            y = top + ri * row_h
+            if pi == 0:
+                d.text((4, y + 4), n, fill="black", font=font)
+            v = vals.get(n)
+            if v is None:
+                continue
+            w = (pw - 70) * v / vmax
+            d.rectangle([x0, y + 2, x0 + w, y + row_h - 4], fill=COLOURS[ri % 10])
+            d.text((x0 + w + 4, y + 4), f"{v:.3g}", fill="black", font=font)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    img.save(path)
+    return path
+
+
 def result_plots(results: dict, out_dir: str | Path, split: str = "test") -> list[Path]:
     classes = results["evaluator"]["classes"]
     rows = results["rows"]
@@ -56,4 +86,11 @@ def result_plots(results: dict, out_dir: str | Path, split: str = "test") -> lis
                   for n, r in rows.items() if key in r["splits"].get(split, {})}
         if series:
             made.append(grouped_bars(Path(out_dir) / fname, title, classes, series))
+    panels = [(f"{title} ({split}-conditioned)", {n: r["splits"][split].get(key, {}).get("mean")
+                                                   for n, r in rows.items()})
+              for key, title in (("fid", "FID (lower is better)"), ("accuracy", "Accuracy"))]
+    if any(v is not None for v in panels[0][1].values()):
+        panels.append(("Interaction success", {n: r["splits"][split].get("success")
+                                               for n, r in rows.items()}))
+        made.append(summary_bars(Path(out_dir) / "eval_summary.png", panels))
     return made
