@@ -40,6 +40,9 @@ def test_train_evaluator_then_quick_eval(tmp_path, capsys):
     md = out.with_suffix(".md").read_text()
     assert "| Method | FID↓ (train) | Acc.↑ (train)" in md and "| Mirror actor |" in md
     assert (tmp_path / "img" / "eval_accuracy.png").exists()
+    from PIL import Image
+    summary = Image.open(tmp_path / "img" / "eval_summary.png")  # one bar row per method
+    assert summary.height >= 30 + 22 * len(res["rows"])
 
     other = dict(res, rows={"Other": res["rows"]["Mirror actor"]})
     (tmp_path / "other.json").write_text(json.dumps(other))
