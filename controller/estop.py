@@ -1,6 +1,6 @@
-"""The e-stop: a latch that a signal (SIGUSR1), a key (e or space on the terminal) or a
-stream command (an e-stop packet) sets; the loop then holds and turns torque off, and
-stays stopped until restarted."""
+"""The e-stop: a latch that a signal (SIGUSR1, or SIGTERM: a service manager's stop), a key
+(e or space on the terminal) or a stream command (an e-stop packet) sets; the loop then
+holds and turns torque off, and stays stopped until restarted."""
 
 from __future__ import annotations
 
@@ -11,12 +11,12 @@ import threading
 
 
 class EStop:
-    SIGNAL = signal.SIGUSR1
+    SIGNALS = (signal.SIGUSR1, signal.SIGTERM)
 
     def __init__(self):
         self._event = threading.Event()
         self.reason: str | None = None
-        self._old_handler = None
+        self._old_handlers: dict[int, object] = {}
         self._tty: tuple | None = None
 
     def trigger(self, reason: str) -> None:
@@ -29,9 +29,12 @@ class EStop:
         return self._event.is_set()
 
     def install_signal(self) -> None:
-        """SIGUSR1 -> e-stop (only from the main thread)."""
+        """SIGUSR1 and SIGTERM -> e-stop (only from the main thread). Without this SIGTERM
+        would end the process where it stands, torque on."""
         if threading.current_thread() is threading.main_thread():
-            self._old_handler = signal.signal(self.SIGNAL, lambda *_: self.trigger("signal SIGUSR1"))
+            for sig in self.SIGNALS:
+                name = signal.Signals(sig).name
+                self._old_handlers[sig] = signal.signal(sig, lambda *_, n=name: self.trigger(f"signal {n}"))
 
     def watch_keys(self) -> bool:
         """Read single keys from the terminal (cbreak mode); 'e' or space -> e-stop.
@@ -57,9 +60,9 @@ class EStop:
         return True
 
     def close(self) -> None:
-        if self._old_handler is not None:
-            signal.signal(self.SIGNAL, self._old_handler)
-            self._old_handler = None
+        for sig, old in self._old_handlers.items():
+            signal.signal(sig, old)
+        self._old_handlers = {}
         if self._tty is not None:
             import termios
 

@@ -47,9 +47,10 @@ def _os_threads() -> int | None:
 
 def _worker(conn, model_path, model_obj, model_trained, size: str, seed: int, threads: int) -> None:
     """The worker's main: load, say "ready", then answer pushes until "stop" or EOF."""
-    # The loop owns the e-stop and Ctrl-C; the worker stops when told or when the pipe closes.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGUSR1, signal.SIG_IGN)
+    # The loop owns the e-stop, Ctrl-C and SIGTERM (a service manager signals the whole
+    # group); the worker stops when told or when the pipe closes.
+    for sig in (signal.SIGINT, signal.SIGUSR1, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_IGN)
     os.environ.setdefault("OMP_NUM_THREADS", str(threads))
     import resource
     import traceback

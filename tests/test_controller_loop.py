@@ -283,6 +283,28 @@ def test_estop_by_signal(model, clip):
     assert rep["stopped_by"] == "estop: signal SIGUSR1" and sink.limp
 
 
+def test_sigterm_stops_reactor_run_cleanly_with_torque_off(tmp_path, clip):
+    """A service manager's stop (SIGTERM to the process group, model worker included) is an
+    e-stop: hold, torque off, report, exit 0; not a death with the torque on."""
+    import json
+    import subprocess
+    import sys
+    import time
+
+    report = tmp_path / "run.json"
+    p = subprocess.Popen([sys.executable, "-m", "controller.cli", "run", "--source", clip, "--robot", "op3",
+                          "--sink", "sim", "--loop", "--seconds", "60", "--report", str(report)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    time.sleep(8)  # model worker loaded, loop running
+    os.killpg(p.pid, signal.SIGTERM)
+    out, err = p.communicate(timeout=60)
+    assert p.returncode == 0, err[-2000:]
+    rep = json.loads(report.read_text())
+    assert rep["stopped_by"] == "estop: signal SIGTERM"
+    # the e-stop event is logged after every sink's torque_off
+    assert [e["reason"] for e in rep["events"] if e["what"] == "estop"] == ["signal SIGTERM"]
+
+
 class ProbeSink:
     """A sink that notes, at every command, how many objects the collector leaves frozen."""
 

@@ -8,7 +8,8 @@ in a worker process by default (frames in, reactor frames out over a pipe; the l
 waits on it); if the worker dies or stops answering, the loop holds, turns torque off and
 exits with an error (status 2). E-stop: SIGUSR1, the key 'e' or space (with --keys), or an
 e-stop packet on the stream: the loop holds, turns torque off and exits (status 3).
-Ctrl-C / SIGTERM stop cleanly, torque off. Prints the session report as JSON at the end.
+Ctrl-C and SIGTERM (a service manager's stop) stop cleanly: hold, torque off, status 0.
+Prints the session report as JSON at the end.
 """
 
 from __future__ import annotations
@@ -76,4 +77,5 @@ def run(args) -> int:
     print(json.dumps(report, indent=1, default=float))
     if args.report:
         dump(report, args.report)
-    return 3 if (report["stopped_by"] or "").startswith("estop") else 0
+    stopped = report["stopped_by"] or ""
+    return 3 if stopped.startswith("estop") and stopped != "estop: signal SIGTERM" else 0
