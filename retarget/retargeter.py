@@ -81,19 +81,9 @@ class Retargeter:
         self.ik = IKSolver(self.robot, self.config.ik) if self.config.method == "ik" else None
         self.dt = 1.0 / self.config.fps
         n = self.robot.n_joints
-        fcfg = self.config.filter
-        if fcfg == ROBOT_FILTER:
-            fcfg = self.robot.body_map.filter
-        elif fcfg is not None and not isinstance(fcfg, OneEuroConfig):
-            raise RetargetError(f"filter must be {ROBOT_FILTER!r}, a OneEuroConfig or None; "
-                                f"got {fcfg!r}")
+        fcfg = self._robot_default("filter", OneEuroConfig)
         self._filter = OneEuroFilter(self.dt, fcfg) if fcfg is not None else None
-        scfg = self.config.smoother
-        if scfg == ROBOT_FILTER:
-            scfg = self.robot.body_map.smoother
-        elif scfg is not None and not isinstance(scfg, SmootherConfig):
-            raise RetargetError(f"smoother must be {ROBOT_FILTER!r}, a SmootherConfig or None; "
-                                f"got {scfg!r}")
+        scfg = self._robot_default("smoother", SmootherConfig)
         if scfg is not None and self.config.method != "ik":
             # The direct mapping is not a fit to the targets: smooth it against itself.
             scfg = SmootherConfig(**{**scfg.__dict__, "track_targets": False})
@@ -103,6 +93,16 @@ class Retargeter:
         self._lo, self._hi = self.robot.joint_limits[:, 0], self.robot.joint_limits[:, 1]
         self._n = n
         self.reset()
+
+    def _robot_default(self, field: str, kind: type):
+        """config.<field>: ROBOT_FILTER = the robot's body map's own, else a `kind` or None."""
+        value = getattr(self.config, field)
+        if value == ROBOT_FILTER:
+            return getattr(self.robot.body_map, field)
+        if value is not None and not isinstance(value, kind):
+            raise RetargetError(f"{field} must be {ROBOT_FILTER!r}, a {kind.__name__} or None; "
+                                f"got {value!r}")
+        return value
 
     def set_skeleton(self, skeleton: Skeleton | None) -> None:
         """Retarget a different subject (their rest skeleton; None: the default one) and
