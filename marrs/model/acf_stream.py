@@ -154,6 +154,15 @@ class _Layer:
         return y, x
 
 
+class StreamCache(list):
+    """Per layer, the {"actor", "cross", "reactor"} caches of one stream, and the stacked
+    weights they were made with (taken once per stream, not checked on every step)."""
+
+    def __init__(self, layers: list[dict[str, KVCache]], acf: StackedACF):
+        super().__init__(layers)
+        self.acf = acf
+
+
 class StackedACF:
     """G units' ACF stacks as one; inference only (weights are detached copies)."""
 
@@ -162,8 +171,9 @@ class StackedACF:
             self.layers = [_Layer(list(ls)) for ls in zip(*(s.layers for s in stacks), strict=True)]
         self.window, self.causal = stacks[0].window, stacks[0].causal
 
-    def new_cache(self) -> list[dict[str, KVCache]]:
-        return [{"actor": KVCache(), "cross": KVCache(), "reactor": KVCache()} for _ in self.layers]
+    def new_cache(self) -> StreamCache:
+        return StreamCache([{"actor": KVCache(), "cross": KVCache(), "reactor": KVCache()}
+                            for _ in self.layers], self)
 
     def step(self, y: torch.Tensor, x: torch.Tensor, n_known: int, cache: list[dict[str, KVCache]],
              step: StepLayout) -> torch.Tensor:

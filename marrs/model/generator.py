@@ -16,7 +16,7 @@ from torch import nn
 
 from marrs.model.ablations import ConcatFuse, L2Head
 from marrs.model.acf import ACF
-from marrs.model.acf_stream import KVCache, StepLayout, stacked_acf
+from marrs.model.acf_stream import StepLayout, StreamCache, stacked_acf
 from marrs.model.aum import AUM
 from marrs.model.config import UNITS, GeneratorConfig
 from marrs.model.diffloss import DiffusionHead
@@ -99,14 +99,15 @@ class Generator(nn.Module):
                               "(an ablation): sample it whole-clip with marrs.model.sampling")
         return stacked_acf(self, [self.acf[u] for u in self.units])
 
-    def new_cache(self) -> list[dict[str, KVCache]]:
+    def new_cache(self) -> StreamCache:
+        """A stream's caches, holding the weights as they are now (a stream started before
+        the weights change keeps the old ones; start a new cache to see the new)."""
         return self._stacked().new_cache()
 
-    def step(self, cache: list[dict[str, KVCache]], actor: Tokens, pos: int,
-             reactor_prev: Tokens | None) -> Tokens:
+    def step(self, cache: StreamCache, actor: Tokens, pos: int, reactor_prev: Tokens | None) -> Tokens:
         """Conditions (B, w) for the masked reactor token at `pos`, given the actor's token
         at `pos` (B, d) and the reactor's now-known token at pos - 1 (B, d) or None."""
-        acf = self._stacked()
+        acf = cache.acf
         y_pos = torch.tensor([pos], device=actor[self.units[0]].device)
         x_pos = torch.arange(pos - (reactor_prev is not None), pos + 1, device=y_pos.device)
         layout = StepLayout.of(cache[0], y_pos, x_pos, self.cfg.context_tokens, self.cfg.causal)
