@@ -45,7 +45,8 @@ def _os_threads() -> int | None:
     return None
 
 
-def _worker(conn, model_path, model_obj, model_trained, size: str, seed: int, threads: int) -> None:
+def _worker(conn, model_path, model_obj, model_trained, size: str, seed: int, threads: int,
+            rt_priority: int = 0) -> None:
     """The worker's main: load, say "ready", then answer pushes until "stop" or EOF."""
     # The loop owns the e-stop, Ctrl-C and SIGTERM (a service manager signals the whole
     # group); the worker stops when told or when the pipe closes.
@@ -77,7 +78,10 @@ def _worker(conn, model_path, model_obj, model_trained, size: str, seed: int, th
 
         gc.collect()
         gc.freeze()  # torch and the model: out of every later collection (as the loop does)
-        conn.send(("ready", info._asdict(), os.getpid()))
+        from controller.realtime import enter
+
+        rt = enter(rt_priority)  # after loading: the load is no business of real time
+        conn.send(("ready", info._asdict(), os.getpid(), rt))
     except BaseException as e:  # noqa: BLE001 - everything goes back to the loop
         try:
             conn.send(("error", f"{type(e).__name__}: {e}", traceback.format_exc()))
@@ -129,16 +133,17 @@ class ModelProcess:
     def __init__(self, model: str | None = None, seed: int = 0, size: str = "nano", threads: int = 1,
                  model_obj=None, model_trained: bool = True, max_inflight: int = 30,
                  answer_timeout: float = 5.0, start_timeout: float = 120.0,
-                 context: str = "spawn"):
+                 context: str = "spawn", rt_priority: int = 0):
         self.max_inflight, self.answer_timeout, self.start_timeout = max_inflight, answer_timeout, start_timeout
         ctx = mp.get_context(context)
         self._conn, child = ctx.Pipe(duplex=True)
         self.proc = ctx.Process(target=_worker, name="reactor-model",
-                                args=(child, model, model_obj, model_trained, size, seed, threads),
+                                args=(child, model, model_obj, model_trained, size, seed, threads, rt_priority),
                                 daemon=True)
         self.proc.start()
         child.close()  # only the worker holds its end: its death reads as EOF here
         self.info: dict | None = None
+        self.realtime: dict | None = None  # the worker's scheduling (controller.realtime)
         self.r: int | None = None
         self.pid = self.proc.pid
         self._seq = 0
@@ -165,7 +170,7 @@ class ModelProcess:
         msg = self._recv("while loading the model")
         if msg[0] != "ready":
             self._unexpected(msg)
-        self.info = msg[1]
+        self.info, self.realtime = msg[1], msg[3]
         self.r = int(self.info["r"])
         return self.info
 
@@ -216,7 +221,7 @@ class ModelProcess:
         return {"process": "worker", "pid": self.pid, "tokens": self.tokens,
                 "compute_ms": {"p50": pct(50), "p99": pct(99),
                                "max": round(float(a.max()), 3) if len(a) else None},
-                **self._final}
+                "realtime": self.realtime, **self._final}
 
     def close(self) -> dict:
         """Stop the worker: "stop" (it answers with its CPU time), else terminate, else kill."""

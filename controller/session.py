@@ -5,6 +5,7 @@ and `bench loop` are thin layers over `run_session`."""
 from __future__ import annotations
 
 import json
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -15,6 +16,7 @@ from controller.clock import RealClock, VirtualClock
 from controller.errors import ControllerError
 from controller.estop import EStop
 from controller.loop import LoopConfig, ReactionLoop, wall_clock_stamp
+from controller.realtime import realtime
 from controller.safety import SafetyConfig, SafetyFilter
 from controller.watchdog import Watchdog, WatchdogConfig
 
@@ -51,6 +53,7 @@ class SessionOptions:
     model_trained: bool = True  # whether model_obj is trained (False: outputs made retargetable)
     model_process: bool = True  # the model in a worker process (False: inside the loop's process)
     freeze_gc: bool = True  # keep the session's objects out of the collector while the loop runs
+    rt_priority: int = 0  # SCHED_FIFO priority of the loop's threads (the worker's is one less); 0 = off
 
 
 def run_session(o: SessionOptions) -> tuple[dict, object]:
@@ -86,7 +89,8 @@ def _run_with_model(o: SessionOptions, clock, robot, estop: EStop) -> tuple[dict
         # started first: it loads the model while this process builds the rest
         from controller.model_process import ModelProcess
 
-        reactor = ModelProcess(o.model, seed=o.seed, model_obj=o.model_obj, model_trained=o.model_trained)
+        reactor = ModelProcess(o.model, seed=o.seed, model_obj=o.model_obj, model_trained=o.model_trained,
+                               rt_priority=max(o.rt_priority - 1, 1) if o.rt_priority else 0)
         try:
             return _run_session(o, clock, robot, reactor, None, estop)
         finally:
@@ -108,8 +112,6 @@ def _run_with_model(o: SessionOptions, clock, robot, estop: EStop) -> tuple[dict
 def _run_session(o: SessionOptions, clock, robot, reactor, info, estop: EStop) -> tuple[dict, object]:
     from controller.reactor import ModelInfo
     from controller.robot import ActorPlacer, RetargetStage, rest_frame
-    from controller.sinks.recorder import Recorder
-    from controller.sources import open_source
     from sim.scene import build_scene
 
     retarget = RetargetStage(robot)
@@ -120,6 +122,31 @@ def _run_session(o: SessionOptions, clock, robot, reactor, info, estop: EStop) -
     placer = ActorPlacer(scale, o.actor_skeleton)
     if info is None:  # the worker's model: ready once loaded
         info = ModelInfo(**reactor.wait_ready())
+    with realtime(o.rt_priority) as rt:  # before the source's and sinks' threads start
+        if rt.get("error"):
+            print(f"reactor: real-time priority {o.rt_priority} refused ({rt['error']}); "
+                  "running at normal priority", file=sys.stderr)
+        report, video_sink = _run_loop(o, clock, robot, reactor, info, estop, retarget, rest, scene, placer)
+    report["realtime"] = rt
+    report["model_stage"] = reactor.close()
+    report = {"robot": robot.name, "model": info._asdict(), "sinks_used": list(o.sinks), **report}
+    if o.record:
+        report["recording"] = o.record
+    if o.video and video_sink is not None and video_sink.frames_qpos:
+        t = time.perf_counter()
+        write_session_video(scene, video_sink.frames_qpos, video_sink.frames_actor, o.video,
+                            o.width, o.height, every=o.video_every, fast=o.video_fast)
+        report["video_render_s"] = round(time.perf_counter() - t, 2)
+        report["video"] = o.video
+    return report, video_sink
+
+
+def _run_loop(o: SessionOptions, clock, robot, reactor, info, estop: EStop, retarget, rest, scene,
+              placer) -> tuple[dict, object]:
+    """Source, sinks, recorder and the loop, opened and closed around one run."""
+    from controller.sinks.recorder import Recorder
+    from controller.sources import open_source
+
     source = open_source(o.source, clock, keys=o.keys, loop=o.loop_clip)
     sinks, video_sink = [], None
     try:
@@ -149,7 +176,7 @@ def _run_session(o: SessionOptions, clock, robot, reactor, info, estop: EStop) -
             recorder = Recorder(o.record, {"robot": robot.name, "joint_names": list(robot.joint_names),
                                            "fps": 30.0, "source": o.source, "model": info.path,
                                            "model_trained": info.trained, "sinks": list(o.sinks),
-                                           "root_scale": scale, "started": wall_clock_stamp(),
+                                           "root_scale": retarget.root_scale, "started": wall_clock_stamp(),
                                            "virtual_time": o.fast})
         loop = ReactionLoop(source, reactor, retarget, sinks,
                             SafetyFilter(robot.joint_limits, 1.0 / 30.0, o.safety),
@@ -167,16 +194,6 @@ def _run_session(o: SessionOptions, clock, robot, reactor, info, estop: EStop) -
             bus = getattr(s, "bus", None)
             if bus is not None and not hasattr(s, "link"):
                 bus.close()
-    report["model_stage"] = reactor.close()
-    report = {"robot": robot.name, "model": info._asdict(), "sinks_used": list(o.sinks), **report}
-    if o.record:
-        report["recording"] = o.record
-    if o.video and video_sink is not None and video_sink.frames_qpos:
-        t = time.perf_counter()
-        write_session_video(scene, video_sink.frames_qpos, video_sink.frames_actor, o.video,
-                            o.width, o.height, every=o.video_every, fast=o.video_fast)
-        report["video_render_s"] = round(time.perf_counter() - t, 2)
-        report["video"] = o.video
     return report, video_sink
 
 

@@ -16,6 +16,9 @@ import argparse
 import json
 import os
 
+from controller import realtime
+from controller.cli import loop_options
+
 
 def register(sub) -> None:
     p = sub.add_parser("loop", help="end-to-end latency of the real-time loop on a UDP stream",
@@ -24,9 +27,7 @@ def register(sub) -> None:
     p.add_argument("--robot", default="op3", help="robot (default: op3)")
     p.add_argument("--sink", default="sim", help="sink(s) as for reactor run (default: sim)")
     p.add_argument("--model", help="checkpoint folder (default: the shipped weights)")
-    p.add_argument("--model-process", action=argparse.BooleanOptionalAction, default=True,
-                   help="run the model in a worker process, off the loop's interpreter lock "
-                        "(default); --no-model-process runs it inside the loop's ticks")
+    loop_options.add(p, rt_priority=50)
     p.add_argument("--out", help="also write the JSON here")
     p.set_defaults(func=run)
 
@@ -74,7 +75,7 @@ def run(args) -> int:
     t0 = time.perf_counter()
     opts = SessionOptions(source=f"udp://127.0.0.1:{port}", robot=args.robot,
                           sinks=tuple(args.sink.split(",")), model=args.model,
-                          model_process=args.model_process,
+                          model_process=args.model_process, rt_priority=args.rt_priority,
                           max_seconds=seconds + 20.0)
     sender = None
 
@@ -84,7 +85,8 @@ def run(args) -> int:
     def init(self, *a, **k):
         nonlocal sender
         orig_init(self, *a, **k)
-        sender = subprocess.Popen(cmd, stdout=subprocess.DEVNULL)
+        # the sender stands for another machine: normal priority, whatever the loop's
+        sender = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, preexec_fn=realtime.leave)
     udp_mod.UdpSource.__init__ = init
     try:
         report, _ = run_session(opts)
@@ -113,7 +115,7 @@ def run(args) -> int:
         "stages_ms": report["stages_ms"], "slowest_tick": report["slowest_tick"],
         "gc_pauses_ms": report["gc_pauses_ms"],
         "gc_frozen": report["gc_frozen"], "source": report["source"],
-        "model_stage": stage,
+        "model_stage": stage, "realtime": report["realtime"],
         "cpu": {"controller_s": round(cpu, 2), "controller_cores": round(cpu / wall, 3),
                 "model_worker_s": round(worker_cpu, 2), "model_worker_cores": round(worker_cpu / wall, 3),
                 "sender_s": round(children - worker_cpu, 2), "wall_s": round(wall, 2)},

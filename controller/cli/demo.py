@@ -22,6 +22,8 @@ import os
 import time
 from pathlib import Path
 
+from controller.cli import loop_options
+
 DEMO_CLIP = Path(__file__).resolve().parents[1] / "data" / "demo_actor.h5"
 DEMO_KEYS = ["S001C001P005R143A023", "S001C001P005R019A058", "S001C001P005R121A050"]
 
@@ -40,9 +42,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--model", default=None, help="checkpoint folder (default: the shipped marrs/weights/nano)")
     p.add_argument("--realtime", action="store_true", help="pace the replay on the wall clock")
     p.add_argument("--seed", type=int, default=0, help="sampling seed (default: 0)")
-    p.add_argument("--model-process", action=argparse.BooleanOptionalAction, default=True,
-                   help="run the model in a worker process, off the loop's interpreter lock "
-                        "(default); --no-model-process runs it inside the loop's ticks")
+    loop_options.add(p, rt_priority=0)
     p.add_argument("--width", type=int, default=480, help="video width (default: 480)")
     p.add_argument("--height", type=int, default=360, help="video height (default: 360)")
     p.add_argument("--every", type=int, default=2, help="render every n-th 30 Hz frame (default: 2, "
@@ -78,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     opts = SessionOptions(source=args.clip, keys=keys, robot=robot,
                           sinks=("virtual",) if args.bus else ("sim",), model=args.model,
-                          seed=args.seed, model_process=args.model_process,
+                          seed=args.seed, model_process=args.model_process, rt_priority=args.rt_priority,
                           fast=not (args.realtime or args.bus),
                           record=str(out.with_suffix(".jsonl")), video=str(out),
                           width=args.width, height=args.height, video_every=args.every,

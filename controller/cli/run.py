@@ -18,6 +18,8 @@ import argparse
 import json
 import os
 
+from controller.cli import loop_options
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("run", help="run the real-time reaction controller",
@@ -38,9 +40,7 @@ def register(subparsers) -> None:
                    help="configure servos even if their torque is already on (a live robot)")
     p.add_argument("--model", help="checkpoint folder (default: the shipped marrs/weights/nano)")
     p.add_argument("--seed", type=int, default=0, help="sampling seed (default: 0)")
-    p.add_argument("--model-process", action=argparse.BooleanOptionalAction, default=True,
-                   help="run the model in a worker process, off the loop's interpreter lock "
-                        "(default); --no-model-process runs it inside the loop's ticks")
+    loop_options.add(p, rt_priority=50)
     p.add_argument("--key", action="append", dest="keys",
                    help="HDF5 clip key to replay (repeatable; default: the first clip)")
     p.add_argument("--loop", action="store_true", help="replay the clip in a loop")
@@ -69,7 +69,8 @@ def run(args) -> int:
     opts = SessionOptions(
         source=args.source, robot=args.robot, sinks=tuple(s.strip() for s in args.sink.split(",") if s.strip()),
         port=args.port, baud=args.baud, bus_hz=args.bus_hz, takeover=args.takeover, model=args.model,
-        seed=args.seed, model_process=args.model_process, fast=args.fast, keys=args.keys, loop_clip=args.loop, max_seconds=args.seconds,
+        seed=args.seed, model_process=args.model_process, rt_priority=args.rt_priority, fast=args.fast,
+        keys=args.keys, loop_clip=args.loop, max_seconds=args.seconds,
         record=args.record, video=args.video, keyboard=args.keyboard,
         safety=SafetyConfig(max_velocity=args.max_velocity, max_acceleration=args.max_acceleration),
         watchdog=WatchdogConfig(timeout=args.watchdog_ms / 1e3))

@@ -1,0 +1,16 @@
+"""Options every command that runs the loop shares (run, demo, bench loop)."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add(p: argparse.ArgumentParser, rt_priority: int) -> None:
+    p.add_argument("--model-process", action=argparse.BooleanOptionalAction, default=True,
+                   help="run the model in a worker process, off the loop's interpreter lock "
+                        "(default); --no-model-process runs it inside the loop's ticks")
+    p.add_argument("--rt-priority", type=int, default=rt_priority, metavar="N",
+                   help=f"SCHED_FIFO priority 1-99 of the loop's threads (the model worker gets "
+                        f"N - 1), so other busy processes cannot delay a tick; needs root or "
+                        f"CAP_SYS_NICE, else the loop runs at normal priority and says so; "
+                        f"0 = off (default: {rt_priority})")
