@@ -17,7 +17,10 @@ old. In-process, the stage computes inside the tick and the answer is there at o
 Latency of a command = the time from the arrival of the actor frame it answers to the
 moment the safe command is handed to the sinks (model compute included, wherever it
 runs). A deadline miss = a tick whose work (receive to sinks: every tick that took frames
-in or commanded a reactor frame) took longer than one frame period.
+in or commanded a reactor frame) took longer than one frame period. Each tick also takes
+the loop thread's CPU time: a missed tick in which the thread computed for less than a
+period (`misses_off_cpu`) spent the rest off the CPU (waiting in a system call, or not
+scheduled), not working; the first 50 missed ticks are listed with both figures.
 """
 
 from __future__ import annotations
@@ -78,7 +81,9 @@ class ReactionLoop:
         self.stopped_by: str | None = None
         self.gc_pauses: dict[int, list[float]] = defaultdict(list)  # per generation [s]
         self._gc_t: float | None = None
-        self._slowest: tuple = (0.0, None, None, None)  # [s], at [s], work tick?, its stages [ms]
+        self._slowest: tuple = (0.0, None, None, None, None)  # [s], at [s], work tick?, CPU [s], stages [ms]
+        self.missed: list[dict] = []  # the first 50 missed ticks
+        self.misses_off_cpu = 0  # misses in which the loop thread computed less than a period
 
     # -- helpers -----------------------------------------------------------------------------
     def _event(self, what: str, **info) -> None:
@@ -181,7 +186,7 @@ class ReactionLoop:
 
     def _tick(self, frames) -> None:
         clock, tm = self.clock, {}
-        t_start = clock.now()
+        t_start, c_start = clock.now(), time.thread_time()
         cmd_index, frame = None, None
         if frames:
             self.ticks += 1
@@ -245,7 +250,7 @@ class ReactionLoop:
                 for s in idle:
                     s.idle(t)
                 tm["sinks_idle"] = clock.now() - t
-            self._account(tm, t_start, work)
+            self._account(tm, t_start, c_start, work)
             return
         t = clock.now()
         q = self.safety(target)
@@ -267,18 +272,25 @@ class ReactionLoop:
                                   None if latency is None else round(latency, 6),
                                   {k: round(v * 1e3, 3) for k, v in tm.items()}, self.watchdog.state)
             tm["record"] = clock.now() - t
-        self._account(tm, t_start, work)
+        self._account(tm, t_start, c_start, work)
 
-    def _account(self, tm: dict, t_start: float, work: bool) -> None:
+    def _account(self, tm: dict, t_start: float, c_start: float, work: bool) -> None:
         if not work and not tm:
             return
         tm["tick"] = self.clock.now() - t_start
+        cpu = time.thread_time() - c_start  # the loop thread's CPU time in the tick
         if tm["tick"] > self._slowest[0]:
-            self._slowest = (tm["tick"], t_start - self.t0, work, {k: round(v * 1e3, 3) for k, v in tm.items()})
+            self._slowest = (tm["tick"], t_start - self.t0, work, cpu,
+                             {k: round(v * 1e3, 3) for k, v in tm.items()})
         if work:
             self.work_ticks += 1
             if tm["tick"] > self.period:
                 self.deadline_misses += 1
+                self.misses_off_cpu += cpu <= self.period
+                if len(self.missed) < 50:
+                    self.missed.append({"at_s": round(t_start - self.t0, 3), "ms": round(tm["tick"] * 1e3, 3),
+                                        "cpu_ms": round(cpu * 1e3, 3),
+                                        "stages_ms": {k: round(v * 1e3, 3) for k, v in tm.items()}})
         for k, v in tm.items():
             self.timings[k].append(v)
 
@@ -304,9 +316,13 @@ class ReactionLoop:
             "ticks_with_frames": self.ticks,
             "work_ticks": self.work_ticks,
             "model_stage": self.reactor.stats(),
+            "misses_off_cpu": int(self.misses_off_cpu),
+            "missed_ticks": self.missed,
             "slowest_tick": {"ms": round(self._slowest[0] * 1e3, 3),
                              "at_s": None if self._slowest[1] is None else round(self._slowest[1], 3),
-                             "work": self._slowest[2], "stages_ms": self._slowest[3]},
+                             "work": self._slowest[2],
+                             "cpu_ms": None if self._slowest[3] is None else round(self._slowest[3] * 1e3, 3),
+                             "stages_ms": self._slowest[4]},
             "gc_pauses_ms": {f"gen{g}": pct(self.gc_pauses[g]) for g in sorted(self.gc_pauses)},
             "gc_frozen": self.config.freeze_gc,
             "stages_ms": {k: pct(self.timings[k]) for k in STAGES if self.timings.get(k)},

@@ -391,3 +391,49 @@ def test_an_idle_simulation_keeps_up_with_the_clock(model):
     assert rep["stages_ms"]["sinks_idle"]["n"] >= 10
     assert ticks[0] >= 0.5 * 125 - 5  # 0.5 s of physics done before the first command
     assert sink.ticks >= 0.9 * rep["seconds"] * 125
+
+
+class SlowSink(ProbeSink):
+    """Every 10th command takes 50 ms: asleep (off the CPU) or spinning (on it)."""
+
+    def __init__(self, spin: bool):
+        super().__init__()
+        self.spin = spin
+
+    def command(self, now, q, root_pos, root_quat, actor=None):
+        self.frozen.append(0)
+        if len(self.frozen) % 10 == 0:
+            if self.spin:
+                end = time.perf_counter() + 0.05
+                while time.perf_counter() < end:
+                    pass
+            else:
+                time.sleep(0.05)
+
+
+@pytest.mark.parametrize("spin", [False, True])
+def test_missed_ticks_carry_the_loop_threads_cpu_time(model, clip, spin):
+    """A miss spent asleep is told apart from a miss spent computing."""
+    from controller.clock import VirtualClock
+    from controller.loop import ReactionLoop
+    from controller.reactor import ReactorStage
+    from controller.robot import RetargetStage, rest_frame
+    from controller.safety import SafetyFilter
+    from controller.sources import open_source
+    from controller.watchdog import Watchdog
+    from retarget.robots import load_robot
+
+    robot = load_robot("op3")
+    rest, clock, sink = rest_frame(robot), VirtualClock(), SlowSink(spin)
+    loop = ReactionLoop(open_source(clip, clock), ReactorStage(model, untrained=True), RetargetStage(robot),
+                        [sink], SafetyFilter(robot.joint_limits, 1 / 30), Watchdog(rest.q), clock, rest)
+    rep = loop.run()
+    slow = len(sink.frozen) // 10
+    assert slow >= 2 and rep["deadline_misses"] >= slow
+    missed = [m for m in rep["missed_ticks"] if m["stages_ms"].get("sinks", 0) >= 50]
+    assert len(missed) == slow
+    for m in missed:
+        assert m["ms"] >= 50 and (m["cpu_ms"] >= 45 if spin else m["cpu_ms"] < 25)
+    if not spin:
+        assert rep["misses_off_cpu"] >= slow
+    assert rep["slowest_tick"]["cpu_ms"] is not None

@@ -6,7 +6,8 @@ for --minutes of wall-clock time (no virtual time); the controller runs the full
 unless --no-model-process. Prints JSON: latency from an actor frame's arrival to the joint
 command answering it (p50/p99; model compute included), per-stage timings of the loop's
 ticks, the worker's compute per token, deadline misses at 30 Hz (ticks whose work took
-longer than 33.3 ms), CPU use of the controller, the model worker and the sender, thread
+longer than 33.3 ms; each missed tick with the loop thread's CPU time in it, and how
+many missed while computing less than a period: time off the CPU), CPU use of the controller, the model worker and the sender, thread
 counts, hardware and load before and after.
 """
 
@@ -110,6 +111,7 @@ def run(args) -> int:
         "latency_ms": report["latency_ms"], "latency_target_ms": report["latency_target_ms"],
         "late_commands": report["late_commands"],
         "deadline_ms": report["deadline_ms"], "deadline_misses": report["deadline_misses"],
+        "misses_off_cpu": report["misses_off_cpu"], "missed_ticks": report["missed_ticks"],
         "ticks_with_frames": report["ticks_with_frames"], "work_ticks": report["work_ticks"],
         "frames_in": report["frames_in"], "commands": report["commands"],
         "stages_ms": report["stages_ms"], "slowest_tick": report["slowest_tick"],
