@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # The ablation rows of docs/results.md: each row retrains stage 2 (the generator) with one
-# budget and seed on the shipped UD-VAE (runs/nano-v2/vae: the VAE inside
+# budget and seed on the shipped UD-VAE (runs/nano-v3/vae: the VAE inside
 # marrs/weights/nano); "whole" (no unit division) first trains its own whole-body VAE
-# with the shipped VAE's budget. Finished rows are skipped, interrupted ones resumed.
+# with the shipped VAE's budget. The table in docs/results.md was measured with the VAE
+# shipped before the linear path and the position loss (commit 604e82c, runs/nano-v2). Finished rows are skipped, interrupted ones resumed.
 # Usage: scripts/ablations.sh [ROW ...]        train (default: every row)
 #        scripts/ablations.sh eval [ROW ...]   evaluate trained rows not yet evaluated, and
 #                                              merge every evaluated row into one table
@@ -12,7 +13,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 R=${REACTOR:-.venv/bin/reactor}
 DATA=${DATA:-build/synth/xsub.train.h5}
-VAE=${VAE:-runs/nano-v2/vae}
+VAE=${VAE:-runs/nano-v3/vae}
 STEPS=${STEPS:-1000}
 COMMON=(--data "$DATA" --size nano --lr 5e-4 --warmup 200 --seed 0 --threads 1)
 
@@ -37,7 +38,7 @@ if [ "$MODE" = eval ]; then
   ref=runs/ablation/real
   [ -e "$ref.json" ] || $R eval --rows real "${PROTOCOL[@]}" --out "$ref" > "$ref.log" 2>&1
   done_rows=("$ref.json")
-  shipped=runs/ablation/shipped  # marrs/weights/nano (2400 steps), under the same protocol
+  shipped=runs/ablation/shipped  # marrs/weights/nano, under the same protocol
   [ -e "$shipped.json" ] || $R eval --rows none --model "nano (shipped)=marrs/weights/nano" "${PROTOCOL[@]}" \
     --out "$shipped" > "$shipped.log" 2>&1
   done_rows+=("$shipped.json")
@@ -73,7 +74,7 @@ for row in "${ROWS[@]}"; do
   mkdir -p "$out"
   # shellcheck disable=SC2086
   if [ "$row" = whole ]; then
-    stage vae "$out" --steps 1200 --batch 64 ${ARGS[$row]}
+    stage vae "$out" --steps 1200 --batch 64 --lr 2e-3 ${ARGS[$row]}
   elif [ ! -e "$out/vae" ]; then
     cp -r "$VAE" "$out/vae"
   fi

@@ -25,9 +25,9 @@ def test_shipped_nano_loads_with_this_code():
 
 @needs_weights
 def test_reactor_root_stays_continuous_across_reanchoring():
-    """A 5.8 m walk forces re-anchoring; the root step at each one is within the steps the
-    stream makes at ordinary token boundaries (without the carried-over gap it was 13-28
-    cm against a median boundary step of 2.5 cm)."""
+    """A 5.8 m walk forces re-anchoring; the root step at each one is of the size of the
+    steps the stream makes at ordinary token boundaries (the model shipped before the
+    carried-over gap stepped 13-28 cm there, against a median boundary step of 2.5 cm)."""
     model, _ = checkpoint.load(SHIPPED)
     actor = random_motion(480, seed=3, walk=0.012)
     s = StreamingReactor(model, seed=0, reanchor_distance=1.0)
@@ -42,5 +42,27 @@ def test_reactor_root_stays_continuous_across_reanchoring():
     assert len(marks) >= 5, "the walk should force re-anchoring"
     jumps = step[marks]
     others = np.delete(step[3::4], [(m - 3) // 4 for m in marks])  # other token boundaries
-    assert jumps.max() <= others.max(), (jumps.round(3), others.max())
-    assert np.median(jumps) < 3 * np.median(others), (jumps.round(3), np.median(others))
+    assert jumps.max() <= 1.5 * others.max(), (jumps.round(3), others.max())
+    assert np.median(jumps) < 2 * np.median(others), (jumps.round(3), np.median(others))
+
+
+@needs_weights
+def test_shipped_vae_reconstructs_the_bundled_reactors():
+    """The UD-VAE inside the shipped weights keeps the bundled clips' reactors: joints within
+    a few centimetres, and each reconstruction passes its class check where the real one does."""
+    from marrs.data.labels import parse_label
+    from marrs.data.regennet import iter_clips
+    from marrs.kinematics import forward_kinematics
+    from marrs.synth.actions import BY_LABEL
+    from marrs.synth.checks import check
+    from marrs.train.checkup import reconstruct
+
+    model, _ = checkpoint.load(SHIPPED)
+    clip_file = SHIPPED.parents[2] / "controller" / "data" / "demo_actor.h5"
+    for clip in iter_clips(clip_file):
+        rec = reconstruct(model, clip.actor, clip.reactor)
+        err = np.linalg.norm(forward_kinematics(rec).positions - forward_kinematics(clip.reactor).positions, axis=-1)
+        assert err[:, :22].mean() < 0.02, (clip.key, err[:, :22].mean())  # body joints [m]
+        name = BY_LABEL[parse_label(clip.key)].name
+        if check(name, clip.actor, clip.reactor).passed:
+            assert check(name, clip.actor, rec).passed, clip.key

@@ -69,3 +69,44 @@ def test_chunked_equals_whole_sequence():
     state = StreamState()
     dec = torch.cat([v.decode("hands", z[:, k:k + 1], state) for k in range(16)], 1)
     torch.testing.assert_close(dec, v.decode("hands", z), rtol=0, atol=1e-12)
+
+
+def test_linear_path_starts_at_pca_and_reconstructs_its_subspace_exactly():
+    """After the PCA start the VAE's posterior mean is the tokens' principal coordinates and
+    its decoding the PCA reconstruction: data in a latent-sized subspace comes back exact."""
+    v = vae()
+    r, d, k = 4, 153, v.cfg.latent
+    g = torch.Generator().manual_seed(1)
+    q, _ = torch.linalg.qr(torch.randn(r * d, k, generator=g, dtype=torch.double))  # (612, k)
+    mean = torch.randn(r * d, generator=g, dtype=torch.double)
+    coords = 3.0 * torch.randn(40 * 6, k, generator=g, dtype=torch.double)
+    body = (coords @ q.T + mean).reshape(40, 6 * r, d)  # 40 windows of 6 tokens
+    hands = torch.randn(40, 6 * r, 180, generator=g, dtype=torch.double)
+    v.init_linear_paths({"body": body, "hands": hands})
+    out, _ = v({"body": body, "hands": hands})
+    assert torch.allclose(out.recon["body"], body, atol=1e-8)
+    mu = out.mu["body"].reshape(-1, k)
+    tok = body.reshape(-1, r * d)
+    centred = tok - tok.mean(0)
+    assert torch.allclose(mu @ mu.T, centred @ centred.T, atol=1e-6)  # the coordinates up to a rotation
+    # the hands are random (full rank): the best rank-k reconstruction, not better
+    err = (out.recon["hands"] - hands).pow(2).sum()
+    tok = hands.reshape(-1, r * 180)
+    s = torch.linalg.svdvals(tok - tok.mean(0))
+    assert torch.isclose(err, s[k:].pow(2).sum(), rtol=1e-6)
+
+
+def test_linear_path_off_keeps_the_plain_vae():
+    torch.manual_seed(0)
+    v = UDVAE(VAEConfig(width=16, depth=2, latent=8, linear_path=False))
+    assert v.units["body"].encoder.linear is None and v.units["body"].decoder.linear is None
+    v.init_linear_paths({"body": torch.randn(2, 8, 153), "hands": torch.randn(2, 8, 180)})  # a no-op
+
+
+def test_configs_written_before_the_position_loss_and_linear_path_still_load():
+    from marrs.model.config import ModelConfig
+
+    d = ModelConfig().to_dict()
+    del d["vae"]["pos_weight"], d["vae"]["linear_path"]
+    cfg = ModelConfig.from_dict(d)
+    assert (cfg.vae.pos_weight, cfg.vae.linear_path) == (0.0, False)

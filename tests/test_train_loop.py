@@ -98,7 +98,7 @@ DDP_SCRIPT = textwrap.dedent("""
             for p in model.vae.parameters():
                 p.add_(1.0)
     model.set_feature_stats(load_stats(cfg.data))
-    train_stage(cfg, env, model, "vae", model.vae, vae_loss)
+    train_stage(cfg, env, model, "vae", model.vae, vae_loss(model))
     torch.save(model.vae.state_dict(), {out!r} + f"/rank{{env.rank}}.pt")
     teardown()
 """)

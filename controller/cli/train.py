@@ -33,6 +33,9 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--units", default=None, choices=("body_hands", "whole"),
                    help="ablation: 'whole' = one whole-body unit (no unit division); give it to "
                         "both stages (the VAE changes too)")
+    p.add_argument("--pos-weight", type=float, default=None,
+                   help="VAE stage: weight of the joint-position loss (default: the size's, 0.05; "
+                        "0 turns it off)")
     p.add_argument("--resume", action="store_true", help="continue from OUT/<stage>/last exactly")
 
 
@@ -55,6 +58,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     a.add_argument("--vae-steps", type=int, default=3000)
     a.add_argument("--generator-steps", type=int, default=6000)
     a.add_argument("--vae-batch", type=int, default=64)
+    a.add_argument("--vae-lr", type=float, default=None, help="the VAE stage's peak learning rate "
+                   "(default: --lr)")
     a.add_argument("--generator-batch", type=int, default=64)
     a.set_defaults(func=run)
     sh = st.add_parser("ship", help="package a finished run as shipped weights with a model card")
@@ -83,14 +88,14 @@ def _config(args: argparse.Namespace, steps: int, batch: int):
                        log_every=args.log_every, val_every=args.val_every,
                        ckpt_every=args.ckpt_every, aum=args.aum,
                        causal=False if args.offline else None, head=args.head, fuse=args.fuse,
-                       units=args.units)
+                       units=args.units, pos_weight=args.pos_weight)
 
 
 def run(args: argparse.Namespace) -> int:
     if args.stage == "all":
         from marrs.train.both import train_all
 
-        out = train_all(_config(args, args.vae_steps, args.vae_batch),
+        out = train_all(_config(args, args.vae_steps, args.vae_batch).replace(lr=args.vae_lr or args.lr),
                         _config(args, args.generator_steps, args.generator_batch), args.resume)
     elif args.stage == "vae":
         from marrs.train.vae import train_vae

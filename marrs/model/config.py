@@ -27,7 +27,13 @@ HEADS = ("diffusion", "l2")  # per-token loss: MAR's diffusion loss, or plain L2
 FUSES = ("acf", "concat")  # actor -> reactor: ACF, or ReGenNet's concatenate fuse (Tab. 3)
 # Fields added after format 1 was first written, with the value older configs meant.
 ADDED_FIELDS = {"ModelConfig": {"units": "body_hands"},
-                "GeneratorConfig": {"head": "diffusion", "fuse": "acf"}}
+                "GeneratorConfig": {"head": "diffusion", "fuse": "acf"},
+                "VAEConfig": {"pos_weight": 0.0, "linear_path": False},
+                "SamplingConfig": {"blend": False}}
+
+
+# VAEConfig fields that weigh its training loss and leave the network as it is.
+VAE_LOSS_FIELDS = ("kl_weight", "vel_weight", "transl_weight", "pos_weight")
 
 
 @dataclass(frozen=True)
@@ -42,11 +48,17 @@ class VAEConfig:
     down_t: int = 2  # stride-2 stages; token = 2**down_t frames
     latent: int = 256  # token dimension d
     causal: bool = True  # left-only padding: tokens depend on past frames only
+    # A token-wise linear encoder/decoder path beside the convs, started at PCA
+    # (UnitVAE.init_linear_path): the convs then learn only what is not linear.
+    linear_path: bool = True
     kl_weight: float = 1e-4  # on the KL summed over the latent, averaged over tokens
     vel_weight: float = 0.5  # SmoothL1 on frame-to-frame differences
     # Extra weight of the body unit's 3 root-translation channels: among 153 channels the
     # VAE otherwise ignores them (measured: nano reconstructed the reactor's root 0.45 m off).
     transl_weight: float = 10.0
+    # Joint positions through forward kinematics (marrs.model.poseloss), SmoothL1 in cm:
+    # without it the nano VAE kept a quarter of the wrists' motion.
+    pos_weight: float = 0.05
 
     @property
     def frames_per_token(self) -> int:
@@ -88,6 +100,7 @@ class SamplingConfig:
     steps: int = 25  # respaced diffusion steps
     temperature: float = 1.0  # scales DDPM step noise (DDIM: the initial noise)
     iterations: int = 8  # offline MAR iterations T
+    blend: bool = True  # spread each token's jump at its first frame over the token (marrs.model.blend)
 
 
 @dataclass(frozen=True)

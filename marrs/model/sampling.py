@@ -15,6 +15,7 @@ import math
 import numpy as np
 import torch
 
+from marrs.model.blend import blend
 from marrs.model.config import SamplingConfig
 from marrs.model.diffloss import DiffusionHead, sample_grouped
 from marrs.model.errors import InputError
@@ -27,7 +28,7 @@ Tokens = dict[str, torch.Tensor]
 def _opts(model: MARRS, **kw) -> SamplingConfig:
     base = model.cfg.sampling
     return SamplingConfig(**{k: (kw[k] if kw.get(k) is not None else getattr(base, k))
-                             for k in ("method", "steps", "temperature", "iterations")})
+                             for k in ("method", "steps", "temperature", "iterations", "blend")})
 
 
 def _draw(model: MARRS, z: Tokens, o: SamplingConfig, generator: torch.Generator | None) -> Tokens:
@@ -132,5 +133,8 @@ def generate(model: MARRS, actor: np.ndarray, mode: str = "causal", seed: int = 
         out = sample_offline(model, tokens, generator, **overrides)
     else:
         raise InputError(f"sampling mode {mode!r} is not one of: causal, offline")
-    pose = model.features_to_pose(model.decode(out), anchor)[:, :t]
+    feats = model.decode(out)
+    if _opts(model, **overrides).blend:
+        feats, _ = blend(feats, r)
+    pose = model.features_to_pose(feats, anchor)[:, :t]
     return pose[0] if single else pose

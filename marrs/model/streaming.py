@@ -22,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from marrs.model.blend import blend
 from marrs.model.config import UNITS
 from marrs.model.conv import StreamState
 from marrs.model.model import MARRS
@@ -61,6 +62,7 @@ class StreamingReactor:
         self.enc_state, self.dec_state = StreamState(), StreamState()
         self.cache = self.model.generator.new_cache()
         self.prev: dict[str, torch.Tensor] | None = None
+        self.decoded_tail: dict[str, torch.Tensor] | None = None  # the token blend's state
         self.token = 0  # index of the next token
         self.frames_in = 0
         self.anchor: np.ndarray | None = None
@@ -114,6 +116,8 @@ class StreamingReactor:
         z = m.generator.step(self.cache, actor, self.token, self.prev)
         tok = _draw(m, z, self.opts, self.generator)  # (1, d) per unit
         feats = m.decode({u: tok[u][:, None] for u in m.units}, self.dec_state)
+        if self.opts.blend:
+            feats, self.decoded_tail = blend(feats, self.r, self.decoded_tail)
         pose = m.features_to_pose(feats, self.anchor[None])[0]  # (r, 56, 3)
         if self.root_offset.any():
             pose = self._continue_root(pose)
@@ -155,7 +159,9 @@ class StreamingReactor:
         # Fill the decoder caches (the frames are out already). The re-encoded history
         # decodes close to, not exactly onto, what was emitted: the gap at the last frame
         # is carried forward and faded out so the reactor's root stays continuous.
-        seen = m.features_to_pose(m.decode(reactor, self.dec_state), self.anchor[None])[0]
+        decoded = m.decode(reactor, self.dec_state)
+        self.decoded_tail = {u: f[:, -2:] for u, f in decoded.items()}  # in the new frame
+        seen = m.features_to_pose(decoded, self.anchor[None])[0]
         self.root_offset = (self.reactor_hist[-1, TRANSL_ROW] - seen[-1, TRANSL_ROW]).astype(np.float64)
         self.fade_done = 0
         self.cache = m.generator.new_cache()

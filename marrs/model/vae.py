@@ -30,6 +30,9 @@ class Encoder(nn.Module):
                                  for _ in range(cfg.down_t))
         self.conv_out = Conv1d(w, w, 3, causal=c)
         self.to_gauss = nn.Linear(w, 2 * cfg.latent)
+        self.r = cfg.frames_per_token
+        # token-wise linear path: mu += A [frames ri .. ri+r-1] (causal at any setting)
+        self.linear = nn.Linear(self.r * in_dim, cfg.latent) if cfg.linear_path else None
 
     def forward(self, x: torch.Tensor, state: StreamState | None = None
                 ) -> tuple[torch.Tensor, torch.Tensor]:
@@ -38,6 +41,9 @@ class Encoder(nn.Module):
             h = res(down(h, state), state)
         h = self.conv_out(h, state).transpose(1, 2)  # (B, L, w)
         mu, logvar = self.to_gauss(h).chunk(2, -1)
+        if self.linear is not None:
+            b, t, d = x.shape
+            mu = mu + self.linear(x.reshape(b, t // self.r, self.r * d))
         return mu, logvar.clamp(-30.0, 20.0)
 
 
@@ -51,13 +57,19 @@ class Decoder(nn.Module):
         self.up = nn.ModuleList(Conv1d(w, w, 3, causal=c) for _ in range(cfg.down_t))
         self.conv_mid = Conv1d(w, w, 3, causal=c)
         self.conv_out = Conv1d(w, out_dim, 3, causal=c)
+        self.r = cfg.frames_per_token
+        # token-wise linear path: frames ri .. ri+r-1 += B z_i
+        self.linear = nn.Linear(cfg.latent, self.r * out_dim) if cfg.linear_path else None
 
     def forward(self, z: torch.Tensor, state: StreamState | None = None) -> torch.Tensor:
         h = F.relu(self.conv_in(z.transpose(1, 2), state))  # (B, w, L)
         for res, up in zip(self.res, self.up, strict=True):
             h = up(F.interpolate(res(h, state), scale_factor=2, mode="nearest"), state)
-        h = self.conv_out(F.relu(self.conv_mid(h, state)), state)
-        return h.transpose(1, 2)  # (B, T, D)
+        h = self.conv_out(F.relu(self.conv_mid(h, state)), state).transpose(1, 2)  # (B, T, D)
+        if self.linear is not None:
+            b, n, _ = z.shape
+            h = h + self.linear(z).reshape(b, n * self.r, -1)
+        return h
 
 
 class UnitVAE(nn.Module):
@@ -65,6 +77,30 @@ class UnitVAE(nn.Module):
         super().__init__()
         self.encoder = Encoder(dim, cfg)
         self.decoder = Decoder(dim, cfg)
+
+    @torch.no_grad()
+    def init_linear_path(self, x: torch.Tensor) -> None:
+        """Start the linear paths at the principal components of the tokens' frames in `x`
+        (B, T, D), and the conv paths' outputs at zero: the VAE begins as PCA (measured on
+        nano's body unit: wrist error 47 mm where 300 steps of the plain VAE reach 198 mm)
+        and training adds what is not linear."""
+        enc, dec = self.encoder, self.decoder
+        r, d = enc.r, x.shape[-1]
+        tok = x.reshape(-1, r * d).double()
+        mean = tok.mean(0)
+        _, _, vt = torch.linalg.svd(tok - mean, full_matrices=False)
+        k = enc.linear.out_features
+        p = vt[:k]  # (k, r*d): orthonormal rows
+        if p.shape[0] < k:  # fewer samples than latent dims: pad with zero rows
+            p = torch.cat([p, p.new_zeros(k - p.shape[0], r * d)])
+        enc.linear.weight.copy_(p)
+        enc.linear.bias.copy_(-(p @ mean))
+        dec.linear.weight.copy_(p.T)
+        dec.linear.bias.copy_(mean)
+        enc.to_gauss.weight[:k].zero_()  # mu's conv part starts at 0; logvar's does not
+        enc.to_gauss.bias[:k].zero_()
+        dec.conv_out.weight.zero_()
+        dec.conv_out.bias.zero_()
 
 
 class VAEOutput(NamedTuple):
@@ -88,6 +124,13 @@ class UDVAE(nn.Module):
 
     def decode(self, unit: str, z: torch.Tensor, state: StreamState | None = None) -> torch.Tensor:
         return self.units[unit].decoder(z, state)
+
+    def init_linear_paths(self, feats: dict[str, torch.Tensor]) -> None:
+        """PCA start of every unit's linear paths from the data's unit features (B, T, D)."""
+        if not self.cfg.linear_path:
+            return
+        for u, x in to_units(feats, tuple(self.units)).items():
+            self.units[u].init_linear_path(x)
 
     def forward(self, feats: dict[str, torch.Tensor], generator: torch.Generator | None = None
                 ) -> tuple[VAEOutput, torch.Tensor | None]:

@@ -35,6 +35,7 @@ class TrainConfig:
     head: str | None = None  # generator ablation: "l2" instead of the diffusion head
     fuse: str | None = None  # generator ablation: "concat" instead of ACF
     units: str | None = None  # ablation: "whole" = no unit division (VAE and generator)
+    pos_weight: float | None = None  # VAE: override the joint-position loss weight (0 = off)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)

@@ -82,7 +82,7 @@ def train_generator(cfg: TrainConfig, resume: bool = False, env: DistEnv | None 
         torch.set_num_threads(cfg.threads)
     vae_path = vae_checkpoint(cfg)
     trained, vae_meta = checkpoint.load(vae_path, device=env.device)
-    model = build_model(cfg)
+    model = build_model(cfg, vae_losses=trained.cfg.vae)
     vae_part = checkpoint.config_diff(trained.cfg.vae.__dict__, model.cfg.vae.__dict__)
     if vae_part:
         raise CheckpointError(f"{vae_path}: VAE config mismatch with size {cfg.size!r}: " + "; ".join(vae_part))

@@ -12,6 +12,7 @@ import torch
 
 from marrs.data.labels import test_path
 from marrs.model import checkpoint
+from marrs.model.config import SIZES
 from marrs.model.errors import CheckpointError
 from marrs.model.model import count_parameters
 from marrs.train.checkup import class_checks
@@ -20,7 +21,8 @@ from marrs.train.loop import small_manifest
 CARD = """# MARRS {name} — model card
 
 The online (causal) MARRS model shipped with this project: UD-VAE (body and hands units,
-causal 1D ResNets, {r} frames per token) and the masked autoregressive generator (ACF,
+causal 1D ResNets beside a token-wise linear path started at PCA, {r} frames per token;
+trained with a joint-position term) and the masked autoregressive generator (ACF,
 AUM `{aum}`, per-unit diffusion heads). {params_total:,} parameters ({params_gen:,} in the
 generator, {params_vae:,} in the UD-VAE); weights stored as float16 ({size_mb:.1f} MB),
 loaded as float32.
@@ -45,7 +47,8 @@ finger joints {rec_fingers} mm.
 
 ## Are the reactions the right kind?
 The synthetic data's per-class checks (`marrs.synth.checks`) on streamed reactions to
-test-split actors ({per_class} clips per class, seed 0): generated / real / frozen (the
+test-split actors ({per_class} clips per class, seed 0): generated / real / the UD-VAE's
+reconstruction of the real reactor (what a perfect generator would reach) / frozen (the
 real reactor's first frame held still, what a check grants for doing nothing).
 
 {checks}
@@ -57,13 +60,14 @@ reactor generate --actor build/synth/xsub.test.h5 --index 0 --out reaction.h5 --
 ```python
 from marrs.data.labels import test_path
 from marrs.model import checkpoint
+from marrs.model.config import SIZES
 from marrs.model.streaming import StreamingReactor
 model, _ = checkpoint.load("marrs/weights/{name}")
 reactor = StreamingReactor(model, seed=0)
 frames = reactor.push(actor_frames)  # (n, 56, 3) in, (m, 56, 3) out, m a multiple of {r}
 ```
-Sampling defaults: {method} with {steps} steps, temperature {temperature}; offline MAR
-iterations {iterations}. Latency the token adds: {r} frames = {latency_ms:.0f} ms at {fps} fps.
+Sampling defaults: {method} with {steps} steps, temperature {temperature}, token-boundary
+blend {blend}; offline MAR iterations {iterations}. Latency the token adds: {r} frames = {latency_ms:.0f} ms at {fps} fps.
 
 ## Reproduce
 ```bash
@@ -85,11 +89,11 @@ def _fmt(v: Any, nd: int = 4) -> str:
 def _checks_table(res: dict[str, Any]) -> str:
     if not res:
         return "(no manifest beside the test file: checks not run)"
-    rows = ["| class | clips | generated | real | frozen |", "| --- | --- | --- | --- | --- |"]
+    cols = ("clips", "generated", "real", "reconstructed", "frozen")
+    rows = ["| class | " + " | ".join(cols) + " |", "| --- " * (len(cols) + 1) + "|"]
     for name, r in sorted(res["per_class"].items()):
-        rows.append(f"| {name} | {r['clips']} | {r['generated']} | {r['real']} | {r['frozen']} |")
-    t = res["total"]
-    rows.append(f"| **all** | {t['clips']} | {t['generated']} | {t['real']} | {t['frozen']} |")
+        rows.append(f"| {name} | " + " | ".join(str(r.get(c, "")) for c in cols) + " |")
+    rows.append("| **all** | " + " | ".join(str(res["total"].get(c, "")) for c in cols) + " |")
     return "\n".join(rows)
 
 
@@ -99,6 +103,8 @@ def ship(run: str | Path, out: str | Path, command: str = "", per_class: int = 5
     if not best.exists():
         raise CheckpointError(f"{best}: no generator checkpoint; train the run to the end first")
     model, gmeta = checkpoint.load(best)
+    if model.cfg.name in SIZES:  # inference defaults are the code's, not the run's
+        model.cfg = model.cfg.replace(sampling=dict(SIZES[model.cfg.name]().sampling.__dict__))
     _, vmeta = checkpoint.read_config(run / "vae" / "best")
     for meta in (gmeta, vmeta):  # runs before small_manifest kept the per-clip table
         if isinstance(meta.get("data", {}).get("manifest"), dict):
@@ -122,11 +128,11 @@ def ship(run: str | Path, out: str | Path, command: str = "", per_class: int = 5
         gen_step=gmeta.get("step"), gen_batch=gt.get("batch"), gen_lr=gt.get("lr"),
         gen_wall=f"{gmeta.get('wall_s', 0) / 60:.1f} min", gen_train=_fmt(gmeta.get("train_loss")),
         gen_val=_fmt(gmeta.get("val_loss")),
-        hardware=f"{hw.get('cpu')} ({hw.get('cpus')} CPUs, shared), {hw.get('threads')} torch "
-                 f"threads, {hw.get('device')}, torch {hw.get('torch')}",
+        hardware=f"{hw.get('cpu')} ({hw.get('cpus_usable', hw.get('cpus'))} CPUs, shared), "
+                 f"{hw.get('threads')} torch threads, {hw.get('device')}, torch {hw.get('torch')}",
         seed=gt.get("seed"), ema=gt.get("ema"), rec_body=rec.get("body"),
         rec_fingers=rec.get("fingers"), method=s.method, steps=s.steps,
-        temperature=s.temperature, iterations=s.iterations,
+        temperature=s.temperature, iterations=s.iterations, blend="on" if s.blend else "off",
         latency_ms=1000.0 * c.frames_per_token / c.fps, run=run,
         command=command or f"reactor train all --out {run} --size {c.name}",
         per_class=per_class, checks="{checks_table}")
