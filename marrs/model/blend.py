@@ -3,8 +3,8 @@ token's frames.
 
 The UD-VAE reproduces a token's own frames to millimetres, but consecutive *generated*
 tokens do not always meet: measured on the shipped nano (20 streamed test clips, the
-decoder as trained), the wrists moved a median 31.7 mm from a token's last frame to the
-next token's first, against 3.8 mm between frames inside a token, and 1.1 mm for the real
+decoder as trained), the wrists moved a median 32.1 mm from a token's last frame to the
+next token's first, against 3.9 mm between frames inside a token, and 1.1 mm for the real
 reactors everywhere: a staircase at 7.5 Hz. The blend takes the jump (the first frame
 minus the straight continuation of the two frames before it) and removes
 1 - (k + 1) / r of it from frame k of the token (k = 0 .. r-1), so the jump becomes r equal
