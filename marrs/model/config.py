@@ -56,8 +56,8 @@ class VAEConfig:
     # Extra weight of the body unit's 3 root-translation channels: among 153 channels the
     # VAE otherwise ignores them (measured: nano reconstructed the reactor's root 0.45 m off).
     transl_weight: float = 10.0
-    # Joint positions through forward kinematics (marrs.model.poseloss), SmoothL1 in cm:
-    # without it the nano VAE kept a quarter of the wrists' motion.
+    # Joint positions through forward kinematics (marrs.model.poseloss), SmoothL1 in cm
+    # (nano, 300 steps: wrist error 24 mm with it, 37 mm without).
     pos_weight: float = 0.05
 
     @property

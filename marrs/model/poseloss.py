@@ -2,8 +2,8 @@
 forward kinematics on the reference skeleton, compared with the input's.
 
 A per-channel loss on local 6D rotations treats a shoulder like a toe, although an error
-there moves the whole arm; measured on nano, the VAE trained without this term kept a
-quarter of the wrists' motion and a third of the class checks' passes. Positions are
+there moves the whole arm; measured on nano (PCA start, 300 steps at lr 1e-3), the wrist
+ends 24 mm off with this term and 37 mm without. Positions are
 relative to the pelvis (the root translation has its own term): the body unit's 25 joints,
 and the hands unit's 30 finger joints in their wrist's frame (the hands VAE never sees
 the arm). Features arrive normalised; the statistics undo that.

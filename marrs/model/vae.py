@@ -6,6 +6,8 @@ Encoder: Conv(k3) -> ReLU -> down_t x [Conv(k4, s2) + ResNet1D] -> Conv(k3) -> L
 -> Conv(k3) -> ReLU -> Conv(k3). With causal convs token i depends on frames <= r*i + r-1
 and frames r*i..r*i+r-1 on tokens <= i, so both run chunk by chunk (`StreamState`).
 Features in and out are normalised (FeatureStats); shapes are (B, T, D) and (B, L, d).
+With `linear_path` each unit also has a token-wise linear encoder (the r frames of a token
+-> mu) and decoder (a token -> its r frames) beside the convs, started at PCA.
 """
 
 from __future__ import annotations
@@ -82,8 +84,8 @@ class UnitVAE(nn.Module):
     def init_linear_path(self, x: torch.Tensor) -> None:
         """Start the linear paths at the principal components of the tokens' frames in `x`
         (B, T, D), and the conv paths' outputs at zero: the VAE begins as PCA (measured on
-        nano's body unit: wrist error 47 mm where 300 steps of the plain VAE reach 198 mm)
-        and training adds what is not linear."""
+        nano's body unit: wrist error 44 mm at step 0, where 300 steps of the plain VAE
+        reach 198 mm) and training adds what is not linear."""
         enc, dec = self.encoder, self.decoder
         r, d = enc.r, x.shape[-1]
         tok = x.reshape(-1, r * d).double()
