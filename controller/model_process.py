@@ -24,6 +24,7 @@ import multiprocessing as mp
 import os
 import signal
 import time
+import traceback
 from collections import deque
 
 import numpy as np
@@ -45,6 +46,14 @@ def _os_threads() -> int | None:
     return None
 
 
+def _send_error(conn, e: BaseException) -> None:
+    """The worker's last message: the error with its traceback; then the pipe closes."""
+    try:
+        conn.send(("error", f"{type(e).__name__}: {e}", traceback.format_exc()))
+    finally:
+        conn.close()
+
+
 def _worker(conn, model_path, model_obj, model_trained, size: str, seed: int, threads: int,
             rt_priority: int = 0) -> None:
     """The worker's main: load, say "ready", then answer pushes until "stop" or EOF."""
@@ -54,7 +63,6 @@ def _worker(conn, model_path, model_obj, model_trained, size: str, seed: int, th
         signal.signal(sig, signal.SIG_IGN)
     os.environ.setdefault("OMP_NUM_THREADS", str(threads))
     import resource
-    import traceback
 
     try:
         import torch
@@ -83,10 +91,7 @@ def _worker(conn, model_path, model_obj, model_trained, size: str, seed: int, th
         rt = enter(rt_priority)  # after loading: the load is no business of real time
         conn.send(("ready", info._asdict(), os.getpid(), rt))
     except BaseException as e:  # noqa: BLE001 - everything goes back to the loop
-        try:
-            conn.send(("error", f"{type(e).__name__}: {e}", traceback.format_exc()))
-        finally:
-            conn.close()
+        _send_error(conn, e)
         return
     while True:
         try:
@@ -117,10 +122,7 @@ def _worker(conn, model_path, model_obj, model_trained, size: str, seed: int, th
             else:
                 raise ValueError(f"unknown message {kind!r}")
         except BaseException as e:  # noqa: BLE001
-            try:
-                conn.send(("error", f"{type(e).__name__}: {e}", traceback.format_exc()))
-            finally:
-                conn.close()
+            _send_error(conn, e)
             return
 
 
