@@ -89,7 +89,7 @@ class FakeBus:
 
     def __init__(self, port, baud, table, **kw):
         self.n = len(table)
-        self.goals, self.torque, self.stats = [], None, {"cycles": 0}
+        self.goals, self.times, self.torque, self.stats = [], [], None, {"cycles": 0}
         self.q = np.zeros(self.n)
 
     def open(self):
@@ -113,6 +113,7 @@ class FakeBus:
     def cycle(self, q):
         assert self.torque
         self.goals.append(np.asarray(q, float).copy())
+        self.times.append(time.perf_counter())  # the sink samples its ramps just before
         self.q = 0.5 * self.q + 0.5 * np.asarray(q)
         self.stats["cycles"] += 1
         return self._state()
@@ -133,8 +134,13 @@ def test_sim_and_mocked_bus_together(monkeypatch, model, clip):
     rep, _ = run_session(options(clip, model, sinks=("sim", "dynamixel"), port="/dev/fake"))
     bus = made[0]
     assert rep["stopped_by"] == "end of stream" and len(bus.goals) > 100
-    g = np.array(bus.goals)
-    assert np.abs(np.diff(g, axis=0)).max() <= 4.0 / 30 + 1e-6  # the safety cap, interpolated
+    g, t = np.array(bus.goals), np.array(bus.times)
+    # The goals never move faster than the safety cap (4 rad/s): per bus cycle at most 4 rad/s
+    # times the time since the cycle before (or the one before that, should the thread have
+    # stalled between sampling and sending), and never less than one 30 Hz command's step.
+    dt = np.diff(t)
+    allowed = 4.0 * np.maximum(np.maximum(dt, np.concatenate([[0.0], dt[:-1]])), 1.0 / 30)
+    assert (np.abs(np.diff(g, axis=0)).max(1) <= allowed + 1e-6).all()
     assert rep["sinks"][1]["cycles"] == len(bus.goals)
 
 
