@@ -60,7 +60,6 @@ reactor generate --actor build/synth/xsub.test.h5 --index 0 --out reaction.h5 --
 ```python
 from marrs.data.labels import test_path
 from marrs.model import checkpoint
-from marrs.model.config import SIZES
 from marrs.model.streaming import StreamingReactor
 model, _ = checkpoint.load("marrs/weights/{name}")
 reactor = StreamingReactor(model, seed=0)
