@@ -91,3 +91,11 @@ def test_the_commands_take_a_priority_and_document_it(command, default, capsys):
     with pytest.raises(SystemExit):
         p.parse_args(command + ["--help"])
     assert "SCHED_FIFO" in capsys.readouterr().out
+
+
+def test_a_bad_priority_on_the_command_line_names_the_range(capsys):
+    from controller.cli import build_parser
+
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["run", "--source", "x", "--rt-priority", "120"])
+    assert "'120' is not a priority 0..99 (0 = off)" in capsys.readouterr().err
