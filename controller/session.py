@@ -156,18 +156,16 @@ def _run_loop(o: SessionOptions, clock, robot, reactor, info, estop: EStop, reta
             video_sink = SimSink(scene, control_hz=o.sim_hz, keep_frames=o.video is not None)
             sinks.append(video_sink)
         if "virtual" in o.sinks:
-            from controller.bus.servo_table import ServoTable
             from controller.sinks.bus import VirtualRig
 
-            rig = VirtualRig(scene, ServoTable.from_robot(robot), rate_hz=o.bus_hz, baud=o.baud)
+            rig = VirtualRig(scene, robot.servos, rate_hz=o.bus_hz, baud=o.baud)
             sinks.append(rig)
             video_sink = video_sink or rig
         if "dynamixel" in o.sinks:
             from controller.bus import DynamixelBus
-            from controller.bus.servo_table import ServoTable
             from controller.sinks.bus import BusSink
 
-            bus = DynamixelBus(o.port, o.baud, ServoTable.from_robot(robot), latency_ms=1.0).open()
+            bus = DynamixelBus(o.port, o.baud, robot.servos, latency_ms=1.0).open()
             sinks.append(BusSink(bus, rate_hz=o.bus_hz, takeover=o.takeover))
         if o.keyboard:
             estop.watch_keys()

@@ -29,10 +29,10 @@ def test_scan_lists_the_emulated_servos(emulator, capsys):
 
 
 def test_monitor_reads_without_moving(emulator, capsys, monkeypatch):
-    import controller.bus.servo_table as st
+    import retarget.robots as robots
     from controller.bus.testing import demo_table
 
-    monkeypatch.setattr(st, "load_servo_table", lambda name: demo_table(range(1, 4)))
+    monkeypatch.setattr(robots, "load_servo_table", lambda name: demo_table(range(1, 4)))
     assert main(["monitor", "--port", emulator, "--robot", "x", "--count", "2", "--rate", "50", "--json",
                  "--latency-ms", "5"]) == 0
     rows = [json.loads(x) for x in capsys.readouterr().out.splitlines()]

@@ -6,10 +6,12 @@ import signal
 import numpy as np
 import pytest
 
-from controller.bus import BusConfigError, DynamixelBus, load_servo_table
+from controller.bus import BusConfigError, DynamixelBus
 from controller.bus.testing import demo_table, virtual_robot
-from sim.dxl import Reg, VirtualBus, VirtualChain
-from sim.dxl.protocol import HardwareError
+from dynamixel.control_table import Reg
+from dynamixel.protocol import HardwareError
+from retarget.robots import load_servo_table
+from sim.dxl import VirtualBus, VirtualChain
 
 
 @pytest.fixture

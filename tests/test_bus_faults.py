@@ -8,7 +8,7 @@ import pytest
 
 from controller.bus import HardwareFaultError, SafeStopError
 from controller.bus.testing import demo_table, virtual_robot
-from sim.dxl.protocol import HardwareError
+from dynamixel.protocol import HardwareError
 
 GOAL = np.array([0.4, -0.4, 0.2, 2.0])  # the last is beyond the +-1.5 rad limit
 

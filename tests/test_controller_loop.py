@@ -77,7 +77,7 @@ def test_through_the_real_sdk_and_the_virtual_servo_chain(model, clip):
     assert rep["stopped_by"] == "end of stream" and s["fault"] is None
     assert s["cycles"] > 100 and s["driver"]["cycles"] == s["cycles"]  # 125 Hz for ~2 s
     assert s["tracking_rms_rad"] < 0.2
-    from sim.dxl.control_table import Reg
+    from dynamixel.control_table import Reg
 
     for servo in rig.chain.servos.values():  # every goal received stayed inside the limits
         lo, hi = servo.get(Reg.MIN_POSITION_LIMIT), servo.get(Reg.MAX_POSITION_LIMIT)

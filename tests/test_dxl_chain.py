@@ -16,8 +16,9 @@ from dynamixel_sdk import (
     PortHandler,
 )
 
-from sim.dxl import Fault, Reg, VirtualBus, VirtualChain, load_control_table
-from sim.dxl.protocol import ALERT_BIT, HardwareError, StatusError
+from dynamixel.control_table import Reg, load_control_table
+from dynamixel.protocol import ALERT_BIT, HardwareError, StatusError
+from sim.dxl import Fault, VirtualBus, VirtualChain
 from sim.errors import SimError
 
 T = load_control_table()

@@ -8,7 +8,8 @@ import mujoco
 import numpy as np
 from dynamixel_sdk import COMM_SUCCESS, PacketHandler, PortHandler
 
-from sim.dxl import Reg, VirtualBus, VirtualChain, load_control_table
+from dynamixel.control_table import Reg, load_control_table
+from sim.dxl import VirtualBus, VirtualChain
 from sim.dxl.backend import JointMount, MujocoBackend
 
 XML = """

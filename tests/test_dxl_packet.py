@@ -3,8 +3,8 @@
 from hypothesis import given
 from hypothesis import strategies as st
 
-from sim.dxl.packet import PacketDecoder, crc16, decode, encode, encode_status, stuff, unstuff
-from sim.dxl.protocol import Instruction
+from dynamixel.packet import PacketDecoder, crc16, decode, encode, encode_status, stuff, unstuff
+from dynamixel.protocol import Instruction
 
 
 def test_crc_check_value():

@@ -1,10 +1,10 @@
 """Dynamixel bus driver over dynamixel-sdk (Protocol 2.0).
 
 driver.py (DynamixelBus, scan_port), port.py (the thread that owns the port),
-servo_table.py (which servo drives which joint), conversion.py (radians <->
-ticks), safety.py (step cap, error budget, signals), control_table.py
-(register map, read from sim/dxl/xm430_w350.json), errors.py, bench.py
-(`reactor bus bench`), testing.py (a driver on a virtual chain in one call).
+conversion.py (radians <-> ticks), safety.py (step cap, error budget, signals),
+errors.py, bench.py (`reactor bus bench`), testing.py (a driver on a virtual
+chain in one call). The protocol constants, control tables and servo tables
+come from the top-level `dynamixel` package; the driver never imports sim/.
 Usage and fault behaviour: docs/bus.md.
 """
 
@@ -18,7 +18,6 @@ from controller.bus.errors import (
     SafeStopError,
     ServoStatusError,
 )
-from controller.bus.servo_table import ServoRecord, ServoTable, load_servo_table
 
 __all__ = [
     "BusConfigError",
@@ -29,8 +28,5 @@ __all__ = [
     "HardwareFaultError",
     "PortLostError",
     "SafeStopError",
-    "ServoRecord",
     "ServoStatusError",
-    "ServoTable",
-    "load_servo_table",
 ]

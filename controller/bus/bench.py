@@ -19,12 +19,12 @@ import time
 
 import numpy as np
 
-from controller.bus.control_table import Reg
 from controller.bus.driver import DynamixelBus
 from controller.bus.errors import BusError
 from controller.bus.testing import demo_table
+from dynamixel.control_table import Reg
+from dynamixel.protocol import BITS_PER_BYTE, INSTRUCTION_OVERHEAD, STATUS_OVERHEAD
 from marrs.hardware import describe
-from sim.dxl.protocol import BITS_PER_BYTE, INSTRUCTION_OVERHEAD, STATUS_OVERHEAD
 
 SYNC_HEADER = 4  # start address (2) + data length (2) in SYNC_READ / SYNC_WRITE
 

@@ -9,15 +9,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from controller.bus.control_table import control_table_for
 from controller.bus.errors import BusConfigError
-from controller.bus.servo_table import ServoTable
+from dynamixel.control_table import load_control_table
+from dynamixel.servo_table import ServoTable
 
 
 class Converter:
     def __init__(self, table: ServoTable):
         self.table = table
-        ct = [control_table_for(r.model) for r in table]
+        ct = [load_control_table(r.model) for r in table]
         self.center = np.array([c.center_tick for c in ct], dtype=float)  # (n,) [tick]
         self.ticks_per_rad = np.array([c.ticks_per_revolution for c in ct], dtype=float) / (2 * np.pi)
         self.direction = np.array([r.direction for r in table], dtype=float)

@@ -38,7 +38,6 @@ from dynamixel_sdk.protocol2_packet_handler import (
     PKT_PARAMETER0,
 )
 
-from controller.bus.control_table import ControlTable, Reg, Register, control_table_for
 from controller.bus.conversion import Converter
 from controller.bus.errors import (
     BusConfigError,
@@ -51,16 +50,21 @@ from controller.bus.errors import (
 )
 from controller.bus.port import SDK_LATENCY_MS, PortThread
 from controller.bus.safety import ErrorBudget, StepLimiter, stop_on_signals
-from controller.bus.servo_table import ServoTable
-from sim.dxl.protocol import (
+from dynamixel.control_table import ControlTable, Reg, Register, load_control_table
+from dynamixel.protocol import (
     ALERT_BIT,
     BROADCAST_ID,
+    ERROR_NUMBER_MASK,
+    INSTRUCTION_LENGTH_EXTRA,
+    INSTRUCTION_OVERHEAD,
+    STATUS_LENGTH_EXTRA,
     STATUS_OVERHEAD,
     Instruction,
     StatusError,
     describe_hardware_error,
     describe_status_error,
 )
+from dynamixel.servo_table import ServoTable
 
 RETRYABLE_STATUS = {StatusError.CRC}  # a servo saw a garbled packet: sending again can help
 
@@ -81,7 +85,7 @@ class _Reply(NamedTuple):
 
 def _status_params(rx) -> int:
     """Parameter bytes of a status packet (LEN counts INST, ERROR and the CRC too)."""
-    return (rx[PKT_LENGTH_L] | (rx[PKT_LENGTH_H] << 8)) - 4
+    return (rx[PKT_LENGTH_L] | (rx[PKT_LENGTH_H] << 8)) - STATUS_LENGTH_EXTRA
 
 
 def _txrx(p, ph, dxl_id: int, instruction: int, params: bytes, n_reply: int):
@@ -89,8 +93,9 @@ def _txrx(p, ph, dxl_id: int, instruction: int, params: bytes, n_reply: int):
     parameter bytes. A reply of another shape is a stale packet (the late answer to an
     earlier request from this id) that the SDK would accept: report it as corrupt.
     -> (reply params | None, result, error byte)."""
-    tx = [0] * (10 + len(params))
-    tx[PKT_ID], tx[PKT_LENGTH_L], tx[PKT_LENGTH_H] = dxl_id, (len(params) + 3) & 0xFF, (len(params) + 3) >> 8
+    tx = [0] * (INSTRUCTION_OVERHEAD + len(params))
+    length = len(params) + INSTRUCTION_LENGTH_EXTRA
+    tx[PKT_ID], tx[PKT_LENGTH_L], tx[PKT_LENGTH_H] = dxl_id, length & 0xFF, length >> 8
     tx[PKT_INSTRUCTION] = instruction
     tx[PKT_PARAMETER0 : PKT_PARAMETER0 + len(params)] = list(params)
     rx, result, error = ph.txRxPacket(p, tx)
@@ -156,10 +161,10 @@ class DynamixelBus(AbstractContextManager):
         if retries < 1:
             raise BusConfigError(f"retries must be >= 1, got {retries}")
         self.table = table
-        tables = {control_table_for(r.model).model for r in table}
+        tables = {load_control_table(r.model).model for r in table}
         if len(tables) != 1:
             raise BusConfigError(f"one bus drives one control-table layout; the table mixes {sorted(tables)}")
-        self.ct: ControlTable = control_table_for(table[0].model)
+        self.ct: ControlTable = load_control_table(table[0].model)
         self.conv = Converter(table)
         self.retries = retries
         self.budget = ErrorBudget(error_budget_s)
@@ -226,9 +231,9 @@ class DynamixelBus(AbstractContextManager):
             data, result, error = self._port.call(op, f"{what} {regname} of {self._label(dxl_id)}")
             if result != COMM_SUCCESS:
                 detail = self._port.packet.getTxRxResult(result)
-            elif error & 0x7F:
+            elif error & ERROR_NUMBER_MASK:
                 detail = describe_status_error(error)
-                if (error & 0x7F) not in RETRYABLE_STATUS:
+                if (error & ERROR_NUMBER_MASK) not in RETRYABLE_STATUS:
                     raise ServoStatusError(what, self._label(dxl_id), regname, attempt, detail, error)
             else:
                 if attempt > 1:
@@ -238,7 +243,7 @@ class DynamixelBus(AbstractContextManager):
 
     def read_register(self, dxl_id: int, name: Reg) -> int:
         reg = self.reg(name)
-        params = bytes((reg.address & 0xFF, reg.address >> 8, reg.size & 0xFF, reg.size >> 8))
+        params = reg.address.to_bytes(2, "little") + reg.size.to_bytes(2, "little")  # READ: address, length
         r = self._unicast("read", dxl_id, reg,
                           lambda p, ph: _txrx(p, ph, dxl_id, Instruction.READ, params, reg.size))
         return reg.decode(bytes(r.data))
@@ -309,7 +314,7 @@ class DynamixelBus(AbstractContextManager):
                     continue
                 if r.error & ALERT_BIT:
                     alerts.add(i)
-                if r.error & 0x7F:
+                if r.error & ERROR_NUMBER_MASK:
                     raise ServoStatusError(what, self._label(i), regname, attempt, describe_status_error(r.error),
                                            r.error)
                 got[i] = r.data
@@ -361,7 +366,7 @@ class DynamixelBus(AbstractContextManager):
                     raise
                 missing.append(r.label)
                 continue
-            expected = control_table_for(r.model).model_number
+            expected = load_control_table(r.model).model_number
             if model != expected:
                 wrong.append(f"{r.label} is model {model}, the table says {r.model} ({expected})")
         if missing or wrong:

@@ -20,6 +20,7 @@ import serial
 from dynamixel_sdk import PacketHandler, PortHandler
 
 from controller.bus.errors import BusConfigError, PortLostError
+from dynamixel.protocol import BITS_PER_BYTE
 
 T = TypeVar("T")
 SDK_LATENCY_MS = 16.0  # the SDK's LATENCY_TIMER: an FTDI adapter's default latency timer [ms]
@@ -50,7 +51,7 @@ class TunedPortHandler(PortHandler):
                                  timeout=0, exclusive=True)
         self.is_open = True
         self.ser.reset_input_buffer()
-        self.tx_time_per_byte = (1000.0 / self.baudrate) * 10.0
+        self.tx_time_per_byte = (1000.0 / self.baudrate) * BITS_PER_BYTE  # [ms]
         return True
 
     poll_s = 5e-4  # [s] longest wait in the kernel for a byte before the SDK rechecks its timeout

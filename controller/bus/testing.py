@@ -10,7 +10,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 
 from controller.bus.driver import DynamixelBus
-from controller.bus.servo_table import ServoRecord, ServoTable
+from dynamixel.servo_table import ServoRecord, ServoTable
 from sim.dxl import VirtualBus, VirtualChain
 
 

@@ -44,10 +44,13 @@ def register(subparsers) -> None:
                                    "code at that path.")
     p.add_argument("--robot", default="op3", help="robot whose servo ids to emulate (default op3)")
     p.add_argument("--ids", default=None, help="emulate these ids instead, e.g. '1-20'")
-    from sim.dxl.__main__ import add_chain_arguments  # the emulator's own options, defined once
-
-    add_chain_arguments(p, DEFAULT_BAUD)
-    p.set_defaults(func=_emulate)
+    try:
+        from sim.dxl.__main__ import add_chain_arguments  # the emulator's own options, defined once
+    except ImportError:  # a robot's own computer without sim/: the driver's commands still work
+        p.set_defaults(func=_no_emulator)
+    else:
+        add_chain_arguments(p, DEFAULT_BAUD)
+        p.set_defaults(func=_emulate)
 
     p = sub.add_parser("bench", help="measure the sustained control rate against the virtual chain (JSON)",
                        description="Sync write of 20 goal positions + sync read back, through the driver, "
@@ -73,16 +76,16 @@ def _port_args(p) -> None:
 
 
 def _scan(a) -> int:
-    from controller.bus.control_table import known_models
     from controller.bus.driver import scan_port
-    from sim.dxl.link import ids_from_text
+    from dynamixel.control_table import known_models
+    from dynamixel.protocol import ids_from_text
 
     ids = ids_from_text(a.ids) if a.ids else None
     found = scan_port(a.port, a.baud, ids, a.latency_ms)
     names = {v: k for k, v in known_models().items()}
     joints = {}
     if a.robot:
-        from controller.bus.servo_table import load_servo_table
+        from retarget.robots import load_servo_table
 
         joints = {r.id: r.joint for r in load_servo_table(a.robot)}
     print(f"{len(found)} servo(s) on {a.port} at {a.baud} baud")
@@ -97,7 +100,7 @@ def _monitor(a) -> int:
     import numpy as np
 
     from controller.bus.driver import DynamixelBus
-    from controller.bus.servo_table import load_servo_table
+    from retarget.robots import load_servo_table
 
     table = load_servo_table(a.robot)
     with DynamixelBus(a.port, a.baud, table, latency_ms=a.latency_ms) as bus:  # read-only: no torque writes
@@ -125,19 +128,25 @@ def _monitor(a) -> int:
 
 
 def _emulate(a) -> int:
+    from dynamixel.protocol import ids_from_text
     from sim.dxl.__main__ import serve
-    from sim.dxl.link import ids_from_text
 
     if a.ids:
         ids = ids_from_text(a.ids)
     else:
-        from controller.bus.servo_table import load_servo_table
+        from retarget.robots import load_servo_table
 
         ids = list(load_servo_table(a.robot).ids)
     try:
         return serve(ids, a.baud, not a.no_wire_timing, a.return_delay, a.fault, batch_s=a.batch_us * 1e-6)
     except KeyboardInterrupt:
         return 0
+
+
+def _no_emulator(a) -> int:
+    from controller.errors import ControllerError
+
+    raise ControllerError("the virtual chain needs the simulator package (sim/), which is not importable here")
 
 
 def _bench(a) -> int:

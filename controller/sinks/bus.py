@@ -16,9 +16,9 @@ import numpy as np
 
 from controller.bus import DynamixelBus
 from controller.bus.errors import BusError
-from controller.bus.servo_table import ServoTable
 from controller.errors import ControllerError
 from controller.interpolation import Interpolator
+from dynamixel.servo_table import ServoTable
 from sim.dxl.backend import JointMount, MujocoBackend
 
 

@@ -1,5 +1,8 @@
 """Robot descriptions, one folder per robot: its MJCF, body map and (optionally) servo table.
 
+The servo table (servos.json) is read and validated once here, by dynamixel.servo_table,
+with each servo's joint limits from the MJCF; the bus driver takes `Robot.servos` as it is.
+
 `load_robot(name)` reads a folder into a frozen `Robot` record. The robot's joint order is
 the order of its position actuators (for the OP3, the servo IDs 1..20); every list and
 array of joint values in retarget/, sim/ and the bus uses that order.
@@ -14,6 +17,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from dynamixel.servo_table import ServoTable, read_servo_table
 from retarget.body_map import BodyMap, load_body_map
 from retarget.errors import RetargetError
 
@@ -23,17 +27,6 @@ ROBOTS_DIR = Path(__file__).resolve().parent
 def known_robots() -> tuple[str, ...]:
     """Names of the robot folders (each holds a body_map.json)."""
     return tuple(sorted(p.parent.name for p in ROBOTS_DIR.glob("*/body_map.json")))
-
-
-@dataclass(frozen=True)
-class Servo:
-    """One Dynamixel on the bus. joint angle = direction * (servo angle) + zero_offset."""
-
-    joint: str
-    id: int
-    model: str
-    direction: int  # +1 | -1
-    zero_offset: float  # [rad]
 
 
 @dataclass(frozen=True, eq=False)
@@ -49,7 +42,7 @@ class Robot:
     qpos_index: np.ndarray  # (n,) addresses in qpos
     dof_index: np.ndarray  # (n,) addresses in qvel
     actuator_ids: np.ndarray  # (n,)
-    servos: tuple[Servo, ...]  # empty when the robot has no servo table
+    servos: ServoTable | None  # None when the robot has no servos.json
     height: float  # [m]
 
     @property
@@ -63,28 +56,6 @@ class Robot:
         except ValueError:
             raise RetargetError(f"robot {self.name!r} has no joint {name!r}; joints are: "
                                 f"{', '.join(self.joint_names)}") from None
-
-
-def _servos(path: Path, joint_names: tuple[str, ...]) -> tuple[Servo, ...]:
-    if not path.exists():
-        return ()
-    try:
-        raw = json.loads(path.read_text())["servos"]
-        servos = tuple(Servo(joint=s["joint"], id=int(s["id"]), model=str(s["model"]),
-                             direction=int(s["direction"]), zero_offset=float(s["zero_offset"]))
-                       for s in raw)
-    except (OSError, KeyError, TypeError, ValueError, json.JSONDecodeError) as e:
-        raise RetargetError(f"{path}: malformed servo table ({type(e).__name__}: {e})") from None
-    for s in servos:
-        if s.joint not in joint_names:
-            raise RetargetError(f"{path}: servo id {s.id} drives unknown joint {s.joint!r}; "
-                                f"joints are: {', '.join(joint_names)}")
-        if s.direction not in (1, -1):
-            raise RetargetError(f"{path}: servo {s.joint!r} direction {s.direction} is not +1 or -1")
-    ids = [s.id for s in servos]
-    if len(set(ids)) != len(ids):
-        raise RetargetError(f"{path}: duplicate servo ids in {ids}")
-    return servos
 
 
 def load_robot(name: str, folder: Path | str | None = None) -> Robot:
@@ -123,10 +94,22 @@ def load_robot(name: str, folder: Path | str | None = None) -> Robot:
     if model.jnt_type[0] != mujoco.mjtJoint.mjJNT_FREE:
         raise RetargetError(f"{mjcf_path}: the first joint must be the root's free joint")
     joint_names = tuple(names)
+    limits = model.jnt_range[jids].copy()
+    servo_path = folder / "servos.json"
     return Robot(
         name=name, folder=folder, mjcf_path=mjcf_path, model=model, body_map=body_map,
-        joint_names=joint_names, joint_limits=model.jnt_range[jids].copy(), joint_ids=jids,
+        joint_names=joint_names, joint_limits=limits, joint_ids=jids,
         qpos_index=model.jnt_qposadr[jids].copy(), dof_index=model.jnt_dofadr[jids].copy(),
-        actuator_ids=np.arange(model.nu), servos=_servos(folder / "servos.json", joint_names),
+        actuator_ids=np.arange(model.nu), servos=read_servo_table(servo_path, joint_names, limits) if servo_path.exists() else None,
         height=body_map.height,
     )
+
+
+def load_servo_table(name: str) -> ServoTable:
+    """The servo table of the robot `name`; an error naming the robots that have one."""
+    servos = load_robot(name).servos
+    if servos is None:
+        having = [r for r in known_robots() if (ROBOTS_DIR / r / "servos.json").exists()]
+        raise RetargetError(f"robot {name!r} has no servo table (servos.json); robots with one: "
+                            f"{', '.join(having)}")
+    return servos

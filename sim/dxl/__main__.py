@@ -13,10 +13,10 @@ import signal
 import sys
 import threading
 
+from dynamixel.protocol import HardwareError, ids_from_text
 from sim.dxl.chain import VirtualChain
 from sim.dxl.faults import Fault, FaultKind
-from sim.dxl.link import SUPPORTED_BAUDS, VirtualBus, ids_from_text
-from sim.dxl.protocol import HardwareError
+from sim.dxl.link import SUPPORTED_BAUDS, VirtualBus
 
 
 def add_chain_arguments(p: argparse.ArgumentParser, baud: int = 2_000_000) -> None:

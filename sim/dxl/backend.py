@@ -13,7 +13,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Protocol
 
-from sim.dxl.control_table import load_control_table
+from dynamixel.control_table import load_control_table
 from sim.dxl.servo import MotionState
 from sim.errors import SimError
 

@@ -13,11 +13,11 @@ import threading
 from collections.abc import Iterable, Iterator
 from typing import NamedTuple
 
+from dynamixel.control_table import Reg
+from dynamixel.packet import Packet, encode_status
+from dynamixel.protocol import BROADCAST_ID, HardwareError, Instruction, StatusError
 from sim.dxl.backend import MotionBackend
-from sim.dxl.control_table import Reg
 from sim.dxl.faults import FaultPlan
-from sim.dxl.packet import Packet, encode_status
-from sim.dxl.protocol import BROADCAST_ID, HardwareError, Instruction, StatusError
 from sim.dxl.servo import VirtualServo
 from sim.errors import SimError
 

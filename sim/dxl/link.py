@@ -14,8 +14,8 @@ import threading
 import time
 import tty
 
+from dynamixel.packet import PacketDecoder
 from sim.dxl.chain import VirtualChain
-from sim.dxl.packet import PacketDecoder
 from sim.dxl.wire import WireClock, wait_until
 from sim.errors import SimError
 
@@ -138,21 +138,3 @@ class VirtualBus:
             self.bytes_out += len(data)
         except OSError:
             self._stop.set()
-
-
-def ids_from_text(text: str) -> list[int]:
-    """'1-20' or '1,2,5-7' -> ids."""
-    out: list[int] = []
-    for part in text.split(","):
-        part = part.strip()
-        if not part:
-            continue
-        try:
-            if "-" in part:
-                a, b = (int(x) for x in part.split("-", 1))
-                out.extend(range(a, b + 1))
-            else:
-                out.append(int(part))
-        except ValueError:
-            raise SimError(f"servo ids {text!r}: expected e.g. '1-20' or '1,2,5-7'") from None
-    return out

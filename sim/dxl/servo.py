@@ -17,8 +17,8 @@ import math
 from collections import deque
 from dataclasses import dataclass
 
-from sim.dxl.control_table import ControlTable, Reg, Register, load_control_table
-from sim.dxl.protocol import ALERT_BIT, HardwareError, StatusError
+from dynamixel.control_table import ControlTable, Reg, Register, load_control_table
+from dynamixel.protocol import ALERT_BIT, HardwareError, StatusError
 
 # registers the motion model writes; reading one first brings them up to date
 _PRESENT = frozenset({Reg.PRESENT_POSITION, Reg.PRESENT_VELOCITY, Reg.PRESENT_CURRENT, Reg.MOVING,

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import time
 
-from sim.dxl.protocol import BITS_PER_BYTE
+from dynamixel.protocol import BITS_PER_BYTE
 
 
 def byte_time(baud: int) -> float:

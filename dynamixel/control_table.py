@@ -1,8 +1,8 @@
 """A servo model's control table, loaded from its data file (one JSON per model).
 
-The JSON next to this module is the single source of register addresses for
-the whole project: the virtual chain reads it here and the bus driver reads it
-through this module, so no address is written anywhere else.
+The JSON files next to this module are the single source of register addresses for
+the whole project: the bus driver and the virtual chain both read them here, so no
+address is written anywhere else.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from enum import StrEnum
 from functools import cache
 from pathlib import Path
 
-from sim.errors import SimError
+from dynamixel.errors import DynamixelError
 
 DATA_DIR = Path(__file__).resolve().parent
 
@@ -144,7 +144,7 @@ class ControlTable:
         """(address, length) of the contiguous block from `first` through `last`."""
         a, b = self.registers[first], self.registers[last]
         if b.end <= a.address:
-            raise SimError(f"register span {first}..{last} is empty in {self.source.name}")
+            raise DynamixelError(f"register span {first}..{last} is empty in {self.source.name}")
         return a.address, b.end - a.address
 
     def overlapping(self, address: int, length: int) -> tuple[Register, ...]:
@@ -158,12 +158,35 @@ class ControlTable:
 
 
 @cache
-def load_control_table(model: str = "xm430_w350") -> ControlTable:
-    """Load `<model>.json` from this folder; the model name is the file's stem."""
-    path = DATA_DIR / f"{model.lower().replace('-', '_')}.json"
-    if not path.is_file():
-        known = sorted(p.stem for p in DATA_DIR.glob("*.json"))
-        raise SimError(f"no control table for model {model!r}; known models: {known}")
+def _data_files() -> dict[str, Path]:
+    """Model name -> its data file; every JSON in this folder is one model's table."""
+    out = {}
+    for path in sorted(DATA_DIR.glob("*.json")):
+        try:
+            out[str(json.loads(path.read_text())["model"])] = path
+        except (OSError, KeyError, TypeError, json.JSONDecodeError) as e:
+            raise DynamixelError(f"{path}: not a control table ({type(e).__name__}: {e})") from None
+    return out
+
+
+def known_models() -> dict[str, int]:
+    """Supported model names and their model numbers."""
+    return {name: _read(path).model_number for name, path in _data_files().items()}
+
+
+def load_control_table(model: str | int = "XM430-W350") -> ControlTable:
+    """The table of a model, by name ('XM430-W350'), file stem ('xm430_w350') or model
+    number (1020, also as text); one shared object per model."""
+    for name, path in _data_files().items():
+        table = _read(path)
+        if model in (name, table.model_number) or str(model) in (path.stem, str(table.model_number)):
+            return table
+    raise DynamixelError(f"unknown servo model {model!r}; known models are: "
+                         + ", ".join(f"{n} ({k})" for n, k in known_models().items()))
+
+
+@cache
+def _read(path: Path) -> ControlTable:
     raw = json.loads(path.read_text())
     eeprom_end = int(raw["eeprom_end"])
     regs: dict[Reg, Register] = {}
@@ -171,7 +194,7 @@ def load_control_table(model: str = "xm430_w350") -> ControlTable:
         try:
             name = Reg(key)
         except ValueError:
-            raise SimError(f"{path.name}: unknown register name {key!r}") from None
+            raise DynamixelError(f"{path.name}: unknown register name {key!r}") from None
         regs[name] = Register(
             name=name,
             address=int(spec["address"]),
@@ -186,7 +209,7 @@ def load_control_table(model: str = "xm430_w350") -> ControlTable:
         )
     missing = set(Reg) - set(regs)
     if missing:
-        raise SimError(f"{path.name}: registers missing: {sorted(missing)}")
+        raise DynamixelError(f"{path.name}: registers missing: {sorted(missing)}")
     return ControlTable(
         model=raw["model"],
         model_number=int(raw["model_number"]),

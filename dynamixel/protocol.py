@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from enum import IntEnum, IntFlag
 
+from dynamixel.errors import DynamixelError
+
 HEADER = bytes((0xFF, 0xFF, 0xFD, 0x00))  # FF FF FD + reserved 00
 STUFF_PATTERN = bytes((0xFF, 0xFF, 0xFD))  # followed by FD on the wire when it occurs in data
 STUFF_BYTE = 0xFD
@@ -16,10 +18,13 @@ MAX_ID = 252
 CRC_POLY = 0x8005  # CRC-16/BUYPASS: init 0, MSB first, no reflection, no final XOR
 BITS_PER_BYTE = 10  # 8N1: start + 8 data + stop
 
-# Bytes around the parameters: header(4) + id(1) + len(2) + inst(1) + crc(2).
-INSTRUCTION_OVERHEAD = 10
-# A status packet adds the error byte.
-STATUS_OVERHEAD = 11
+CRC_SIZE = 2  # [bytes], little-endian, last in the packet
+# LEN counts everything after itself: INST (+ ERROR in a status packet) + params + CRC.
+INSTRUCTION_LENGTH_EXTRA = 1 + CRC_SIZE
+STATUS_LENGTH_EXTRA = 2 + CRC_SIZE
+# Bytes around the parameters: header(4) + id(1) + len(2) + the LEN extras.
+INSTRUCTION_OVERHEAD = len(HEADER) + 3 + INSTRUCTION_LENGTH_EXTRA  # 10
+STATUS_OVERHEAD = len(HEADER) + 3 + STATUS_LENGTH_EXTRA  # 11: a status packet adds the error byte
 
 
 class Instruction(IntEnum):
@@ -54,6 +59,7 @@ class StatusError(IntEnum):
 
 
 ALERT_BIT = 0x80  # bit 7 of the error byte: read Hardware Error Status
+ERROR_NUMBER_MASK = 0x7F  # bits 0..6 of the error byte: a StatusError
 
 
 class HardwareError(IntFlag):
@@ -74,7 +80,7 @@ def describe_hardware_error(bits: int) -> str:
 
 def describe_status_error(error_byte: int) -> str:
     """'data limit' (+ ' + alert') for a status packet's error byte."""
-    number = error_byte & 0x7F
+    number = error_byte & ERROR_NUMBER_MASK
     try:
         text = StatusError(number).name.lower().replace("_", " ")
     except ValueError:
@@ -82,3 +88,24 @@ def describe_status_error(error_byte: int) -> str:
     if error_byte & ALERT_BIT:
         text += " + alert (hardware error status set)"
     return text
+
+
+def ids_from_text(text: str) -> list[int]:
+    """'1-20' or '1,2,5-7' -> ids."""
+    out: list[int] = []
+    for part in text.split(","):
+        part = part.strip()
+        if not part:
+            continue
+        try:
+            if "-" in part:
+                a, b = (int(x) for x in part.split("-", 1))
+                out.extend(range(a, b + 1))
+            else:
+                out.append(int(part))
+        except ValueError:
+            raise DynamixelError(f"servo ids {text!r}: expected e.g. '1-20' or '1,2,5-7'") from None
+    bad = [i for i in out if not 0 <= i <= MAX_ID]
+    if bad:
+        raise DynamixelError(f"servo ids {text!r}: {bad} outside 0..{MAX_ID}")
+    return out

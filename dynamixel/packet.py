@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-from sim.dxl.protocol import BROADCAST_ID, CRC_POLY, HEADER, STUFF_BYTE, Instruction
+from dynamixel.protocol import BROADCAST_ID, CRC_POLY, CRC_SIZE, HEADER, STUFF_BYTE, Instruction
 
 
 def _crc_table() -> tuple[int, ...]:
@@ -65,7 +65,7 @@ def unstuff(body: bytes | bytearray) -> bytes:
 def encode(dxl_id: int, instruction: int, params: bytes | bytearray = b"") -> bytes:
     """A complete packet: header, id, length, stuffed INST+params, CRC."""
     body = stuff(bytes((instruction,)) + bytes(params))
-    length = len(body) + 2
+    length = len(body) + CRC_SIZE
     head = HEADER + bytes((dxl_id & 0xFF, length & 0xFF, length >> 8))
     crc = crc16(head + body)
     return head + body + bytes((crc & 0xFF, crc >> 8))
