@@ -7,7 +7,9 @@ from __future__ import annotations
 import os
 import signal
 import sys
+import termios
 import threading
+import tty
 
 
 class EStop:
@@ -41,9 +43,6 @@ class EStop:
         False (and nothing done) when stdin is not a terminal."""
         if not sys.stdin.isatty():
             return False
-        import termios
-        import tty
-
         fd = sys.stdin.fileno()
         self._tty = (fd, termios.tcgetattr(fd))
         tty.setcbreak(fd)
@@ -64,7 +63,5 @@ class EStop:
             signal.signal(sig, old)
         self._old_handlers = {}
         if self._tty is not None:
-            import termios
-
             termios.tcsetattr(self._tty[0], termios.TCSADRAIN, self._tty[1])
             self._tty = None

@@ -17,27 +17,28 @@ old. In-process, the stage computes inside the tick and the answer is there at o
 Latency of a command = the time from the arrival of the actor frame it answers to the
 moment the safe command is handed to the sinks (model compute included, wherever it
 runs). A deadline miss = a tick whose work (receive to sinks: every tick that took frames
-in or commanded a reactor frame) took longer than one frame period. Each tick also takes
-the loop thread's CPU time: a missed tick in which the thread computed for less than a
-period (`misses_off_cpu`) spent the rest off the CPU (waiting in a system call, or not
-scheduled), not working; the first 50 missed ticks are listed with both figures.
+in or commanded a reactor frame) took longer than one frame period; loop_metrics.py
+keeps these figures, this file the control. The stages it drives are typed in stages.py.
 """
 
 from __future__ import annotations
 
 import gc
 import time
-from collections import defaultdict, deque
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
 
 from controller.errors import ControllerError
 from controller.estop import EStop
+from controller.loop_metrics import LoopMetrics
+from controller.retarget_stage import RetargetStage
 from controller.safety import SafetyFilter
+from controller.sinks.recorder import Recorder
+from controller.stages import Clock, ModelStage, Sink, Source
 from controller.watchdog import Watchdog
-
-STAGES = ("receive", "model", "retarget", "safety", "sinks", "sinks_idle", "record", "tick")
+from retarget.retargeter import RobotFrame
 
 
 @dataclass(frozen=True)
@@ -49,28 +50,20 @@ class LoopConfig:
 
 
 class ReactionLoop:
-    def __init__(self, source, reactor, retarget, sinks, safety: SafetyFilter,
-                 watchdog: Watchdog, clock, rest, estop: EStop | None = None, recorder=None,
-                 placer=None, config: LoopConfig | None = None):
+    def __init__(self, source: Source, reactor: ModelStage, retarget: RetargetStage, sinks: list[Sink],
+                 safety: SafetyFilter, watchdog: Watchdog, clock: Clock, rest: RobotFrame,
+                 estop: EStop | None = None, recorder: Recorder | None = None, placer=None,
+                 config: LoopConfig | None = None):
         self.source, self.reactor, self.retarget = source, reactor, retarget
         self.sinks, self.safety, self.watchdog, self.clock = list(sinks), safety, watchdog, clock
-        self.rest = rest  # RobotFrame
+        self.rest = rest
         self.estop = estop or EStop()
         self.recorder, self.placer = recorder, placer
         self.config = config or LoopConfig()
         self.period = 1.0 / self.config.fps
         self.delay = reactor.r - 1  # frames between an actor frame and its answer
-        self.latency_target = self.config.latency_target or reactor.r * self.period + 0.020
-        self.timings: dict[str, list[float]] = defaultdict(list)
-        self.latencies: list[float] = []
+        self.metrics = LoopMetrics(self.period, self.config.latency_target or reactor.r * self.period + 0.020)
         self.events: list[dict] = []
-        self.deadline_misses = 0
-        self.late_commands = 0
-        self.commands = 0
-        self.ticks = 0  # ticks that took actor frames in
-        self.work_ticks = 0  # ticks that took frames in or commanded a reactor frame
-        self.frames_in = 0
-        self.segments = 0
         self._reactor_frames: deque = deque(maxlen=64)  # (actor index, pose)
         self._arrival: dict[int, float] = {}
         self._last_index: int | None = None  # newest actor frame index in
@@ -79,11 +72,6 @@ class ReactionLoop:
         self._root = (np.asarray(rest.root_pos), np.asarray(rest.root_quat))
         self._actor_pos = None
         self.stopped_by: str | None = None
-        self.gc_pauses: dict[int, list[float]] = defaultdict(list)  # per generation [s]
-        self._gc_t: float | None = None
-        self._slowest: tuple = (0.0, None, None, None, None)  # [s], at [s], work tick?, CPU [s], stages [ms]
-        self.missed: list[dict] = []  # the first 50 missed ticks
-        self.misses_off_cpu = 0  # misses in which the loop thread computed less than a period
 
     # -- helpers -----------------------------------------------------------------------------
     def _event(self, what: str, **info) -> None:
@@ -108,21 +96,13 @@ class ReactionLoop:
         if self.config.freeze_gc:
             gc.collect()
             gc.freeze()
-        gc.callbacks.append(self._gc_timer)
+        gc.callbacks.append(self.metrics.gc_callback)
         try:
             return self._run()
         finally:
-            gc.callbacks.remove(self._gc_timer)
+            gc.callbacks.remove(self.metrics.gc_callback)
             if self.config.freeze_gc:
                 gc.unfreeze()
-
-    def _gc_timer(self, phase: str, info: dict) -> None:
-        if phase == "start":
-            self._gc_t = time.perf_counter()
-        elif self._gc_t is not None:
-            g = info.get("generation", 0)
-            self.gc_pauses[g].append(time.perf_counter() - self._gc_t)
-            self._gc_t = None
 
     def _run(self) -> dict:
         clock = self.clock
@@ -130,7 +110,7 @@ class ReactionLoop:
         # Sinks that measure a real pose (the servo bus) start first: the commands begin
         # where that robot stands, and simulations are put there too.
         q0 = None
-        for s in sorted(self.sinks, key=lambda s: not getattr(s, "measured", False)):
+        for s in sorted(self.sinks, key=lambda s: not s.measured):
             q = s.start(self.rest.q if q0 is None else q0, self.rest.root_pos, self.rest.root_quat, self.t0)
             q0 = q if q0 is None else q0
         self.safety.reset(self.rest.q if q0 is None else q0)
@@ -147,7 +127,7 @@ class ReactionLoop:
                 if self.estop.active:
                     self._stop_all(self.estop.reason)
                     break
-                fault = next((s.fault for s in self.sinks if getattr(s, "fault", None)), None)
+                fault = next((s.fault for s in self.sinks if s.fault), None)
                 if fault:
                     self.estop.trigger(f"sink fault: {fault}")
                     continue
@@ -189,7 +169,6 @@ class ReactionLoop:
         t_start, c_start = clock.now(), time.thread_time()
         cmd_index, frame = None, None
         if frames:
-            self.ticks += 1
             tm["receive"] = t_start - frames[-1].arrival
             if any(f.new_segment for f in frames):
                 first = next(f for f in frames if f.new_segment)
@@ -198,13 +177,13 @@ class ReactionLoop:
                 self._segment_start = first.index
                 self.retarget.reset()
                 self._reactor_frames.clear()
-                self.segments += 1
+                self.metrics.segments += 1
                 self._event("new_segment", at_frame=first.index)
             for f in frames:
                 self._arrival[f.index] = f.arrival
                 if self.recorder is not None:
                     self.recorder.actor(f.arrival - self.t0, f)
-            self.frames_in += len(frames)
+            self.metrics.frames(len(frames))
             self.watchdog.frame_arrived(t_start)
             t = clock.now()
             self.reactor.submit(frames[0].index, np.stack([f.pose for f in frames]))
@@ -244,10 +223,9 @@ class ReactionLoop:
         target = self.watchdog(now, frame.q if frame is not None else None)
         work = bool(frames or out)
         if target is None:
-            idle = [s for s in self.sinks if hasattr(s, "idle")]
-            if idle:  # nothing new to send: simulated sinks still keep up with the clock
+            if self.sinks:  # nothing new to send: simulated sinks still keep up with the clock
                 t = clock.now()
-                for s in idle:
+                for s in self.sinks:
                     s.idle(t)
                 tm["sinks_idle"] = clock.now() - t
             self._account(tm, t_start, c_start, work)
@@ -259,12 +237,10 @@ class ReactionLoop:
         latency = None
         if cmd_index is not None and cmd_index in self._arrival:
             latency = t_cmd - self._arrival[cmd_index]
-            self.latencies.append(latency)
-            self.late_commands += latency > self.latency_target
         for s in self.sinks:
             s.command(t_cmd, q, self._root[0], self._root[1], self._actor_pos)
         tm["sinks"] = clock.now() - t_cmd
-        self.commands += 1
+        self.metrics.command(latency)
         if self.recorder is not None:
             t = clock.now()
             self.recorder.command(t_cmd - self.t0, cmd_index, q,
@@ -277,59 +253,32 @@ class ReactionLoop:
     def _account(self, tm: dict, t_start: float, c_start: float, work: bool) -> None:
         if not work and not tm:
             return
-        tm["tick"] = self.clock.now() - t_start
+        seconds = self.clock.now() - t_start
         cpu = time.thread_time() - c_start  # the loop thread's CPU time in the tick
-        if tm["tick"] > self._slowest[0]:
-            self._slowest = (tm["tick"], t_start - self.t0, work, cpu,
-                             {k: round(v * 1e3, 3) for k, v in tm.items()})
-        if work:
-            self.work_ticks += 1
-            if tm["tick"] > self.period:
-                self.deadline_misses += 1
-                self.misses_off_cpu += cpu <= self.period
-                if len(self.missed) < 50:
-                    self.missed.append({"at_s": round(t_start - self.t0, 3), "ms": round(tm["tick"] * 1e3, 3),
-                                        "cpu_ms": round(cpu * 1e3, 3),
-                                        "stages_ms": {k: round(v * 1e3, 3) for k, v in tm.items()}})
-        for k, v in tm.items():
-            self.timings[k].append(v)
+        self.metrics.tick(tm, t_start - self.t0, seconds, cpu, work)
+
+    @property
+    def commands(self) -> int:
+        return self.metrics.commands
 
     # -- summary -----------------------------------------------------------------------------
     def report(self, sink_metrics: list[dict]) -> dict:
-        def pct(x):
-            if not x:
-                return None
-            a = np.asarray(x) * 1e3
-            return {"p50": round(float(np.percentile(a, 50)), 3), "p99": round(float(np.percentile(a, 99)), 3),
-                    "max": round(float(a.max()), 3), "n": len(a)}
+        m = self.metrics
         return {
             "stopped_by": self.stopped_by,
             "seconds": round(self.clock.now() - self.t0, 3),
-            "virtual_time": bool(getattr(self.clock, "virtual", False)),
-            "frames_in": self.frames_in,
-            "commands": self.commands,
-            "latency_ms": pct(self.latencies),
-            "latency_target_ms": round(self.latency_target * 1e3, 1),
-            "late_commands": int(self.late_commands),
-            "deadline_ms": round(self.period * 1e3, 2),
-            "deadline_misses": int(self.deadline_misses),
-            "ticks_with_frames": self.ticks,
-            "work_ticks": self.work_ticks,
+            "virtual_time": bool(self.clock.virtual),
+            "frames_in": m.frames_in,
+            "commands": m.commands,
+            **m.latency_report(),
             "model_stage": self.reactor.stats(),
-            "misses_off_cpu": int(self.misses_off_cpu),
-            "missed_ticks": self.missed,
-            "slowest_tick": {"ms": round(self._slowest[0] * 1e3, 3),
-                             "at_s": None if self._slowest[1] is None else round(self._slowest[1], 3),
-                             "work": self._slowest[2],
-                             "cpu_ms": None if self._slowest[3] is None else round(self._slowest[3] * 1e3, 3),
-                             "stages_ms": self._slowest[4]},
-            "gc_pauses_ms": {f"gen{g}": pct(self.gc_pauses[g]) for g in sorted(self.gc_pauses)},
+            **m.tick_report(),
             "gc_frozen": self.config.freeze_gc,
-            "stages_ms": {k: pct(self.timings[k]) for k in STAGES if self.timings.get(k)},
+            "stages_ms": m.stages_report(),
             "source": self.source.stats(),
             "safety": dict(self.safety.counts),
             "retarget_failures": self.retarget.failures,
-            "segments": self.segments,
+            "segments": m.segments,
             "events": self.events[:200],
             "sinks": sink_metrics,
         }

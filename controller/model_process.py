@@ -3,7 +3,7 @@ interpreter lock.
 
 `ModelProcess` starts a worker (multiprocessing, "spawn": a fresh interpreter, nothing
 inherited from the loop's threads) that loads the same model with the same seed as the
-in-process `ReactorStage` (torch at 1 thread) and runs it. Actor frames go to it over a
+in-process `InProcessModel` (torch at 1 thread) and runs it. Actor frames go to it over a
 pipe as they arrive; it answers every push with the reactor frames that push completed
 (often none), tagged with the actor frame index each answers; pushes and resets are
 handled in the order sent, so answers to frames sent before a reset (a new segment) come
@@ -20,8 +20,10 @@ message, then terminate, then kill) and reports its CPU time and compute per tok
 
 from __future__ import annotations
 
+import gc
 import multiprocessing as mp
 import os
+import resource
 import signal
 import time
 import traceback
@@ -30,6 +32,8 @@ from collections import deque
 import numpy as np
 
 from controller.errors import ControllerError
+from controller.model_stage import InProcessModel, given_model, load_model
+from controller.realtime import enter
 
 
 class ModelWorkerError(ControllerError):
@@ -54,40 +58,27 @@ def _send_error(conn, e: BaseException) -> None:
         conn.close()
 
 
-def _worker(conn, model_path, model_obj, model_trained, size: str, seed: int, threads: int,
-            rt_priority: int = 0) -> None:
+def _worker(conn, model_path, given, size: str, seed: int, threads: int, rt_priority: int = 0) -> None:
     """The worker's main: load, say "ready", then answer pushes until "stop" or EOF."""
     # The loop owns the e-stop, Ctrl-C and SIGTERM (a service manager signals the whole
     # group); the worker stops when told or when the pipe closes.
     for sig in (signal.SIGINT, signal.SIGUSR1, signal.SIGTERM):
         signal.signal(sig, signal.SIG_IGN)
     os.environ.setdefault("OMP_NUM_THREADS", str(threads))
-    import resource
-
     try:
         import torch
-
-        from controller.reactor import ModelInfo, ReactorStage, load_model
 
         try:
             torch.set_num_interop_threads(threads)
         except RuntimeError:
             pass
-        if model_obj is not None:
-            from marrs.model import count_parameters
-
-            torch.set_num_threads(threads)
-            model = model_obj
-            info = ModelInfo("given", model_trained, model.r, count_parameters(model))
+        if given is not None:
+            model, info = given_model(*given, threads=threads)
         else:
             model, info = load_model(model_path, size=size, seed=seed, threads=threads)
-        stage = ReactorStage(model, seed=seed, reanchor=info.trained, untrained=not info.trained)
-        import gc
-
+        stage = InProcessModel(model, seed=seed, reanchor=info.trained, untrained=not info.trained)
         gc.collect()
         gc.freeze()  # torch and the model: out of every later collection (as the loop does)
-        from controller.realtime import enter
-
         rt = enter(rt_priority)  # after loading: the load is no business of real time
         conn.send(("ready", info._asdict(), os.getpid(), rt))
     except BaseException as e:  # noqa: BLE001 - everything goes back to the loop
@@ -127,20 +118,20 @@ def _worker(conn, model_path, model_obj, model_trained, size: str, seed: int, th
 
 
 class ModelProcess:
-    """The `ReactorStage` surface (r, reset, submit, collect, pending, wait, close) backed
-    by a worker process."""
+    """A `controller.stages.ModelStage` backed by a worker process (`r` is known once
+    `wait_ready()` has returned)."""
 
     in_process = False
 
     def __init__(self, model: str | None = None, seed: int = 0, size: str = "nano", threads: int = 1,
-                 model_obj=None, model_trained: bool = True, max_inflight: int = 30,
+                 given: tuple | None = None, max_inflight: int = 30,
                  answer_timeout: float = 5.0, start_timeout: float = 120.0,
                  context: str = "spawn", rt_priority: int = 0):
         self.max_inflight, self.answer_timeout, self.start_timeout = max_inflight, answer_timeout, start_timeout
         ctx = mp.get_context(context)
         self._conn, child = ctx.Pipe(duplex=True)
         self.proc = ctx.Process(target=_worker, name="reactor-model",
-                                args=(child, model, model_obj, model_trained, size, seed, threads, rt_priority),
+                                args=(child, model, given, size, seed, threads, rt_priority),
                                 daemon=True)
         self.proc.start()
         child.close()  # only the worker holds its end: its death reads as EOF here

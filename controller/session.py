@@ -1,6 +1,9 @@
 """Assemble a session from options: clock, source, model, retargeting, safety, watchdog,
 e-stop, sinks and recorder; run the loop; render the video. The commands `run`, `demo`
-and `bench loop` are thin layers over `run_session`."""
+and `bench loop` are thin layers over `run_session`.
+
+torch is never imported here: with the model in its worker (the default) the loop's
+process does without it; controller.model_stage imports it only where a model runs."""
 
 from __future__ import annotations
 
@@ -12,13 +15,25 @@ from pathlib import Path
 
 import numpy as np
 
+from controller.bus import DynamixelBus
 from controller.clock import RealClock, VirtualClock
 from controller.errors import ControllerError
 from controller.estop import EStop
 from controller.loop import LoopConfig, ReactionLoop, wall_clock_stamp
+from controller.model_process import ModelProcess
+from controller.model_stage import InProcessModel, ModelInfo, given_model, load_model
 from controller.realtime import realtime
+from controller.retarget_stage import ActorPlacer, RetargetStage, rest_frame
 from controller.safety import SafetyConfig, SafetyFilter
+from controller.sinks.bus import BusSink, VirtualRig
+from controller.sinks.recorder import Recorder
+from controller.sinks.sim import SimSink
+from controller.sources import open_source
+from controller.stages import ModelStage, Sink
 from controller.watchdog import Watchdog, WatchdogConfig
+from retarget.robots import load_robot
+from sim import render
+from sim.scene import build_scene
 
 SINKS = ("sim", "dynamixel", "virtual")
 
@@ -49,17 +64,13 @@ class SessionOptions:
     keyboard: bool = False
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     watchdog: WatchdogConfig = field(default_factory=WatchdogConfig)
-    model_obj: object = None  # an already built MARRS model (tests)
-    model_trained: bool = True  # whether model_obj is trained (False: outputs made retargetable)
     model_process: bool = True  # the model in a worker process (False: inside the loop's process)
-    freeze_gc: bool = True  # keep the session's objects out of the collector while the loop runs
     rt_priority: int = 0  # SCHED_FIFO priority of the loop's threads (the worker's is one less); 0 = off
 
 
-def run_session(o: SessionOptions) -> tuple[dict, object]:
-    """Run one session; (report, the sink holding video frames or None)."""
-    from retarget.robots import load_robot
-
+def run_session(o: SessionOptions, given: tuple | None = None) -> tuple[dict, object]:
+    """Run one session; (report, the sink holding video frames or None). `given`: a
+    (MARRS model, trained) built in this process to use instead of `o.model`."""
     bad = [s for s in o.sinks if s not in SINKS]
     if bad or not o.sinks:
         raise ControllerError(f"unknown sink(s) {bad}; sinks are: {', '.join(SINKS)}")
@@ -77,43 +88,27 @@ def run_session(o: SessionOptions) -> tuple[dict, object]:
         if {"dynamixel", "virtual"} & set(o.sinks) and not robot.servos:
             raise ControllerError(f"robot {robot.name!r} has no servo table; the bus sinks need one "
                                   "(use --robot op3)")
-        return _run_with_model(o, clock, robot, estop)
+        return _run_with_model(o, given, clock, robot, estop)
     finally:
         estop.close()
 
 
-def _run_with_model(o: SessionOptions, clock, robot, estop: EStop) -> tuple[dict, object]:
-    from controller.reactor import ModelInfo, ReactorStage, load_model
-
+def _run_with_model(o: SessionOptions, given, clock, robot, estop: EStop) -> tuple[dict, object]:
     if o.model_process:
         # started first: it loads the model while this process builds the rest
-        from controller.model_process import ModelProcess
-
-        reactor = ModelProcess(o.model, seed=o.seed, model_obj=o.model_obj, model_trained=o.model_trained,
+        reactor = ModelProcess(o.model, seed=o.seed, given=given,
                                rt_priority=max(o.rt_priority - 1, 1) if o.rt_priority else 0)
         try:
             return _run_session(o, clock, robot, reactor, None, estop)
         finally:
             reactor.close()
-    if o.model_obj is not None:
-        import torch
-
-        from marrs.model import count_parameters
-
-        torch.set_num_threads(1)  # as load_model: small per-token ops, 2 shared cores
-        model = o.model_obj
-        info = ModelInfo("given", o.model_trained, model.r, count_parameters(model))
-    else:
-        model, info = load_model(o.model, seed=o.seed)
-    reactor = ReactorStage(model, seed=o.seed, reanchor=info.trained, untrained=not info.trained)
+    model, info = given_model(*given) if given is not None else load_model(o.model, seed=o.seed)
+    reactor = InProcessModel(model, seed=o.seed, reanchor=info.trained, untrained=not info.trained)
     return _run_session(o, clock, robot, reactor, info, estop)
 
 
-def _run_session(o: SessionOptions, clock, robot, reactor, info, estop: EStop) -> tuple[dict, object]:
-    from controller.reactor import ModelInfo
-    from controller.robot import ActorPlacer, RetargetStage, rest_frame
-    from sim.scene import build_scene
-
+def _run_session(o: SessionOptions, clock, robot, reactor: ModelStage, info, estop: EStop,
+                 ) -> tuple[dict, object]:
     retarget = RetargetStage(robot)
     rest = rest_frame(robot)
     scale = retarget.root_scale
@@ -144,27 +139,18 @@ def _run_session(o: SessionOptions, clock, robot, reactor, info, estop: EStop) -
 def _run_loop(o: SessionOptions, clock, robot, reactor, info, estop: EStop, retarget, rest, scene,
               placer) -> tuple[dict, object]:
     """Source, sinks, recorder and the loop, opened and closed around one run."""
-    from controller.sinks.recorder import Recorder
-    from controller.sources import open_source
-
     source = open_source(o.source, clock, keys=o.keys, loop=o.loop_clip)
-    sinks, video_sink = [], None
+    sinks: list[Sink] = []
+    video_sink, bus = None, None
     try:
         if "sim" in o.sinks:
-            from controller.sinks.sim import SimSink
-
             video_sink = SimSink(scene, control_hz=o.sim_hz, keep_frames=o.video is not None)
             sinks.append(video_sink)
         if "virtual" in o.sinks:
-            from controller.sinks.bus import VirtualRig
-
             rig = VirtualRig(scene, robot.servos, rate_hz=o.bus_hz, baud=o.baud)
             sinks.append(rig)
             video_sink = video_sink or rig
         if "dynamixel" in o.sinks:
-            from controller.bus import DynamixelBus
-            from controller.sinks.bus import BusSink
-
             bus = DynamixelBus(o.port, o.baud, robot.servos, latency_ms=1.0).open()
             sinks.append(BusSink(bus, rate_hz=o.bus_hz, takeover=o.takeover))
         if o.keyboard:
@@ -180,7 +166,7 @@ def _run_loop(o: SessionOptions, clock, robot, reactor, info, estop: EStop, reta
                             SafetyFilter(robot.joint_limits, 1.0 / 30.0, o.safety),
                             Watchdog(rest.q, o.watchdog), clock, rest, estop=estop,
                             recorder=recorder, placer=placer,
-                            config=LoopConfig(max_seconds=o.max_seconds, freeze_gc=o.freeze_gc))
+                            config=LoopConfig(max_seconds=o.max_seconds))
         try:
             report = loop.run()
         finally:
@@ -188,10 +174,8 @@ def _run_loop(o: SessionOptions, clock, robot, reactor, info, estop: EStop, reta
                 recorder.close({"stopped_by": loop.stopped_by, "commands": loop.commands})
     finally:
         source.close()
-        for s in sinks:
-            bus = getattr(s, "bus", None)
-            if bus is not None and not hasattr(s, "link"):
-                bus.close()
+        if bus is not None:  # the driver this session opened (the virtual rig closes its own)
+            bus.close()
     return report, video_sink
 
 
@@ -199,8 +183,6 @@ def write_session_video(scene, qpos, actor, path, width=640, height=480, fps=30.
                         fast: bool = False) -> str:
     """Frames at the loop rate (30 Hz); `every` n-th of them (the video at fps / n). `fast`:
     a small shadow map and no multisampling (software GL spends most of a frame on them)."""
-    from sim import render
-
     qpos = np.asarray(qpos)[::every]
     act = [a for a in actor if a is not None]
     first = act[0] if act else None

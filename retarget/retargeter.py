@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
+import mujoco
 import numpy as np
 
 from marrs.skeleton import N_JOINTS, N_ROWS, Skeleton
@@ -202,8 +203,6 @@ class Retargeter:
 
 
 def _quat(r: np.ndarray) -> np.ndarray:
-    import mujoco
-
     q = np.empty(4)
     mujoco.mju_mat2Quat(q, np.ascontiguousarray(r).reshape(9))
     return q

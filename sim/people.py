@@ -7,15 +7,12 @@ colours: the actor blue, the reactor red.
 
 from __future__ import annotations
 
-import os
 from collections.abc import Iterator
 
+import mujoco
 import numpy as np
 
-os.environ.setdefault("MUJOCO_GL", "egl")
-import mujoco  # noqa: E402
-
-from marrs.skeleton import BONES, HAND_JOINTS, JOINT_INDEX  # noqa: E402
+from marrs.skeleton import BONES, HAND_JOINTS, JOINT_INDEX
 
 ACTOR_RGBA = (0.20, 0.40, 0.95, 1.0)
 REACTOR_RGBA = (0.92, 0.22, 0.20, 1.0)

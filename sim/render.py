@@ -1,6 +1,7 @@
-"""Offscreen rendering of a simulated scene to MP4 (or GIF / PNG), headless by EGL.
+"""Offscreen rendering of a simulated scene to MP4 (or GIF / PNG).
 
-Set MUJOCO_GL=osmesa before the first mujoco import to use OSMesa instead.
+Headless rendering needs MUJOCO_GL=egl (or osmesa) before mujoco is first imported: the
+`reactor` command sets it (controller/cli/__init__.py), a script of yours sets it itself.
 """
 
 from __future__ import annotations
@@ -8,14 +9,13 @@ from __future__ import annotations
 import os
 from collections.abc import Iterator
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+import imageio.v2 as imageio
+import mujoco
+import numpy as np
 
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-
-from sim.errors import SimError  # noqa: E402
-from sim.physics import Physics  # noqa: E402
-from sim.scene import Scene  # noqa: E402
+from sim.errors import SimError
+from sim.physics import Physics
+from sim.scene import Scene
 
 
 def camera_for(points: np.ndarray, azimuth: float = 125.0, elevation: float = -12.0
@@ -52,8 +52,8 @@ def frames(scene: Scene, qpos: np.ndarray, actor: np.ndarray | None = None,
     try:
         renderer = mujoco.Renderer(scene.model, height, width)
     except Exception as e:  # no GL context: name the fix
-        raise SimError(f"offscreen rendering failed ({e}); install Mesa EGL (make sysdeps) "
-                       "or set MUJOCO_GL=osmesa") from None
+        raise SimError(f"offscreen rendering failed ({e}); headless, set MUJOCO_GL=egl (Mesa EGL: "
+                       "make sysdeps) or MUJOCO_GL=osmesa before mujoco is first imported") from None
     with renderer:
         for t in range(len(qpos)):
             physics.data.qpos[:] = qpos[t]
@@ -66,7 +66,6 @@ def frames(scene: Scene, qpos: np.ndarray, actor: np.ndarray | None = None,
 
 def write_video(path: str | os.PathLike, images, fps: float = 30.0) -> str:
     """MP4 (H.264), GIF or a single PNG by the suffix; returns the path."""
-    import imageio.v2 as imageio
 
     path = str(path)
     low = path.lower()

@@ -13,7 +13,9 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from marrs.kinematics import forward_kinematics
 from marrs.skeleton import BONES, HAND_JOINTS, JOINT_INDEX, Skeleton
+from retarget.frames import positions_to_mujoco
 from retarget.robots import Robot
 
 ACTOR_RGBA = (0.20, 0.40, 0.95, 1.0)  # the paper's colours: actor blue
@@ -117,7 +119,4 @@ def place_actor(poses: np.ndarray, scale: float = 1.0,
     """Actor poses (T, 56, 3), human y-up world -> joint positions (T, 55, 3) in MuJoCo's
     world, scaled about the origin by `scale` (the robot's root scale keeps the two
     persons' relative placement consistent with the scaled reactor)."""
-    from marrs.kinematics import forward_kinematics
-    from retarget.frames import positions_to_mujoco
-
     return positions_to_mujoco(forward_kinematics(poses, skeleton).positions) * scale

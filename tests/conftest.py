@@ -8,7 +8,7 @@ import os
 
 from hypothesis import settings
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("MUJOCO_GL", "egl")  # as the `reactor` command sets it (controller/cli)
 
 settings.register_profile("reactor", deadline=None)
 settings.load_profile("reactor")

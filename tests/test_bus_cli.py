@@ -7,12 +7,16 @@ import sys
 
 import pytest
 
-from controller.cli.bus import main
+from controller import cli
+
+
+def main(argv):
+    return cli.main(["bus", *argv])
 
 
 @pytest.fixture
 def emulator():
-    proc = subprocess.Popen([sys.executable, "-m", "controller.cli.bus", "emulate", "--ids", "1-3",
+    proc = subprocess.Popen([sys.executable, "-m", "controller.cli", "bus", "emulate", "--ids", "1-3",
                              "--return-delay", "1", "--fault", "overheat:2"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     line = proc.stdout.readline()

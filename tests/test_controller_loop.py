@@ -12,9 +12,6 @@ import time
 
 import numpy as np
 import pytest
-
-os.environ.setdefault("MUJOCO_GL", "egl")
-
 from model_util import micro_config, random_model  # noqa: E402
 
 from controller.sources import frame as wire  # noqa: E402
@@ -40,20 +37,19 @@ def clip(tmp_path_factory):
     return str(p)
 
 
-def options(source, model, **kw):
+def options(source, **kw):
     from controller.session import SessionOptions
 
     kw.setdefault("robot", "op3")
-    return SessionOptions(source=source, model_obj=model, model_trained=False, width=160, height=120,
-                          video_every=4, video_fast=True, **kw)
+    return SessionOptions(source=source, width=160, height=120, video_every=4, video_fast=True, **kw)
 
 
 def test_end_to_end_in_simulation_writes_video_report_and_recording(tmp_path, model, clip):
     from controller.session import run_session
     from controller.sinks.recorder import read_recording
 
-    o = options(clip, model, fast=True, video=str(tmp_path / "s.mp4"), record=str(tmp_path / "s.jsonl"))
-    rep, _ = run_session(o)
+    o = options(clip, fast=True, video=str(tmp_path / "s.mp4"), record=str(tmp_path / "s.jsonl"))
+    rep, _ = run_session(o, given=(model, False))
     assert rep["stopped_by"] == "end of stream" and rep["frames_in"] == 60
     assert rep["commands"] >= 55 and rep["latency_ms"]["n"] >= 50
     # reactor frame k answers actor frame k, sent when actor frame k + 3 arrived
@@ -72,7 +68,7 @@ def test_end_to_end_in_simulation_writes_video_report_and_recording(tmp_path, mo
 def test_through_the_real_sdk_and_the_virtual_servo_chain(model, clip):
     from controller.session import run_session
 
-    rep, rig = run_session(options(clip, model, sinks=("virtual",), max_seconds=10))
+    rep, rig = run_session(options(clip, sinks=("virtual",), max_seconds=10), given=(model, False))
     s = rep["sinks"][0]
     assert rep["stopped_by"] == "end of stream" and s["fault"] is None
     assert s["cycles"] > 100 and s["driver"]["cycles"] == s["cycles"]  # 125 Hz for ~2 s
@@ -126,12 +122,12 @@ class FakeBus:
 
 
 def test_sim_and_mocked_bus_together(monkeypatch, model, clip):
-    import controller.bus
+    import controller.session
     from controller.session import run_session
 
     made = []
-    monkeypatch.setattr(controller.bus, "DynamixelBus", lambda *a, **k: made.append(FakeBus(*a, **k)) or made[-1])
-    rep, _ = run_session(options(clip, model, sinks=("sim", "dynamixel"), port="/dev/fake"))
+    monkeypatch.setattr(controller.session, "DynamixelBus", lambda *a, **k: made.append(FakeBus(*a, **k)) or made[-1])
+    rep, _ = run_session(options(clip, sinks=("sim", "dynamixel"), port="/dev/fake"), given=(model, False))
     bus = made[0]
     assert rep["stopped_by"] == "end of stream" and len(bus.goals) > 100
     g, t = np.array(bus.goals), np.array(bus.times)
@@ -152,6 +148,7 @@ class StallingSource:
 
         self.actor, self.clock, self.t0, self.t1 = actor, clock, t0, t1
         self.seq, self.i, self.start = Sequencer(), 0, None
+        self.name = "stalling"
         self.ended = self.estop_requested = False
 
     def poll(self, timeout):
@@ -183,8 +180,8 @@ class StallingSource:
 def test_stream_stall_holds_blends_to_rest_and_resumes(model):
     from controller.clock import VirtualClock
     from controller.loop import ReactionLoop
-    from controller.reactor import ReactorStage
-    from controller.robot import RetargetStage, rest_frame
+    from controller.model_stage import InProcessModel
+    from controller.retarget_stage import RetargetStage, rest_frame
     from controller.safety import SafetyFilter
     from controller.sinks.sim import SimSink
     from controller.watchdog import Watchdog
@@ -196,7 +193,7 @@ def test_stream_stall_holds_blends_to_rest_and_resumes(model):
     clock = VirtualClock()
     rest = rest_frame(robot)
     sink = SimSink(build_scene(robot, actor=False), keep_frames=False)
-    loop = ReactionLoop(StallingSource(actor[:110], clock), ReactorStage(model, untrained=True),
+    loop = ReactionLoop(StallingSource(actor[:110], clock), InProcessModel(model, untrained=True),
                         RetargetStage(robot), [sink], SafetyFilter(robot.joint_limits, 1 / 30),
                         Watchdog(rest.q), clock, rest)
     rep = loop.run()
@@ -215,8 +212,8 @@ def test_rest_is_reached_during_a_stall(model):
 
     from controller.clock import VirtualClock
     from controller.loop import ReactionLoop
-    from controller.reactor import ReactorStage
-    from controller.robot import RetargetStage, rest_frame
+    from controller.model_stage import InProcessModel
+    from controller.retarget_stage import RetargetStage, rest_frame
     from controller.safety import SafetyFilter
     from controller.sinks.recorder import Recorder, read_recording
     from controller.watchdog import Watchdog
@@ -228,7 +225,7 @@ def test_rest_is_reached_during_a_stall(model):
     rest = rest_frame(robot)
     with tempfile.TemporaryDirectory() as d:
         rec = Recorder(f"{d}/r.jsonl", {"robot": "op3", "joint_names": list(robot.joint_names)})
-        loop = ReactionLoop(StallingSource(actor[:80], clock, t0=1.0, t1=9.0), ReactorStage(model, untrained=True),
+        loop = ReactionLoop(StallingSource(actor[:80], clock, t0=1.0, t1=9.0), InProcessModel(model, untrained=True),
                             RetargetStage(robot), [], SafetyFilter(robot.joint_limits, 1 / 30),
                             Watchdog(rest.q), clock, rest, recorder=rec)
         loop.run()
@@ -272,7 +269,7 @@ def test_estop_by_stream_command_holds_and_turns_torque_off(model):
     actor, _ = load_actor(CLIP, [KEY])
     th = threading.Thread(target=send_then_estop, args=(("127.0.0.1", port), actor, 30), daemon=True)
     th.start()
-    rep, sink = run_session(options(f"udp://127.0.0.1:{port}", model, max_seconds=20))
+    rep, sink = run_session(options(f"udp://127.0.0.1:{port}", max_seconds=20), given=(model, False))
     th.join()
     assert rep["stopped_by"] == "estop: stream command"
     assert sink.limp  # torque off: the actuators follow the joints
@@ -284,7 +281,7 @@ def test_estop_by_signal(model, clip):
 
     timer = threading.Timer(1.0, os.kill, (os.getpid(), signal.SIGUSR1))
     timer.start()
-    rep, sink = run_session(options(clip, model, max_seconds=20))
+    rep, sink = run_session(options(clip, max_seconds=20), given=(model, False))
     timer.cancel()
     assert rep["stopped_by"] == "estop: signal SIGUSR1" and sink.limp
 
@@ -315,9 +312,14 @@ class ProbeSink:
     """A sink that notes, at every command, how many objects the collector leaves frozen."""
 
     name = "probe"
+    measured = False
+    fault = None
 
     def __init__(self):
         self.frozen = []
+
+    def idle(self, now):
+        pass
 
     def start(self, q, root_pos, root_quat, now):
         return np.asarray(q)
@@ -342,8 +344,8 @@ def test_the_loop_keeps_what_it_was_built_with_out_of_the_collector(model, clip,
 
     from controller.clock import VirtualClock
     from controller.loop import LoopConfig, ReactionLoop
-    from controller.reactor import ReactorStage
-    from controller.robot import RetargetStage, rest_frame
+    from controller.model_stage import InProcessModel
+    from controller.retarget_stage import RetargetStage, rest_frame
     from controller.safety import SafetyFilter
     from controller.sources import open_source
     from controller.watchdog import Watchdog
@@ -352,7 +354,7 @@ def test_the_loop_keeps_what_it_was_built_with_out_of_the_collector(model, clip,
     robot = load_robot("op3")
     rest, clock, sink = rest_frame(robot), VirtualClock(), ProbeSink()
     before = gc.get_freeze_count()
-    loop = ReactionLoop(open_source(clip, clock), ReactorStage(model, untrained=True), RetargetStage(robot),
+    loop = ReactionLoop(open_source(clip, clock), InProcessModel(model, untrained=True), RetargetStage(robot),
                         [sink], SafetyFilter(robot.joint_limits, 1 / 30), Watchdog(rest.q), clock, rest,
                         config=LoopConfig(freeze_gc=freeze))
     rep = loop.run()
@@ -371,8 +373,8 @@ def test_an_idle_simulation_keeps_up_with_the_clock(model):
     still advances on those idle ticks, so the first command simulates no long wait."""
     from controller.clock import VirtualClock
     from controller.loop import ReactionLoop
-    from controller.reactor import ReactorStage
-    from controller.robot import RetargetStage, rest_frame
+    from controller.model_stage import InProcessModel
+    from controller.retarget_stage import RetargetStage, rest_frame
     from controller.safety import SafetyFilter
     from controller.sinks.sim import SimSink
     from controller.watchdog import Watchdog
@@ -384,7 +386,7 @@ def test_an_idle_simulation_keeps_up_with_the_clock(model):
     clock, rest = VirtualClock(), rest_frame(robot)
     sink = SimSink(build_scene(robot, actor=False), keep_frames=False)
     src = StallingSource(actor[:40], clock, t0=0.0, t1=0.5)  # the first 15 frames never come
-    loop = ReactionLoop(src, ReactorStage(model, untrained=True), RetargetStage(robot), [sink],
+    loop = ReactionLoop(src, InProcessModel(model, untrained=True), RetargetStage(robot), [sink],
                         SafetyFilter(robot.joint_limits, 1 / 30), Watchdog(rest.q), clock, rest)
     ticks = []
     first = sink.command
@@ -422,8 +424,8 @@ def test_missed_ticks_carry_the_loop_threads_cpu_time(model, clip, spin):
     """A miss spent asleep is told apart from a miss spent computing."""
     from controller.clock import VirtualClock
     from controller.loop import ReactionLoop
-    from controller.reactor import ReactorStage
-    from controller.robot import RetargetStage, rest_frame
+    from controller.model_stage import InProcessModel
+    from controller.retarget_stage import RetargetStage, rest_frame
     from controller.safety import SafetyFilter
     from controller.sources import open_source
     from controller.watchdog import Watchdog
@@ -431,7 +433,7 @@ def test_missed_ticks_carry_the_loop_threads_cpu_time(model, clip, spin):
 
     robot = load_robot("op3")
     rest, clock, sink = rest_frame(robot), VirtualClock(), SlowSink(spin)
-    loop = ReactionLoop(open_source(clip, clock), ReactorStage(model, untrained=True), RetargetStage(robot),
+    loop = ReactionLoop(open_source(clip, clock), InProcessModel(model, untrained=True), RetargetStage(robot),
                         [sink], SafetyFilter(robot.joint_limits, 1 / 30), Watchdog(rest.q), clock, rest)
     rep = loop.run()
     slow = len(sink.frozen) // 10

@@ -14,8 +14,6 @@ import time
 import numpy as np
 import pytest
 
-os.environ.setdefault("MUJOCO_GL", "egl")
-
 from controller.model_process import ModelProcess, ModelWorkerError  # noqa: E402
 from controller.sources.replay import load_actor  # noqa: E402
 
@@ -31,11 +29,11 @@ def actor():
 
 @pytest.fixture(scope="module")
 def inline_stage():
-    from controller.reactor import ReactorStage, load_model
+    from controller.model_stage import InProcessModel, load_model
 
     model, info = load_model(None, seed=0)  # the shipped marrs/weights/nano
     assert info.trained, "the shipped weights are missing"
-    return lambda: ReactorStage(model, seed=0, reanchor=info.trained, untrained=not info.trained)
+    return lambda: InProcessModel(model, seed=0, reanchor=info.trained, untrained=not info.trained)
 
 
 def chunks(n_frames: int, sizes=(1, 3, 2, 1, 5, 4, 1)):
@@ -113,7 +111,7 @@ def test_a_session_records_the_same_reaction_with_the_worker_and_in_process(tmp_
 def test_worker_killed_mid_stream_stops_the_loop_with_an_error_and_torque_off(actor):
     from controller.clock import RealClock
     from controller.loop import ReactionLoop
-    from controller.robot import RetargetStage, rest_frame
+    from controller.retarget_stage import RetargetStage, rest_frame
     from controller.safety import SafetyFilter
     from controller.sinks.sim import SimSink
     from controller.sources.replay import FileSource

@@ -10,8 +10,6 @@ import textwrap
 
 import pytest
 
-os.environ.setdefault("MUJOCO_GL", "egl")
-
 from controller import realtime  # noqa: E402
 
 CLIP = "controller/data/demo_actor.h5"

@@ -25,7 +25,7 @@ def commands_in(path: Path) -> int:
 
 def test_recording_survives_sigkill_and_renders(tmp_path):
     rec = tmp_path / "session.jsonl"
-    env = {**os.environ, "MUJOCO_GL": "egl"}
+    env = dict(os.environ)
     p = subprocess.Popen([sys.executable, "-m", "controller.cli", "run", "--source",
                           "controller/data/demo_actor.h5", "--robot", "op3", "--loop", "--fast",
                           "--seconds", "120", "--record", str(rec)],

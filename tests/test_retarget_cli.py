@@ -3,9 +3,6 @@
 import argparse
 import csv
 import json
-import os
-
-os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np  # noqa: E402
 from _retarget_poses import motion  # noqa: E402

@@ -2,8 +2,6 @@
 
 import os
 
-os.environ.setdefault("MUJOCO_GL", "egl")
-
 import imageio.v2 as imageio  # noqa: E402
 import numpy as np  # noqa: E402
 from _retarget_poses import motion  # noqa: E402

@@ -16,6 +16,7 @@ import subprocess
 import sys
 import threading
 import time
+from importlib.metadata import PackageNotFoundError, version
 
 import numpy as np
 
@@ -167,8 +168,6 @@ def run_bench(bauds=(1_000_000, 2_000_000), n: int = 20, seconds: float = 1.0, r
 
 
 def _sdk_version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
     try:
         return version("dynamixel-sdk")
     except PackageNotFoundError:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 # Command-group modules, in the order `reactor --help` lists them.
@@ -45,6 +46,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    # The one place the GL backend is chosen: MuJoCo reads MUJOCO_GL when first imported,
+    # and every command renders offscreen, headless (EGL) unless the user says otherwise.
+    os.environ.setdefault("MUJOCO_GL", "egl")
     from marrs.errors import ReactorError
 
     parser = build_parser()

@@ -42,7 +42,6 @@ def free_port() -> int:
 
 
 def run(args) -> int:
-    os.environ.setdefault("MUJOCO_GL", "egl")
     import resource
     import subprocess
     import sys

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 
@@ -160,21 +159,3 @@ def _bench(a) -> int:
         with open(a.out, "w") as f:
             f.write(text + "\n")
     return 0
-
-
-def main(argv: list[str] | None = None) -> int:
-    """`python -m controller.cli.bus ...`: this group alone (same as `reactor bus ...`)."""
-    from marrs.errors import ReactorError
-
-    parser = argparse.ArgumentParser(prog="reactor")
-    register(parser.add_subparsers(dest="command"))
-    args = parser.parse_args(["bus", *(sys.argv[1:] if argv is None else argv)])
-    try:
-        return int(args.func(args) or 0)
-    except ReactorError as e:
-        print(f"reactor bus: error: {e}", file=sys.stderr)
-        return 2
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import time
 from pathlib import Path
 
@@ -66,7 +65,6 @@ def actor_skeleton(path: str, key: str):
 
 
 def run(args: argparse.Namespace) -> int:
-    os.environ.setdefault("MUJOCO_GL", "egl")
     from controller.session import SessionOptions, dump, run_session
     from marrs.data.regennet import list_keys
     from marrs.hardware import describe

@@ -3,8 +3,6 @@ demo's demo.jsonl) to a video: the actor as it arrived and the robot as commande
 
 from __future__ import annotations
 
-import os
-
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("replay", help="render a session recording to video", description=__doc__)
@@ -17,7 +15,6 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    os.environ.setdefault("MUJOCO_GL", "egl")
     from pathlib import Path
 
     import numpy as np

@@ -100,9 +100,7 @@ def write_trajectory(stem: Path, robot, traj) -> tuple[Path, Path]:
 
 
 def run(args) -> int:
-    import os
 
-    os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering unless told otherwise
     from retarget.ik import IKConfig
     from retarget.quality import evaluate
     from retarget.retargeter import ROBOT_FILTER, RetargetConfig, Retargeter

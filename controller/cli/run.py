@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 
 from controller.cli import loop_options
 
@@ -61,7 +60,6 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    os.environ.setdefault("MUJOCO_GL", "egl")
     from controller.safety import SafetyConfig
     from controller.session import SessionOptions, dump, run_session
     from controller.watchdog import WatchdogConfig

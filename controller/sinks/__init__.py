@@ -1,10 +1,11 @@
 """Where safe joint commands go: the MuJoCo simulation, the Dynamixel bus (real or the
 virtual chain backed by the simulation), and the session recorder.
 
-A sink takes loop-rate commands and runs at its own rate:
+A sink takes loop-rate commands and runs at its own rate (controller.stages.Sink):
 
     q0 = sink.start(q_rest, root_pos, root_quat, now)   # -> the pose to start from [rad]
-    sink.command(now, q, root_pos, root_quat, actor)    # every loop tick
+    sink.command(now, q, root_pos, root_quat, actor)    # a tick with a command
+    sink.idle(now)                                      # a tick without one
     sink.torque_off(now)                                # e-stop
     metrics = sink.close()
     sink.fault                                          # None, or why the sink stopped

@@ -19,10 +19,14 @@ from controller.bus.errors import BusError
 from controller.errors import ControllerError
 from controller.interpolation import Interpolator
 from dynamixel.servo_table import ServoTable
+from sim.dxl import VirtualBus, VirtualChain
 from sim.dxl.backend import JointMount, MujocoBackend
+from sim.physics import Physics
 
 
 class BusSink:
+    """A controller.stages.Sink: the driver's cycles on their own thread."""
+
     name = "dynamixel"
     measured = True  # start() returns the robot's real pose
 
@@ -82,6 +86,9 @@ class BusSink:
                 next_t = t1 + self.period
             self._stop.wait(max(0.0, next_t - time.perf_counter()))
 
+    def idle(self, now: float) -> None:
+        pass  # the bus thread keeps its own time
+
     def torque_off(self, now: float) -> None:
         self._stop.set()
         if self._thread is not None:
@@ -122,16 +129,14 @@ class PinnedBackend(MujocoBackend):
 
 
 class VirtualRig:
-    """Scene physics + virtual chain + VirtualBus (pty) + DynamixelBus + BusSink."""
+    """Scene physics + virtual chain + VirtualBus (pty) + DynamixelBus + BusSink: a
+    controller.stages.Sink."""
 
     name = "dynamixel (virtual chain backed by MuJoCo)"
     measured = True
 
     def __init__(self, scene, table: ServoTable, rate_hz: float = 125.0, loop_hz: float = 30.0,
                  baud: int = 2_000_000, wire_timing: bool = True):
-        from sim.dxl import VirtualBus, VirtualChain
-        from sim.physics import Physics
-
         self.scene = scene
         self.physics = Physics(scene.model, scene.robot)
         mounts = {r.id: JointMount(r.joint, r.direction, r.zero_offset) for r in table}
@@ -169,6 +174,9 @@ class VirtualRig:
             self.frames_qpos.append(self.physics.qpos())
         self.frames_actor.append(None if actor is None else np.asarray(actor))
         self.fault = self.sink.fault
+
+    def idle(self, now):
+        pass  # the bus thread steps the physics
 
     def torque_off(self, now):
         self.sink.torque_off(now)

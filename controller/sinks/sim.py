@@ -17,7 +17,10 @@ from sim.simulate import substeps
 
 
 class SimSink:
+    """A controller.stages.Sink."""
+
     name = "sim"
+    measured = False  # start() returns the pose it was given
 
     def __init__(self, scene, control_hz: float = 125.0, loop_hz: float = 30.0,
                  max_catchup: float = 0.25, keep_frames: bool = True):

@@ -11,8 +11,10 @@ from pathlib import Path
 import numpy as np
 
 from controller.errors import ControllerError
+from controller.sinks.recorder import read_recording
 from controller.sources.frame import Packet, check_pose
 from controller.sources.sequencer import ActorFrame, Sequencer
+from marrs.data.regennet import list_keys, read_clip
 from marrs.skeleton import N_ROWS
 
 
@@ -24,8 +26,6 @@ def load_actor(path: str | Path, keys: list[str] | None = None) -> tuple[np.ndar
         raise ControllerError(f"{p}: no such clip file")
     suf = p.suffix.lower()
     if suf in (".h5", ".hdf5"):
-        from marrs.data.regennet import list_keys, read_clip
-
         keys = keys or list_keys(p)[:1]
         clips = [read_clip(p, k).actor for k in keys]
         return np.concatenate(clips).astype(np.float32), [(k, len(c)) for k, c in zip(keys, clips, strict=True)]
@@ -42,8 +42,6 @@ def load_actor(path: str | Path, keys: list[str] | None = None) -> tuple[np.ndar
             raise ControllerError(f"{p}: array of shape {a.shape}; expected [T, 56, 3] or [T, 56, 6]")
         return a.astype(np.float32), [(p.stem, len(a))]
     if suf == ".jsonl" or p.name.endswith(".rec"):
-        from controller.sinks.recorder import read_recording
-
         a = read_recording(p).actor
         if not len(a):
             raise ControllerError(f"{p}: the recording holds no actor frames")

@@ -8,6 +8,7 @@ the caller's generator.
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import NamedTuple
@@ -23,8 +24,6 @@ from marrs.eval.errors import EvalError
 def fingerprint(path: str | Path, probes: int = 16) -> str:
     """A short hash of a data file: its keys and the bytes of `probes` evenly spaced clips,
     so that an evaluator can tell the data it was trained on from regenerated data."""
-    import hashlib
-
     keys = list_keys(path)
     h = hashlib.sha256("\n".join(keys).encode())
     with h5py.File(path, "r") as f:

@@ -18,6 +18,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 from marrs.data.regennet import write_clips
 from marrs.data.stats import STATS_NAME, compute_stats
@@ -59,8 +60,6 @@ def _one(job: tuple[int, str, int, list[Subject], list[int]]) -> tuple[str, np.n
 def synthesize(out: str | Path, train: int = 6000, test: int = 2000, seed: int = 0,
                subjects: int = 40, workers: int | None = None, progress: bool = True) -> dict:
     """Generate and write the dataset; returns the manifest."""
-    from tqdm import tqdm
-
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     people, split_ids = make_subjects(seed, subjects)

@@ -12,6 +12,7 @@ import argparse
 import signal
 import sys
 import threading
+import time
 
 from dynamixel.protocol import HardwareError, ids_from_text
 from sim.dxl.chain import VirtualChain
@@ -45,8 +46,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 def serve(ids: list[int], baud: int, wire_timing: bool, return_delay: int | None,
           faults: list[str], watch_stdin: bool = False, out=sys.stdout, batch_s: float = 0.0) -> int:
-    import time
-
     chain = VirtualChain(ids, return_delay=return_delay)
     for text in faults:
         f = Fault.parse(text)

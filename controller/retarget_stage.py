@@ -8,6 +8,7 @@ import numpy as np
 from marrs.skeleton import JOINT_INDEX, N_ROWS, TRANSL_ROW, Skeleton
 from retarget.errors import RetargetError
 from retarget.retargeter import Retargeter, RobotFrame
+from sim.scene import place_actor
 
 
 def neutral_pose(skeleton: Skeleton | None = None) -> np.ndarray:
@@ -54,6 +55,4 @@ class ActorPlacer:
         self.scale, self.skeleton = scale, skeleton
 
     def __call__(self, pose: np.ndarray) -> np.ndarray:
-        from sim.scene import place_actor
-
         return place_actor(np.asarray(pose)[None], self.scale, self.skeleton)[0]

@@ -1,8 +1,10 @@
-"""The model stage: the shipped online MARRS model behind a StreamingReactor.
+"""The model stage in the loop's own process: an online MARRS model behind a StreamingReactor.
 
-`load_reactor()` loads marrs/weights/nano (the shipped weights). Until they exist it
-falls back, loudly, to a randomly initialised nano model, so the pipeline can still be
-run and timed; its motion means nothing.
+`load_model()` loads marrs/weights/nano (the shipped weights) or a checkpoint folder.
+Until the shipped weights exist it falls back, loudly, to a randomly initialised nano
+model, so the pipeline can still be run and timed; its motion means nothing.
+`InProcessModel` is the `controller.stages.ModelStage` that computes inside the tick;
+model_process.py `ModelProcess` is the one whose worker computes in another process.
 """
 
 from __future__ import annotations
@@ -23,6 +25,21 @@ class ModelInfo(NamedTuple):
     trained: bool
     r: int  # frames per token
     parameters: int
+
+
+# torch is imported inside these functions: it loads only in the process that runs the
+# model (the worker, by default), never in the loop's.
+
+
+def given_model(model, trained: bool, threads: int = 1):
+    """(model, ModelInfo) for a MARRS model built in this process (a notebook's, a test's);
+    `trained` False makes its outputs retargetable, as for the untrained fallback."""
+    import torch
+
+    from marrs.model import count_parameters
+
+    torch.set_num_threads(threads)  # as load_model: small per-token ops, 2 shared cores
+    return model, ModelInfo("given", trained, model.r, count_parameters(model))
 
 
 def load_model(path: str | Path | None = None, size: str = "nano", seed: int = 0, threads: int = 1):
@@ -51,9 +68,9 @@ def load_model(path: str | Path | None = None, size: str = "nano", seed: int = 0
     return model, info
 
 
-class ReactorStage:
+class InProcessModel:
     """Actor frames in, reactor frames out, each tagged with the actor frame index it
-    answers (frame k of the reactor answers actor frame k)."""
+    answers (frame k of the reactor answers actor frame k); computed inside `submit`."""
 
     def __init__(self, model, seed: int = 0, reanchor: bool = True, untrained: bool = False,
                  **sampling):
@@ -96,7 +113,7 @@ class ReactorStage:
         k0 = self.start + (self.stream.frames_in // self.r) * self.r - len(out)
         return [(k0 + j, out[j]) for j in range(len(out))]
 
-    # -- the loop's stage surface (shared with controller.model_process.ModelProcess) -----
+    # -- controller.stages.ModelStage -----------------------------------------------------
     in_process = True
     pending = 0  # computed at once: nothing is ever outstanding
 
