@@ -7,11 +7,10 @@ process does without it; controller.model_stage imports it only where a model ru
 
 from __future__ import annotations
 
-import json
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
@@ -29,7 +28,7 @@ from controller.sinks.bus import BusSink, VirtualRig
 from controller.sinks.recorder import Recorder
 from controller.sinks.sim import SimSink
 from controller.sources import open_source
-from controller.stages import ModelStage, Sink
+from controller.stages import Clock, ModelStage, Sink, Source
 from controller.watchdog import Watchdog, WatchdogConfig
 from retarget.robots import load_robot
 from sim import render
@@ -68,9 +67,12 @@ class SessionOptions:
     rt_priority: int = 0  # SCHED_FIFO priority of the loop's threads (the worker's is one less); 0 = off
 
 
-def run_session(o: SessionOptions, given: tuple | None = None) -> tuple[dict, object]:
+def run_session(o: SessionOptions, given: tuple | None = None,
+                source: Callable[[Clock], Source] | None = None) -> tuple[dict, object]:
     """Run one session; (report, the sink holding video frames or None). `given`: a
-    (MARRS model, trained) built in this process to use instead of `o.model`."""
+    (MARRS model, trained) built in this process to use instead of `o.model`; `source`:
+    opens the actor source on the session's clock instead of `o.source` (a benchmark
+    that starts its sender once the socket is bound)."""
     bad = [s for s in o.sinks if s not in SINKS]
     if bad or not o.sinks:
         raise ControllerError(f"unknown sink(s) {bad}; sinks are: {', '.join(SINKS)}")
@@ -88,26 +90,26 @@ def run_session(o: SessionOptions, given: tuple | None = None) -> tuple[dict, ob
         if {"dynamixel", "virtual"} & set(o.sinks) and not robot.servos:
             raise ControllerError(f"robot {robot.name!r} has no servo table; the bus sinks need one "
                                   "(use --robot op3)")
-        return _run_with_model(o, given, clock, robot, estop)
+        return _run_with_model(o, given, source, clock, robot, estop)
     finally:
         estop.close()
 
 
-def _run_with_model(o: SessionOptions, given, clock, robot, estop: EStop) -> tuple[dict, object]:
+def _run_with_model(o: SessionOptions, given, source, clock, robot, estop: EStop) -> tuple[dict, object]:
     if o.model_process:
         # started first: it loads the model while this process builds the rest
         reactor = ModelProcess(o.model, seed=o.seed, given=given,
                                rt_priority=max(o.rt_priority - 1, 1) if o.rt_priority else 0)
         try:
-            return _run_session(o, clock, robot, reactor, None, estop)
+            return _run_session(o, source, clock, robot, reactor, None, estop)
         finally:
             reactor.close()
     model, info = given_model(*given) if given is not None else load_model(o.model, seed=o.seed)
     reactor = InProcessModel(model, seed=o.seed, reanchor=info.trained, untrained=not info.trained)
-    return _run_session(o, clock, robot, reactor, info, estop)
+    return _run_session(o, source, clock, robot, reactor, info, estop)
 
 
-def _run_session(o: SessionOptions, clock, robot, reactor: ModelStage, info, estop: EStop,
+def _run_session(o: SessionOptions, source, clock, robot, reactor: ModelStage, info, estop: EStop,
                  ) -> tuple[dict, object]:
     retarget = RetargetStage(robot)
     rest = rest_frame(robot)
@@ -121,7 +123,8 @@ def _run_session(o: SessionOptions, clock, robot, reactor: ModelStage, info, est
         if rt.get("error"):
             print(f"reactor: real-time priority {o.rt_priority} refused ({rt['error']}); "
                   "running at normal priority", file=sys.stderr)
-        report, video_sink = _run_loop(o, clock, robot, reactor, info, estop, retarget, rest, scene, placer)
+        report, video_sink = _run_loop(o, source, clock, robot, reactor, info, estop, retarget, rest, scene,
+                                       placer)
     report["realtime"] = rt
     report["model_stage"] = reactor.close()
     report = {"robot": robot.name, "model": info._asdict(), "sinks_used": list(o.sinks), **report}
@@ -136,10 +139,10 @@ def _run_session(o: SessionOptions, clock, robot, reactor: ModelStage, info, est
     return report, video_sink
 
 
-def _run_loop(o: SessionOptions, clock, robot, reactor, info, estop: EStop, retarget, rest, scene,
+def _run_loop(o: SessionOptions, open_given, clock, robot, reactor, info, estop: EStop, retarget, rest, scene,
               placer) -> tuple[dict, object]:
     """Source, sinks, recorder and the loop, opened and closed around one run."""
-    source = open_source(o.source, clock, keys=o.keys, loop=o.loop_clip)
+    source = open_given(clock) if open_given else open_source(o.source, clock, keys=o.keys, loop=o.loop_clip)
     sinks: list[Sink] = []
     video_sink, bus = None, None
     try:
@@ -193,7 +196,3 @@ def write_session_video(scene, qpos, actor, path, width=640, height=480, fps=30.
     cam = render.camera_for(render.scene_points(scene, qpos, actor))
     return render.write_video(path, render.frames(scene, qpos, actor, width, height, camera=cam),
                               fps=fps / every)
-
-
-def dump(report: dict, path: str | Path) -> None:
-    Path(path).write_text(json.dumps(report, indent=1, default=float) + "\n")

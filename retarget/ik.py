@@ -8,6 +8,7 @@ the joint speed per motion frame.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import mink
@@ -42,6 +43,7 @@ class IKSolver:
 
     def __init__(self, robot: Robot, config: IKConfig | None = None):
         self.robot = robot
+        self.solve_seconds: float | None = None  # [s] the last solve()
         self.config = config or IKConfig()
         if self.config.iterations < 1:
             raise RetargetError(f"IK iterations must be >= 1, got {self.config.iterations}")
@@ -139,7 +141,9 @@ class IKSolver:
         `first`: converge from wherever the configuration is (the first frame of a
         stream), with more iterations and without the velocity limit, so the result does
         not depend on how far the first pose is from the robot's zero pose.
+        `solve_seconds` is then how long this call took [s] (the retarget bench reads it).
         """
+        t0 = time.perf_counter()
         cfg = self.configuration
         if self._held is not None:
             q0 = cfg.data.qpos.copy()
@@ -171,6 +175,7 @@ class IKSolver:
         idx = self.robot.qpos_index
         q[idx] = np.clip(q[idx], self._lo, self._hi)
         cfg.update()
+        self.solve_seconds = time.perf_counter() - t0
         return cfg.q.copy()
 
     def _solve_once(self, limits, dt: float) -> np.ndarray:

@@ -13,6 +13,7 @@ import mujoco
 import numpy as np
 
 from marrs.skeleton import BONES, HAND_JOINTS, JOINT_INDEX
+from sim.render import camera_for
 
 ACTOR_RGBA = (0.20, 0.40, 0.95, 1.0)
 REACTOR_RGBA = (0.92, 0.22, 0.20, 1.0)
@@ -72,15 +73,8 @@ def _sphere(scene, center, radius, rgba) -> None:
 
 def frame_camera(points: np.ndarray, azimuth: float = 90.0, elevation: float = -15.0,
                  distance: float | None = None) -> mujoco.MjvCamera:
-    """A free camera looking at the centre of `points (..., 3)` from the given angles [deg]."""
-    pts = np.asarray(points).reshape(-1, 3)
-    lo, hi = pts.min(0), pts.max(0)
-    cam = mujoco.MjvCamera()
-    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-    cam.lookat[:] = (lo + hi) / 2
-    cam.azimuth, cam.elevation = azimuth, elevation
-    cam.distance = distance or max(2.2, 1.6 * float(np.max(hi - lo)))
-    return cam
+    """A camera on people (`points (..., 3)`): wider than the robot's, never nearer than 2.2 m."""
+    return camera_for(points, azimuth, elevation, distance, per_extent=1.6, least=2.2)
 
 
 def render_people(people: list[tuple[np.ndarray, tuple]], width: int = 640, height: int = 480,

@@ -18,18 +18,28 @@ from sim.physics import Physics
 from sim.scene import Scene
 
 
-def camera_for(points: np.ndarray, azimuth: float = 125.0, elevation: float = -12.0
+def camera_for(points: np.ndarray, azimuth: float = 125.0, elevation: float = -12.0,
+               distance: float | None = None, per_extent: float = 1.35, least: float = 0.2,
                ) -> mujoco.MjvCamera:
-    """A free camera framing every point of `points (..., 3)` [m], MuJoCo world."""
+    """A free camera looking at the centre of `points (..., 3)` [m, MuJoCo world] from the
+    given angles [deg], at `distance` or `per_extent` times their largest extent (at least
+    `least` [m]). Proportional to the extent: a fixed margin left the 0.5 m OP3 small."""
     pts = np.asarray(points).reshape(-1, 3)
     lo, hi = pts.min(0), pts.max(0)
     cam = mujoco.MjvCamera()
     cam.type = mujoco.mjtCamera.mjCAMERA_FREE
     cam.lookat[:] = (lo + hi) / 2
     cam.azimuth, cam.elevation = azimuth, elevation
-    # Proportional to the extent only: a fixed margin left the 0.5 m OP3 small in frame.
-    cam.distance = max(1.35 * float(np.max(hi - lo)), 0.2)
+    cam.distance = distance or max(per_extent * float(np.max(hi - lo)), least)
     return cam
+
+
+def tile(images: list[np.ndarray], cols: int = 4) -> np.ndarray:
+    """Images (H, W, 3) of one size tiled row by row, `cols` across, blanks after the last."""
+    cols = min(cols, len(images))
+    rows = -(-len(images) // cols)
+    cells = list(images) + [np.zeros_like(images[0])] * (rows * cols - len(images))
+    return np.concatenate([np.concatenate(cells[r * cols:(r + 1) * cols], 1) for r in range(rows)], 0)
 
 
 def scene_points(scene: Scene, qpos: np.ndarray, actor: np.ndarray | None) -> np.ndarray:

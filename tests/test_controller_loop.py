@@ -294,11 +294,16 @@ def test_sigterm_stops_reactor_run_cleanly_with_torque_off(tmp_path, clip):
     import sys
     import time
 
-    report = tmp_path / "run.json"
+    report, recording = tmp_path / "run.json", tmp_path / "run.jsonl"
     p = subprocess.Popen([sys.executable, "-m", "controller.cli", "run", "--source", clip, "--robot", "op3",
-                          "--sink", "sim", "--loop", "--seconds", "60", "--report", str(report)],
+                          "--sink", "sim", "--loop", "--seconds", "60", "--report", str(report),
+                          "--record", str(recording)],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
-    time.sleep(8)  # model worker loaded, loop running
+    # the loop commands only once the worker has said it is ready: wait for the first command
+    deadline = time.monotonic() + 120
+    while '"kind":"command"' not in (recording.read_text() if recording.exists() else ""):
+        assert p.poll() is None and time.monotonic() < deadline, p.stderr.read() if p.poll() is not None else ""
+        time.sleep(0.1)
     os.killpg(p.pid, signal.SIGTERM)
     out, err = p.communicate(timeout=60)
     assert p.returncode == 0, err[-2000:]

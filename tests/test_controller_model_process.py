@@ -82,13 +82,24 @@ def test_worker_gives_exactly_the_in_process_stage_frames(actor, inline_stage):
 
 
 def test_a_session_records_the_same_reaction_with_the_worker_and_in_process(tmp_path):
+    _same_reaction_both_ways(tmp_path, KEYS[:1])
+
+
+@pytest.mark.slow
+def test_every_demo_clip_gets_the_same_reaction_with_the_worker_and_in_process(tmp_path):
+    from controller.data import DEMO_KEYS
+
+    _same_reaction_both_ways(tmp_path, list(DEMO_KEYS))  # three clips streamed back to back
+
+
+def _same_reaction_both_ways(tmp_path, keys):
     from controller.session import SessionOptions, run_session
     from controller.sinks.recorder import read_recording
 
     reps, recs = {}, {}
     for mode in (True, False):
         rec = tmp_path / f"{mode}.jsonl"
-        o = SessionOptions(source=CLIP, keys=KEYS[:1], robot="op3", fast=True, record=str(rec),
+        o = SessionOptions(source=CLIP, keys=keys, robot="op3", fast=True, record=str(rec),
                            model_process=mode)
         reps[mode], _ = run_session(o)
         recs[mode] = read_recording(rec)

@@ -49,6 +49,24 @@ def test_dynamixel_reads_only_the_error_root_of_marrs():
         assert {m for m in modules if m.split(".")[0] == "marrs"} <= {"marrs.errors"}, path
 
 
+def test_only_the_command_line_imports_the_command_line():
+    # controller/cli/ is parse -> call -> print over the packages; nothing calls back into it
+    bad = [str(p.relative_to(ROOT)) for package in ALLOWED for p in (ROOT / package).rglob("*.py")
+           if "cli" not in p.relative_to(ROOT).parts[:2] and any(
+               m == "controller.cli" or m.startswith("controller.cli.") for m in _modules(p))]
+    assert not bad, f"modules importing controller.cli: {bad}"
+
+
+def _modules(path: Path) -> set[str]:
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            out |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            out.add(node.module)
+    return out
+
+
 def test_the_bus_driver_never_imports_sim():
     # only the helpers that start a virtual chain (testing.py, bench.py) may
     emulator_users = {"testing.py", "bench.py"}
@@ -76,12 +94,12 @@ _WITHOUT_SIM = textwrap.dedent("""
     from controller.cli import main
     from dynamixel import ServoRecord, ServoTable
 
-    found = scan_port(port, 2_000_000, None, latency_ms=5.0)
+    found = scan_port(port, 2_000_000, None)  # the SDK's 16 ms latency timer: room on a busy machine
     table = ServoTable(ServoRecord(f"j{i}", i, "XM430-W350", 1, 0.0, -1.0, 1.0) for i in (1, 2, 3))
-    with DynamixelBus(port, 2_000_000, table, latency_ms=5.0) as bus:
+    with DynamixelBus(port, 2_000_000, table) as bus:
         models = bus.check_models()
         state = bus.read_state()
-    status = main(["bus", "scan", "--port", port, "--ids", "1-4", "--latency-ms", "5"])
+    status = main(["bus", "scan", "--port", port, "--ids", "1-4"])
     print(json.dumps({"found": found, "models": models, "position": state.position.tolist(),
                       "scan_status": status,
                       "sim_loaded": sorted(m for m in sys.modules if m == "sim" or m.startswith("sim."))}))

@@ -55,21 +55,15 @@ def test_unknown_robot_lists_the_known_ones():
         assert name in str(e.value)
 
 
-def test_body_map_naming_a_missing_body_fails_with_the_name(tmp_path):
+@pytest.mark.parametrize(("frame", "field", "value", "match"), [
+    (4, "frame", "l_wing_link", "l_wing_link"),  # a body the MJCF lacks
+    (1, "human", "tail", "'tail'"),  # a joint SMPL-X lacks
+])
+def test_body_map_naming_a_missing_body_or_joint_fails_with_the_name(tmp_path, frame, field, value, match):
     folder = tmp_path / "op3"
     shutil.copytree(load_robot("op3").folder, folder)
     raw = json.loads((folder / "body_map.json").read_text())
-    raw["frames"][4]["frame"] = "l_wing_link"
+    raw["frames"][frame][field] = value
     (folder / "body_map.json").write_text(json.dumps(raw))
-    with pytest.raises(RetargetError, match="l_wing_link"):
-        load_robot("op3", folder=folder)
-
-
-def test_body_map_naming_an_unknown_human_joint_fails(tmp_path):
-    folder = tmp_path / "op3"
-    shutil.copytree(load_robot("op3").folder, folder)
-    raw = json.loads((folder / "body_map.json").read_text())
-    raw["frames"][1]["human"] = "tail"
-    (folder / "body_map.json").write_text(json.dumps(raw))
-    with pytest.raises(RetargetError, match="'tail'"):
+    with pytest.raises(RetargetError, match=match):
         load_robot("op3", folder=folder)

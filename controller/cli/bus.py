@@ -150,12 +150,9 @@ def _no_emulator(a) -> int:
 
 def _bench(a) -> int:
     from controller.bus.bench import run_bench
+    from controller.cli.report import print_json
 
     bauds = tuple(int(b) for b in a.bauds.split(",") if b.strip())
     report = run_bench(bauds, a.servos, a.seconds, a.runs, a.return_delay, a.latency_ms)
-    text = json.dumps(report, indent=2)
-    print(text)
-    if a.out:
-        with open(a.out, "w") as f:
-            f.write(text + "\n")
+    print_json(report, a.out)
     return 0

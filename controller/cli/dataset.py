@@ -93,11 +93,12 @@ def _info(args: argparse.Namespace) -> int:
 
 
 def _sheet(args: argparse.Namespace) -> int:
-    import imageio.v2 as imageio
+    from PIL import Image
 
-    from controller.cli.view import contact_sheet, frame_size
+    from controller.cli.view import frame_size
+    from sim.clip_video import contact_sheet
 
-    imageio.imwrite(args.out, contact_sheet(Path(args.file), args.at, *frame_size(args.cell, "--cell")))
+    Image.fromarray(contact_sheet(Path(args.file), args.at, *frame_size(args.cell, "--cell"))).save(args.out)
     print(f"wrote {args.out}")
     return 0
 

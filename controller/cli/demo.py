@@ -17,14 +17,11 @@ backed by the simulation (the OP3, in real time).
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 
 from controller.cli import loop_options
-
-DEMO_CLIP = Path(__file__).resolve().parents[1] / "data" / "demo_actor.h5"
-DEMO_KEYS = ["S001C001P005R143A023", "S001C001P005R019A058", "S001C001P005R121A050"]
+from controller.data import DEMO_CLIP, DEMO_KEYS
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -49,23 +46,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def actor_skeleton(path: str, key: str):
-    """The bundled clip's actor skeleton (recorded in the file), else None."""
-    import h5py
-    import numpy as np
-
-    from marrs.skeleton import Skeleton
-
-    with h5py.File(path, "r") as f:
-        doc = f.attrs.get("skeletons")
-    if doc is None:
-        return None
-    sk = json.loads(doc).get(key)
-    return Skeleton(offsets=np.asarray(sk["actor"])) if sk else None
-
-
 def run(args: argparse.Namespace) -> int:
-    from controller.session import SessionOptions, dump, run_session
+    from controller.cli.report import write_json
+    from controller.session import SessionOptions, run_session
+    from marrs.data.clips import ClipSkeletons
     from marrs.data.regennet import list_keys
     from marrs.hardware import describe
 
@@ -81,11 +65,11 @@ def run(args: argparse.Namespace) -> int:
                           record=str(out.with_suffix(".jsonl")), video=str(out),
                           width=args.width, height=args.height, video_every=args.every,
                           video_fast=True,
-                          actor_skeleton=actor_skeleton(args.clip, keys[0]))
+                          actor_skeleton=ClipSkeletons(args.clip)(keys[0])[0])
     report, _ = run_session(opts)
     report = {"demo": "reactor demo" + (" --bus" if args.bus else ""), "clip": args.clip, "keys": keys,
               "hardware": describe(), **report, "wall_s": round(time.perf_counter() - t0, 2)}
-    dump(report, out.with_suffix(".json"))
+    write_json(report, out.with_suffix(".json"))
     lat, st = report["latency_ms"] or {}, report["stages_ms"]
     sink = report["sinks"][0]
     print(f"reactor demo: {robot} via {sink['sink']}, model {report['model']['path']}"

@@ -11,9 +11,9 @@ DEFAULT_MODEL = str(Path(__file__).resolve().parents[2] / "marrs" / "weights" / 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("generate", help="generate a reactor for an actor clip with a MARRS model",
                        description="Read the actor of a clip (a ReGenNet-layout HDF5: actor channels "
-                                   "0:3, or a .npy of shape [T, 56, 3]), generate the reactor, write "
+                                   "0:3, or a .npy/.npz of shape [T, 56, 3] or [T, 56, 6]), generate the reactor, write "
                                    "both persons as one clip [T, 56, 6] to --out, and optionally a video.")
-    p.add_argument("--actor", required=True, help="HDF5 file (ReGenNet layout) or .npy [T, 56, 3]")
+    p.add_argument("--actor", required=True, help="HDF5 file (ReGenNet layout) or .npy/.npz [T, 56, 3|6] (its actor)")
     which = p.add_mutually_exclusive_group()
     which.add_argument("--key", help="clip key in the HDF5 file")
     which.add_argument("--index", type=int, default=0, help="clip index in key order (default: 0)")
@@ -32,34 +32,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _read_actor(args: argparse.Namespace):
-    import numpy as np
-
-    from marrs.data.regennet import list_keys, read_clip
-    from marrs.errors import DataError
-
-    path = Path(args.actor)
-    if path.suffix == ".npy":
-        return path.stem, np.load(path)
-    keys = list_keys(path)
-    key = args.key
-    if key is None:
-        if not 0 <= args.index < len(keys):
-            raise DataError(f"{path}: --index {args.index} out of range; the file has {len(keys)} clips")
-        key = keys[args.index]
-    return key, read_clip(path, key).actor
-
-
 def run(args: argparse.Namespace) -> int:
     import numpy as np
     import torch
 
+    from marrs.data.clips import ClipSkeletons, load_motion
     from marrs.data.regennet import Clip, write_clips
     from marrs.model import checkpoint
     from marrs.model.sampling import generate
     from marrs.model.streaming import StreamingReactor
 
-    key, actor = _read_actor(args)
+    key, actor, _ = load_motion(args.actor, args.key, args.index)
     model, _ = checkpoint.load(args.model, device=args.device)
     over = dict(method=args.method, steps=args.steps, temperature=args.temperature)
     if args.mode == "stream":
@@ -77,19 +60,8 @@ def run(args: argparse.Namespace) -> int:
     write_clips(out, [clip], attrs={"model": str(args.model), "mode": args.mode, "seed": str(args.seed)})
     print(f"wrote {out} ({len(actor)} frames, {key}, model {model.cfg.name}, {args.mode})")
     if args.video:
-        render = _renderer()
-        render(clip, Path(args.actor).parent, Path(args.video))
+        from sim.clip_video import render_clips
+
+        render_clips([(clip, *ClipSkeletons(args.actor)(key))], Path(args.video))
         print(f"wrote {args.video}")
     return 0
-
-
-def _renderer():
-    from marrs.errors import ReactorError
-
-    try:
-        from controller.cli.view import render_clip
-    except ImportError as e:
-        raise ReactorError(f"--video needs the `reactor view` renderer (controller.cli.view), which "
-                           f"cannot be imported here ({e}); write the clip without --video and "
-                           f"render it later with `reactor view FILE`") from None
-    return render_clip

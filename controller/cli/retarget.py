@@ -20,7 +20,7 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         "retarget", help="retarget a clip's reactor onto a robot, simulate it, write a video",
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("clip", help="ReGenNet HDF5 file (.h5, with --key) or a .npy [T,56,6|3] array")
+    p.add_argument("clip", help="ReGenNet HDF5 file (.h5, with --key) or a .npy/.npz [T,56,6|3] array (one person: retarget it)")
     p.add_argument("--robot", default="op3", help="robot name (op3, humanoid)")
     p.add_argument("--key", help="clip key in the HDF5 file (default: the first)")
     p.add_argument("--person", choices=("reactor", "actor"), default="reactor",
@@ -45,76 +45,27 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def load_people(path: str, key: str | None):
-    """(name, person (T,56,3), other (T,56,3) | None) from an HDF5 clip or a .npy array."""
-    import numpy as np
-
-    from controller.errors import ControllerError
-
-    p = Path(path)
-    if p.suffix in (".h5", ".hdf5"):
-        from marrs.data.regennet import list_keys, read_clip
-
-        key = key or list_keys(p)[0]
-        clip = read_clip(p, key)
-        return key, clip.actor, clip.reactor
-    if p.suffix == ".npy":
-        a = np.load(p)
-        if a.ndim == 3 and a.shape[1:] == (56, 6):
-            return p.stem, a[..., 0:3], a[..., 3:6]
-        if a.ndim == 3 and a.shape[1:] == (56, 3):
-            return p.stem, None, a
-        raise ControllerError(f"{p}: array of shape {a.shape}; expected [T, 56, 6] or [T, 56, 3]")
-    raise ControllerError(f"{p}: unknown clip format {p.suffix!r}; use .h5 or .npy")
-
-
-def subject_skeletons(path: str, key: str):
-    """(actor, reactor) Skeletons of a clip when the dataset's manifest beside `path` knows
-    its subjects (the synthetic dataset); (None, None) otherwise (the default skeleton)."""
-    p = Path(path)
-    if p.suffix not in (".h5", ".hdf5"):
-        return None, None
-    from marrs.synth.dataset import load_manifest
-    from marrs.synth.dataset import subject_skeletons as skeletons
-
-    manifest = load_manifest(p.parent)
-    if not manifest or key not in manifest.get("clips", {}):
-        return None, None
-    return skeletons(manifest, key)
-
-
-def write_trajectory(stem: Path, robot, traj) -> tuple[Path, Path]:
-    import numpy as np
-
-    npz = Path(f"{stem}.npz")
-    np.savez(npz, q=traj.q.astype(np.float32), root_pos=traj.root_pos.astype(np.float32),
-             root_quat=traj.root_quat.astype(np.float32), joint_names=np.array(robot.joint_names),
-             fps=traj.fps, robot=robot.name)
-    csv = Path(f"{stem}.csv")
-    t = np.arange(len(traj.q)) / traj.fps
-    cols = ["time", *robot.joint_names, "root_x", "root_y", "root_z",
-            "root_qw", "root_qx", "root_qy", "root_qz"]
-    data = np.column_stack([t, traj.q, traj.root_pos, traj.root_quat])
-    np.savetxt(csv, data, delimiter=",", header=",".join(cols), comments="", fmt="%.6f")
-    return npz, csv
-
-
 def run(args) -> int:
-
+    from marrs.data.clips import ClipSkeletons, load_motion
     from retarget.ik import IKConfig
     from retarget.quality import evaluate
     from retarget.retargeter import ROBOT_FILTER, RetargetConfig, Retargeter
     from retarget.robots import load_robot
+    from retarget.trajectory import write_trajectory
     from sim import render
     from sim.scene import build_scene, place_actor
     from sim.simulate import SimConfig, simulate
 
-    name, actor, reactor = load_people(args.clip, args.key)
-    person, other = (reactor, actor) if args.person == "reactor" else (actor, reactor)
+    name, actor, reactor = load_motion(args.clip, args.key)
     # The subjects' own skeletons (height, proportions) when the dataset records them:
     # scaling by the default 1.70 m body floats a tall subject's robot off the floor.
-    skel_a, skel_r = subject_skeletons(args.clip, name)
-    skel_p, skel_o = (skel_r, skel_a) if args.person == "reactor" else (skel_a, skel_r)
+    skel_a, skel_r = ClipSkeletons(args.clip)(name)
+    if reactor is None:  # a single-person file: that person, alone
+        person, other, skel_p, skel_o = actor, None, skel_a, None
+    elif args.person == "reactor":
+        person, other, skel_p, skel_o = reactor, actor, skel_r, skel_a
+    else:
+        person, other, skel_p, skel_o = actor, reactor, skel_a, skel_r
     robot = load_robot(args.robot)
     config = RetargetConfig(method=args.method, fps=args.fps,
                             ik=IKConfig(collision_avoidance=args.collisions),

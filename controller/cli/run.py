@@ -15,7 +15,6 @@ Prints the session report as JSON at the end.
 from __future__ import annotations
 
 import argparse
-import json
 
 from controller.cli import loop_options
 
@@ -60,8 +59,9 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
+    from controller.cli.report import print_json
     from controller.safety import SafetyConfig
-    from controller.session import SessionOptions, dump, run_session
+    from controller.session import SessionOptions, run_session
     from controller.watchdog import WatchdogConfig
 
     opts = SessionOptions(
@@ -73,8 +73,6 @@ def run(args) -> int:
         safety=SafetyConfig(max_velocity=args.max_velocity, max_acceleration=args.max_acceleration),
         watchdog=WatchdogConfig(timeout=args.watchdog_ms / 1e3))
     report, _ = run_session(opts)
-    print(json.dumps(report, indent=1, default=float))
-    if args.report:
-        dump(report, args.report)
+    print_json(report, args.report)
     stopped = report["stopped_by"] or ""
     return 3 if stopped.startswith("estop") and stopped != "estop: signal SIGTERM" else 0

@@ -12,7 +12,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         description="Render one interaction clip of a ReGenNet-layout HDF5 file: the actor in blue, "
                     "the reactor in red (as in the paper), through forward kinematics on the "
                     "project's rest skeleton (subject sizes from manifest.json when the file is ours).")
-    p.add_argument("file", help="HDF5 file in the ReGenNet layout")
+    p.add_argument("file", help="HDF5 file in the ReGenNet layout, or a .npy/.npz [T, 56, 6]")
     which = p.add_mutually_exclusive_group()
     which.add_argument("--key", help="clip key, e.g. S001C001P003R001A058")
     which.add_argument("--index", type=int, default=0, help="clip index in key order (default: 0)")
@@ -26,20 +26,18 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from marrs.data.regennet import list_keys, read_clip
+    from marrs.data.clips import ClipSkeletons, load_motion
+    from marrs.data.regennet import Clip
     from marrs.errors import DataError
+    from sim.clip_video import render_clips
 
-    keys = list_keys(args.file)
-    if args.key is None:
-        if not 0 <= args.index < len(keys):
-            raise DataError(f"{args.file}: --index {args.index} out of range; the file has {len(keys)} clips")
-        key = keys[args.index]
-    else:
-        key = args.key
-    clip = read_clip(args.file, key)
-    out = Path(args.out or f"{key}.mp4")
     w, h = frame_size(args.size)
-    render_clip(clip, Path(args.file).parent, out, args.view, args.azimuth, args.elevation, w, h)
+    key, actor, reactor = load_motion(args.file, args.key, args.index)
+    if reactor is None:
+        raise DataError(f"{args.file}: one person only; `reactor view` draws an actor and a reactor")
+    clip = Clip(key, actor, reactor)
+    out = Path(args.out or f"{key}.mp4")
+    render_clips([(clip, *ClipSkeletons(args.file)(key))], out, args.view, args.azimuth, args.elevation, w, h)
     print(f"wrote {out} ({clip.frames} frames, {key})")
     return 0
 
@@ -53,90 +51,3 @@ def frame_size(text: str, option: str = "--size") -> tuple[int, int]:
     if w < 16 or h < 16:
         raise SystemExit(f"reactor: {option} {text!r} is too small; use at least 16x16")
     return w, h
-
-
-def render_clip(clip, data_dir: Path, out: Path, view: str = "side", azimuth=None, elevation=None,
-                width: int = 640, height: int = 480) -> Path:
-    """Render one clip; subject skeletons come from manifest.json in `data_dir` if present."""
-    from marrs.synth.dataset import load_manifest, subject_skeletons
-
-    manifest = load_manifest(data_dir)
-    skels = (subject_skeletons(manifest, clip.key) if manifest and clip.key in manifest["clips"]
-             else (None, None))
-    return render_clip_with([(clip, *skels)], out, view, azimuth, elevation, width, height)
-
-
-def render_clip_with(clips, out: Path, view: str = "side", azimuth=None, elevation=None,
-                     width: int = 640, height: int = 480, sheet: Path | None = None) -> Path:
-    """Render clips [(clip, actor skeleton or None, reactor skeleton or None), ...] one
-    after another into one video; `sheet` also saves a PNG with the middle frame of each."""
-    import numpy as np
-
-    from marrs.kinematics import forward_kinematics
-    from retarget.frames import positions_to_mujoco
-    from sim.people import ACTOR_RGBA, REACTOR_RGBA, render_people, view_angles
-    from sim.render import write_video
-
-    middles = []
-
-    def frames():
-        for clip, sa, sr in clips:
-            pa = positions_to_mujoco(forward_kinematics(clip.actor, sa).positions)
-            pr = positions_to_mujoco(forward_kinematics(clip.reactor, sr).positions)
-            az, el = view_angles(pa, pr, view)
-            for t, f in enumerate(render_people([(pa, ACTOR_RGBA), (pr, REACTOR_RGBA)], width, height,
-                                                azimuth=az if azimuth is None else azimuth,
-                                                elevation=el if elevation is None else elevation)):
-                if t == int(clip.frames * 0.55):
-                    middles.append(f)
-                yield f
-
-    write_video(out, frames())
-    if sheet is not None and middles:
-        import imageio.v2 as imageio
-
-        cols = min(4, len(middles))
-        rows = -(-len(middles) // cols)
-        blank = np.zeros_like(middles[0])
-        cells = middles + [blank] * (rows * cols - len(middles))
-        grid = np.concatenate([np.concatenate(cells[r * cols:(r + 1) * cols], 1) for r in range(rows)], 0)
-        imageio.imwrite(sheet, grid)
-    return out
-
-
-def contact_sheet(path: Path, at: float = 0.55, width: int = 400, height: int = 300, cols: int = 4):
-    """One frame (at fraction `at` of the clip) of the first clip of each label in `path`,
-    tiled into an image (H, W, 3) with the class name over each frame."""
-    import numpy as np
-    from PIL import Image, ImageDraw
-
-    from marrs.data.labels import key_style, label_name, parse_label
-    from marrs.data.regennet import list_keys, read_clip
-    from marrs.kinematics import forward_kinematics
-    from marrs.synth.dataset import load_manifest, subject_skeletons
-    from retarget.frames import positions_to_mujoco
-    from sim.people import ACTOR_RGBA, REACTOR_RGBA, render_people, view_angles
-
-    manifest = load_manifest(path.parent)
-    first: dict[int, str] = {}
-    for key in list_keys(path):
-        first.setdefault(parse_label(key), key)
-    cells = []
-    for label, key in sorted(first.items()):
-        clip = read_clip(path, key)
-        sa, sr = subject_skeletons(manifest, key) if manifest and key in manifest["clips"] else (None, None)
-        t = min(int(clip.frames * at), clip.frames - 1)
-        pa = positions_to_mujoco(forward_kinematics(clip.actor, sa).positions)
-        pr = positions_to_mujoco(forward_kinematics(clip.reactor, sr).positions)
-        az, el = view_angles(pa, pr, "side")
-        img = next(render_people([(pa[t:t + 1], ACTOR_RGBA), (pr[t:t + 1], REACTOR_RGBA)], width, height,
-                                 azimuth=az, elevation=el))
-        name = manifest["clips"][key]["action"] if manifest and key in manifest["clips"] \
-            else label_name(label, key_style(key))
-        pil = Image.fromarray(img)
-        ImageDraw.Draw(pil).text((8, 6), f"{name} ({key[-4:]})", fill=(255, 255, 255))
-        cells.append(np.asarray(pil))
-    cols = min(cols, len(cells))
-    rows = -(-len(cells) // cols)
-    cells += [np.zeros_like(cells[0])] * (rows * cols - len(cells))
-    return np.concatenate([np.concatenate(cells[r * cols:(r + 1) * cols], 1) for r in range(rows)], 0)

@@ -14,39 +14,26 @@ from controller.errors import ControllerError
 from controller.sinks.recorder import read_recording
 from controller.sources.frame import Packet, check_pose
 from controller.sources.sequencer import ActorFrame, Sequencer
-from marrs.data.regennet import list_keys, read_clip
-from marrs.skeleton import N_ROWS
+from marrs.data.clips import SUFFIXES, load_motion
 
 
 def load_actor(path: str | Path, keys: list[str] | None = None) -> tuple[np.ndarray, list[tuple[str, int]]]:
-    """Actor frames (T, 56, 3) float32 of a clip file and its parts [(key, frames)]; several
-    HDF5 keys are played one after the other."""
+    """Actor frames (T, 56, 3) float32 of a clip file (marrs.data.clips) or a recording, and
+    its parts [(key, frames)]; several HDF5 keys are played one after the other."""
     p = Path(path)
-    if not p.exists():
-        raise ControllerError(f"{p}: no such clip file")
-    suf = p.suffix.lower()
-    if suf in (".h5", ".hdf5"):
-        keys = keys or list_keys(p)[:1]
-        clips = [read_clip(p, k).actor for k in keys]
-        return np.concatenate(clips).astype(np.float32), [(k, len(c)) for k, c in zip(keys, clips, strict=True)]
-    if suf in (".npz", ".npy"):
-        data = np.load(p)
-        if suf == ".npz":
-            name = "actor" if "actor" in data.files else data.files[0]
-            a = data[name]
-        else:
-            a = data
-        if a.ndim == 3 and a.shape[1:] == (N_ROWS, 6):
-            a = a[..., 0:3]
-        if a.ndim != 3 or a.shape[1:] != (N_ROWS, 3):
-            raise ControllerError(f"{p}: array of shape {a.shape}; expected [T, 56, 3] or [T, 56, 6]")
-        return a.astype(np.float32), [(p.stem, len(a))]
-    if suf == ".jsonl" or p.name.endswith(".rec"):
+    if p.suffix.lower() == ".jsonl" or p.name.endswith(".rec"):
+        if not p.exists():
+            raise ControllerError(f"{p}: no such clip file")
         a = read_recording(p).actor
         if not len(a):
             raise ControllerError(f"{p}: the recording holds no actor frames")
         return a, [(p.stem, len(a))]
-    raise ControllerError(f"{p}: unknown clip format {suf!r}; use .h5, .npz, .npy or a recording (.jsonl)")
+    if p.suffix.lower() not in SUFFIXES:
+        raise ControllerError(f"{p}: unknown clip format {p.suffix!r}; use {', '.join(SUFFIXES)} "
+                              "or a recording (.jsonl)")
+    motions = [load_motion(p, k) for k in keys] if keys else [load_motion(p)]
+    return (np.concatenate([m.actor for m in motions]).astype(np.float32),
+            [(m.name, len(m.actor)) for m in motions])
 
 
 class FileSource:

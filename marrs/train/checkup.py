@@ -46,11 +46,13 @@ def class_checks(model: MARRS, test_file: str | Path, per_class: int = 5, seed: 
     check, how many real ones do, how many of the VAE's reconstructions of the real ones,
     and how many a frozen reactor does (the real reactor's first frame held still: what a
     check grants for doing nothing)."""
+    from marrs.data.clips import ClipSkeletons
     from marrs.synth.checks import check
-    from marrs.synth.dataset import load_manifest, subject_skeletons
+    from marrs.synth.dataset import load_manifest
 
     test_file = Path(test_file)
     manifest = load_manifest(test_file.parent)
+    skeletons = ClipSkeletons(test_file)
     if manifest is None:
         return {}
     names = {c["label"]: c["name"] for c in manifest["classes"]}
@@ -63,8 +65,7 @@ def class_checks(model: MARRS, test_file: str | Path, per_class: int = 5, seed: 
     out: dict[str, Any] = {}
     for i, clip in enumerate(iter_clips(test_file, keys)):
         name = names[clip.label]
-        sa, sr = (subject_skeletons(manifest, clip.key) if clip.key in manifest["clips"]
-                  else (None, None))
+        sa, sr = skeletons(clip.key)
         gen = stream_clip(model, clip.actor, seed + i)
         frozen = np.repeat(clip.reactor[:1], len(clip.reactor), 0)
         row = out.setdefault(name, {"clips": 0, "generated": 0, "real": 0, "reconstructed": 0, "frozen": 0})

@@ -1,0 +1,71 @@
+"""A clip's two persons on video (actor blue, reactor red, as in the paper) and a contact
+sheet of a file's classes: forward kinematics on each subject's skeleton (the default
+rest skeleton where the file does not know its subjects), drawn by sim.people."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from PIL import Image, ImageDraw
+
+from marrs.data.clips import ClipSkeletons
+from marrs.data.labels import key_style, label_name, parse_label
+from marrs.data.regennet import Clip, list_keys, read_clip
+from marrs.kinematics import forward_kinematics
+from marrs.skeleton import Skeleton
+from retarget.frames import positions_to_mujoco
+from sim.people import ACTOR_RGBA, REACTOR_RGBA, render_people, view_angles
+from sim.render import tile, write_video
+
+
+def _pair(clip: Clip, actor_skeleton: Skeleton | None, reactor_skeleton: Skeleton | None):
+    """Joint positions (T, 55, 3) of both persons in MuJoCo's z-up world."""
+    return (positions_to_mujoco(forward_kinematics(clip.actor, actor_skeleton).positions),
+            positions_to_mujoco(forward_kinematics(clip.reactor, reactor_skeleton).positions))
+
+
+def render_clips(clips: list[tuple[Clip, Skeleton | None, Skeleton | None]], out: Path, view: str = "side",
+                 azimuth: float | None = None, elevation: float | None = None, width: int = 640,
+                 height: int = 480, sheet: Path | None = None) -> Path:
+    """Clips [(clip, actor skeleton or None, reactor skeleton or None), ...] one after
+    another into one video; `sheet` also saves a PNG with the middle frame of each."""
+    middles = []
+
+    def frames():
+        for clip, sa, sr in clips:
+            pa, pr = _pair(clip, sa, sr)
+            az, el = view_angles(pa, pr, view)
+            for t, f in enumerate(render_people([(pa, ACTOR_RGBA), (pr, REACTOR_RGBA)], width, height,
+                                                azimuth=az if azimuth is None else azimuth,
+                                                elevation=el if elevation is None else elevation)):
+                if t == int(clip.frames * 0.55):
+                    middles.append(f)
+                yield f
+
+    write_video(out, frames())
+    if sheet is not None and middles:
+        Image.fromarray(tile(middles, 4)).save(sheet)
+    return out
+
+
+def contact_sheet(path: Path, at: float = 0.55, width: int = 400, height: int = 300, cols: int = 4):
+    """One frame (at fraction `at` of the clip) of the first clip of each label in `path`,
+    tiled into an image (H, W, 3) with the class name over each frame."""
+    skeletons = ClipSkeletons(path)
+    first: dict[int, str] = {}
+    for key in list_keys(path):
+        first.setdefault(parse_label(key), key)
+    cells = []
+    for label, key in sorted(first.items()):
+        clip = read_clip(path, key)
+        t = min(int(clip.frames * at), clip.frames - 1)
+        pa, pr = _pair(clip, *skeletons(key))
+        az, el = view_angles(pa, pr, "side")
+        img = next(render_people([(pa[t:t + 1], ACTOR_RGBA), (pr[t:t + 1], REACTOR_RGBA)], width, height,
+                                 azimuth=az, elevation=el))
+        name = skeletons.action(key) or label_name(label, key_style(key))
+        pil = Image.fromarray(img)
+        ImageDraw.Draw(pil).text((8, 6), f"{name} ({key[-4:]})", fill=(255, 255, 255))
+        cells.append(np.asarray(pil))
+    return tile(cells, cols)

@@ -1,0 +1,67 @@
+"""The one clip loader every command reads through, and the one skeleton finder."""
+
+import numpy as np
+import pytest
+
+from marrs.data.clips import ClipSkeletons, load_motion
+from marrs.data.regennet import list_keys, read_clip
+from marrs.errors import DataError
+
+DEMO = "controller/data/demo_actor.h5"
+
+
+def test_hdf5_by_key_and_by_index():
+    keys = list_keys(DEMO)
+    m = load_motion(DEMO, index=1)
+    assert m.name == keys[1] and m.actor.shape[1:] == (56, 3) and m.reactor.shape == m.actor.shape
+    assert np.array_equal(load_motion(DEMO, keys[1]).actor, read_clip(DEMO, keys[1]).actor)
+    with pytest.raises(DataError, match=rf"clip index 7 out of range; the file has {len(keys)} clips"):
+        load_motion(DEMO, index=7)
+
+
+def test_arrays_of_one_or_two_persons(tmp_path):
+    clip = read_clip(DEMO, list_keys(DEMO)[0]).stacked()
+    np.save(tmp_path / "two.npy", clip)
+    np.save(tmp_path / "one.npy", clip[..., 3:6])
+    np.savez(tmp_path / "two.npz", actor=clip)
+    two, one, npz = (load_motion(tmp_path / n) for n in ("two.npy", "one.npy", "two.npz"))
+    assert np.array_equal(two.actor, clip[..., 0:3]) and np.array_equal(two.reactor, clip[..., 3:6])
+    assert one.reactor is None and np.array_equal(one.actor, clip[..., 3:6]) and one.name == "one"
+    assert np.array_equal(npz.actor, two.actor) and npz.actor.dtype == np.float32
+
+
+@pytest.mark.parametrize(
+    ("array", "msg"),
+    [
+        (np.zeros((10, 55, 6), np.float32), r"shape \(10, 55, 6\); expected \[T, 56, 6\].*a single person is \[T, 56, 3\]"),
+        (np.zeros((10, 56, 4), np.float32), r"shape \(10, 56, 4\)"),
+        (np.zeros((0, 56, 6), np.float32), "has no frames"),
+        (np.full((4, 56, 3), np.nan, np.float32), "non-finite value at frame 0"),
+        (np.zeros((4, 56, 6), np.int32), "dtype int32; expected float32"),
+    ],
+)
+def test_bad_arrays_name_the_file_and_what_was_expected(tmp_path, array, msg):
+    path = tmp_path / "bad.npy"
+    np.save(path, array)
+    with pytest.raises(DataError, match=msg) as e:
+        load_motion(path)
+    assert str(path) in str(e.value)
+
+
+def test_bad_files(tmp_path):
+    (tmp_path / "cut.npy").write_bytes(np.lib.format.magic(1, 0) + b"\x10\x00{'descr'")
+    with pytest.raises(DataError, match="cut.npy: not a readable NumPy file"):
+        load_motion(tmp_path / "cut.npy")
+    with pytest.raises(DataError, match=r"unknown clip format '\.csv'"):
+        load_motion(tmp_path / "x.csv")
+    with pytest.raises(DataError, match="no such file"):
+        load_motion(tmp_path / "missing.h5")
+
+
+def test_skeletons_embedded_in_the_demo_clip_and_absent_elsewhere(tmp_path):
+    key = list_keys(DEMO)[0]
+    actor, reactor = ClipSkeletons(DEMO)(key)
+    assert actor is not None and reactor is not None and actor.offsets.shape == reactor.offsets.shape
+    assert ClipSkeletons(DEMO)("no-such-key") == (None, None)
+    np.save(tmp_path / "a.npy", np.zeros((4, 56, 6), np.float32))
+    assert ClipSkeletons(tmp_path / "a.npy")("a") == (None, None)
