@@ -59,8 +59,8 @@ class ReactionLoop:
         self.recorder, self.placer = recorder, placer
         self.config = config or LoopConfig()
         self.period = 1.0 / self.config.fps
-        self.delay = reactor.r - 1  # frames between an actor frame and its answer
-        self.latency_target = self.config.latency_target or reactor.r * self.period + 0.020
+        self.delay = reactor.lag  # frames between an actor frame and its answer (the model's)
+        self.latency_target = self.config.latency_target or (self.delay + 1) * self.period + 0.020
         self.timings: dict[str, list[float]] = defaultdict(list)
         self.latencies: list[float] = []
         self.events: list[dict] = []
@@ -221,7 +221,8 @@ class ReactionLoop:
             for k, pose in out:
                 self.recorder.reactor(self._arrival.get(k, t) - self.t0, k, pose)
         if (frames or out) and self._last_index is not None:
-            # the newest reactor frame not yet commanded that answers an actor frame r - 1 old
+            # the newest reactor frame not yet commanded whose actor frame is in (r - 1 frames
+            # ago for a same-time model, now for an anticipating one)
             want = self._last_index - self.delay
             k, pose = next(((k, p) for k, p in reversed(self._reactor_frames)
                             if max(self._last_cmd + 1, self._segment_start) <= k <= want), (None, None))

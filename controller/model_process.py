@@ -67,7 +67,7 @@ def _worker(conn, model_path, model_obj, model_trained, size: str, seed: int, th
     try:
         import torch
 
-        from controller.reactor import ModelInfo, ReactorStage, load_model
+        from controller.reactor import ModelInfo, ReactorStage, lag_frames, load_model
 
         try:
             torch.set_num_interop_threads(threads)
@@ -78,7 +78,7 @@ def _worker(conn, model_path, model_obj, model_trained, size: str, seed: int, th
 
             torch.set_num_threads(threads)
             model = model_obj
-            info = ModelInfo("given", model_trained, model.r, count_parameters(model))
+            info = ModelInfo("given", model_trained, model.r, count_parameters(model), lag_frames(model))
         else:
             model, info = load_model(model_path, size=size, seed=seed, threads=threads)
         stage = ReactorStage(model, seed=seed, reanchor=info.trained, untrained=not info.trained)
@@ -147,6 +147,7 @@ class ModelProcess:
         self.info: dict | None = None
         self.realtime: dict | None = None  # the worker's scheduling (controller.realtime)
         self.r: int | None = None
+        self.lag: int | None = None
         self.pid = self.proc.pid
         self._seq = 0
         self._inflight: deque[tuple[int, float, int]] = deque()  # (seq, sent at, frames)
@@ -174,6 +175,7 @@ class ModelProcess:
             self._unexpected(msg)
         self.info, self.realtime = msg[1], msg[3]
         self.r = int(self.info["r"])
+        self.lag = int(self.info["lag"])
         return self.info
 
     # -- the stage surface ---------------------------------------------------------------

@@ -23,6 +23,7 @@ class ModelInfo(NamedTuple):
     trained: bool
     r: int  # frames per token
     parameters: int
+    lag: int  # actor frames after frame k before reactor frame k is out (r - 1; 0 anticipating)
 
 
 def load_model(path: str | Path | None = None, size: str = "nano", seed: int = 0, threads: int = 1):
@@ -35,7 +36,7 @@ def load_model(path: str | Path | None = None, size: str = "nano", seed: int = 0
     p = Path(path) if path is not None else SHIPPED
     if (p / checkpoint.CONFIG).exists() or p.with_name(p.name + ".old").exists():
         model, _ = checkpoint.load(p)
-        info = ModelInfo(str(p), True, model.r, count_parameters(model))
+        info = ModelInfo(str(p), True, model.r, count_parameters(model), lag_frames(model))
     elif path is not None and str(path) != str(SHIPPED):
         from controller.errors import ControllerError
 
@@ -47,8 +48,13 @@ def load_model(path: str | Path | None = None, size: str = "nano", seed: int = 0
               file=sys.stderr)
         torch.manual_seed(seed)
         model = MARRS(model_config(size)).eval()
-        info = ModelInfo(f"random:{size}", False, model.r, count_parameters(model))
+        info = ModelInfo(f"random:{size}", False, model.r, count_parameters(model), lag_frames(model))
     return model, info
+
+
+def lag_frames(model) -> int:
+    """Actor frames that must follow frame k before the model's reactor frame k is out."""
+    return max(0, model.r - 1 - model.generator.lead * model.r)
 
 
 class ReactorStage:
@@ -64,6 +70,7 @@ class ReactorStage:
         self.stream = StreamingReactor(model, seed=seed, reanchor_distance=1.5 if reanchor else None,
                                        **sampling)
         self.r = self.stream.r
+        self.lag = self.stream.lag_frames
         self.start = 0  # actor index of this segment's first frame
         # An untrained model's root flies off and its rotations exceed a turn; so that the
         # rest of the pipeline can still be run and timed, its frames are made retargetable:
@@ -92,8 +99,8 @@ class ReactorStage:
             wrapped = np.remainder(n + np.pi, 2 * np.pi) - np.pi
             out[:, :TRANSL_ROW] = np.where(n > np.pi, rot * wrapped / np.maximum(n, 1e-9), rot)
             out[:, TRANSL_ROW] = self._root
-        # the m frames out are the ones of the tokens completed now, ending at frames_in
-        k0 = self.start + (self.stream.frames_in // self.r) * self.r - len(out)
+        # the m frames out are the stream's latest, ending at frames_out
+        k0 = self.start + self.stream.frames_out - len(out)
         return [(k0 + j, out[j]) for j in range(len(out))]
 
     # -- the loop's stage surface (shared with controller.model_process.ModelProcess) -----

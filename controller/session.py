@@ -83,7 +83,7 @@ def run_session(o: SessionOptions) -> tuple[dict, object]:
 
 
 def _run_with_model(o: SessionOptions, clock, robot, estop: EStop) -> tuple[dict, object]:
-    from controller.reactor import ModelInfo, ReactorStage, load_model
+    from controller.reactor import ModelInfo, ReactorStage, lag_frames, load_model
 
     if o.model_process:
         # started first: it loads the model while this process builds the rest
@@ -102,7 +102,7 @@ def _run_with_model(o: SessionOptions, clock, robot, estop: EStop) -> tuple[dict
 
         torch.set_num_threads(1)  # as load_model: small per-token ops, 2 shared cores
         model = o.model_obj
-        info = ModelInfo("given", o.model_trained, model.r, count_parameters(model))
+        info = ModelInfo("given", o.model_trained, model.r, count_parameters(model), lag_frames(model))
     else:
         model, info = load_model(o.model, seed=o.seed)
     reactor = ReactorStage(model, seed=o.seed, reanchor=info.trained, untrained=not info.trained)

@@ -30,6 +30,10 @@ def _common(p: argparse.ArgumentParser) -> None:
                    help="ablation: 'l2' regresses tokens with an L2 loss instead of the diffusion head")
     p.add_argument("--fuse", default=None, choices=("acf", "concat"),
                    help="ablation: 'concat' = ReGenNet's concatenate fuse instead of ACF")
+    p.add_argument("--condition", default=None, choices=("same", "past"),
+                   help="generator: which actor tokens condition reactor token t: 'same' (<= t, the "
+                        "paper's online model, default) or 'past' (< t: anticipation; the controller "
+                        "then commands reactor frame k once actor frame k is in)")
     p.add_argument("--units", default=None, choices=("body_hands", "whole"),
                    help="ablation: 'whole' = one whole-body unit (no unit division); give it to "
                         "both stages (the VAE changes too)")
@@ -88,7 +92,7 @@ def _config(args: argparse.Namespace, steps: int, batch: int):
                        log_every=args.log_every, val_every=args.val_every,
                        ckpt_every=args.ckpt_every, aum=args.aum,
                        causal=False if args.offline else None, head=args.head, fuse=args.fuse,
-                       units=args.units, pos_weight=args.pos_weight)
+                       condition=args.condition, units=args.units, pos_weight=args.pos_weight)
 
 
 def run(args: argparse.Namespace) -> int:

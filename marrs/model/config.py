@@ -25,9 +25,13 @@ UNITS = ("body", "hands")  # the data's units (features, statistics)
 UNIT_DIVISIONS = {"body_hands": UNITS, "whole": ("whole",)}
 HEADS = ("diffusion", "l2")  # per-token loss: MAR's diffusion loss, or plain L2 regression (Tab. 5)
 FUSES = ("acf", "concat")  # actor -> reactor: ACF, or ReGenNet's concatenate fuse (Tab. 3)
+# Which actor tokens condition reactor token t: those <= t ("same", the paper's online
+# setting), or those < t ("past": anticipation; the reactor's token t is known as soon as
+# the actor's token t - 1 is, so the controller need not wait for the actor's current token).
+CONDITIONS = ("same", "past")
 # Fields added after format 1 was first written, with the value older configs meant.
 ADDED_FIELDS = {"ModelConfig": {"units": "body_hands"},
-                "GeneratorConfig": {"head": "diffusion", "fuse": "acf"},
+                "GeneratorConfig": {"head": "diffusion", "fuse": "acf", "condition": "same"},
                 "VAEConfig": {"pos_weight": 0.0, "linear_path": False},
                 "SamplingConfig": {"blend": False}}
 
@@ -86,6 +90,7 @@ class GeneratorConfig:
     head: str = "diffusion"  # one of HEADS
     fuse: str = "acf"  # one of FUSES
     causal: bool = True  # online: reactor token i sees actor <= i and reactor <= i
+    condition: str = "same"  # one of CONDITIONS: actor tokens <= i ("same") or < i ("past")
     context_tokens: int = 15  # attention window [tokens]; 15 tokens = 60 frames
     prefix_prob: float = 0.5  # share of training masks that are "known prefix, rest masked"
     mask_min: float = 0.7  # MAR's truncated-normal mask ratio: clipped to [mask_min, 1]
@@ -174,12 +179,16 @@ def validate(cfg: ModelConfig) -> None:
     if g.aum not in AUM_MODES:
         raise ConfigError(f"generator.aum {g.aum!r} is not one of: {', '.join(AUM_MODES)}")
     for name, value, allowed in (("generator.head", g.head, HEADS), ("generator.fuse", g.fuse, FUSES),
+                                 ("generator.condition", g.condition, CONDITIONS),
                                  ("units", cfg.units, tuple(UNIT_DIVISIONS))):
         if value not in allowed:
             raise ConfigError(f"{name} {value!r} is not one of: {', '.join(allowed)}")
     if len(cfg.unit_names) == 1 and g.aum != "none":
         raise ConfigError(f"units {cfg.units!r} has one unit: AUM modulates one unit by another, "
                           f"so generator.aum must be 'none', not {g.aum!r}")
+    if g.condition == "past" and not g.causal:
+        raise ConfigError("generator.condition 'past' (anticipation) is an online setting: it "
+                          "needs generator.causal = true, not the offline model")
     if s.method not in SAMPLERS:
         raise ConfigError(f"sampling.method {s.method!r} is not one of: {', '.join(SAMPLERS)}")
     if g.token_dim != v.latent:

@@ -5,6 +5,11 @@
 Tokens in and out are the UD-VAE's normalised latents, (B, L, d) per unit. `forward`
 returns (output, loss) like nanoGPT; `step` is the streaming form of `fuse` for one new
 token against cached keys/values.
+
+Anticipation (`condition = "past"`): the actor's embedded tokens are shifted one position
+later, a learned start embedding in front, so position t holds the actor's token t - 1.
+Every attention, mask and cache stays as it is; reactor token t then depends on actor
+tokens < t only.
 """
 
 from __future__ import annotations
@@ -40,13 +45,16 @@ class Generator(nn.Module):
         self.actor_in = nn.ModuleDict({u: nn.Linear(d, w) for u in self.units})
         self.reactor_in = nn.ModuleDict({u: nn.Linear(d, w) for u in self.units})
         self.mask_token = nn.ParameterDict({u: nn.Parameter(torch.zeros(w)) for u in self.units})
+        self.lead = int(cfg.condition == "past")  # reactor tokens ahead of the actor's
+        if self.lead:  # what position 0 holds in place of an actor token
+            self.actor_start = nn.ParameterDict({u: nn.Parameter(torch.zeros(w)) for u in self.units})
         fuse = ACF if cfg.fuse == "acf" else ConcatFuse
         self.acf = nn.ModuleDict({u: fuse(cfg) for u in self.units})
         for m in [*self.actor_in.values(), *self.reactor_in.values(), *self.acf.modules()]:
             if isinstance(m, nn.Linear):
                 nn.init.xavier_uniform_(m.weight)
                 nn.init.zeros_(m.bias)
-        for p in self.mask_token.values():
+        for p in [*self.mask_token.values(), *(self.actor_start.values() if self.lead else ())]:
             nn.init.normal_(p, std=0.02)
         # One unit (no unit division) has nothing to modulate it: LN alone, as AUM "none".
         self.aum = AUM(w, cfg.aum) if len(units) == 2 else nn.LayerNorm(w, elementwise_affine=False)
@@ -58,11 +66,20 @@ class Generator(nn.Module):
         h = self.reactor_in[unit](x)
         return torch.where(mask[..., None], self.mask_token[unit].to(h.dtype), h)
 
+    def _actor_embed(self, unit: str, y: torch.Tensor) -> torch.Tensor:
+        """Actor tokens (B, L, d) -> the embeddings (B, L, w) that condition reactor
+        positions 0..L-1: token t at t, or (anticipation) token t - 1, the start at 0."""
+        h = self.actor_in[unit](y)
+        if not self.lead:
+            return h
+        start = self.actor_start[unit].to(h.dtype).expand(h.shape[0], 1, -1)
+        return torch.cat([start, h[:, :-1]], 1)
+
     def actor_states(self, actor: Tokens) -> dict[str, list[torch.Tensor]]:
         """Per unit, each ACF layer's actor output (B, L, w); reusable across sampling steps."""
         first = actor[self.units[0]]
         pos = torch.arange(first.shape[1], device=first.device)
-        return {u: self.acf[u].actor_states(self.actor_in[u](actor[u]), pos) for u in self.units}
+        return {u: self.acf[u].actor_states(self._actor_embed(u, actor[u]), pos) for u in self.units}
 
     def fuse(self, actor: Tokens, reactor: Tokens, mask: torch.Tensor,
              states: dict[str, list[torch.Tensor]] | None = None) -> Tokens:
@@ -70,7 +87,7 @@ class Generator(nn.Module):
         `states` (from `actor_states`, sliced to L) skips the actor branch."""
         length = mask.shape[1]
         pos = torch.arange(length, device=mask.device)
-        fused = {u: self.acf[u](None if states else self.actor_in[u](actor[u]),
+        fused = {u: self.acf[u](None if states else self._actor_embed(u, actor[u]),
                                 self._reactor_embed(u, reactor[u], mask), pos,
                                 states[u] if states else None)
                  for u in self.units}
@@ -104,14 +121,23 @@ class Generator(nn.Module):
         the weights change keeps the old ones; start a new cache to see the new)."""
         return self._stacked().new_cache()
 
-    def step(self, cache: StreamCache, actor: Tokens, pos: int, reactor_prev: Tokens | None) -> Tokens:
-        """Conditions (B, w) for the masked reactor token at `pos`, given the actor's token
-        at `pos` (B, d) and the reactor's now-known token at pos - 1 (B, d) or None."""
+    def step(self, cache: StreamCache, actor: Tokens | None, pos: int, reactor_prev: Tokens | None,
+             batch: int = 1) -> Tokens:
+        """Conditions (B, w) for the masked reactor token at `pos`, given the actor token that
+        conditions it, (B, d): the actor's token at pos, or with anticipation at pos - 1
+        (None at pos 0: the start embedding, for `batch` streams); and the reactor's
+        now-known token at pos - 1 (B, d) or None."""
         acf = cache.acf
-        y_pos = torch.tensor([pos], device=actor[self.units[0]].device)
+        y_pos = torch.tensor([pos], device=self.mask_token[self.units[0]].device)
         x_pos = torch.arange(pos - (reactor_prev is not None), pos + 1, device=y_pos.device)
         layout = StepLayout.of(cache[0], y_pos, x_pos, self.cfg.context_tokens, self.cfg.causal)
-        y = torch.stack([self.actor_in[u](actor[u][:, None]) for u in self.units])  # (G, B, 1, w)
+        if actor is None:
+            if not self.lead or pos != 0:
+                raise ValueError(f"an actor token is needed at position {pos} "
+                                 f"(condition {self.cfg.condition!r})")
+            y = torch.stack([self.actor_start[u].expand(batch, 1, -1) for u in self.units])
+        else:
+            y = torch.stack([self.actor_in[u](actor[u][:, None]) for u in self.units])  # (G, B, 1, w)
         m = torch.stack([self.mask_token[u].to(y.dtype).expand(y.shape[1], 1, -1) for u in self.units])
         x = m if reactor_prev is None else torch.cat(
             [torch.stack([self.reactor_in[u](reactor_prev[u][:, None]) for u in self.units]), m], 2)

@@ -2,7 +2,11 @@
 
 Every r = 4 actor frames make one token; for it the reactor's next r frames come out, so
 a frame leaves at most r - 1 frames after the actor frame it answers (plus compute):
-r / fps = 133 ms per token at 30 fps. Nothing waits on later frames.
+r / fps = 133 ms per token at 30 fps. Nothing waits on later frames. An anticipating model
+(`generator.condition = "past"`) conditions reactor token t on actor tokens < t: its
+token 0 comes out with the first actor frame and token t + 1 with the actor's token t, so
+every reactor frame is out by the time the actor frame of the same index arrives
+(`lag_frames` = 0).
 
 State is bounded: per-conv caches of the causal VAE (`StreamState`), per-layer key/value
 caches of the last `context_tokens` tokens, and a raw-frame history long enough to rebuild
@@ -45,6 +49,7 @@ class StreamingReactor:
         self.seed = seed
         self.reanchor_distance = reanchor_distance
         self.r = model.r
+        self.lead = model.generator.lead  # reactor tokens ahead of the actor's (0 or 1)
         self.window = model.cfg.generator.context_tokens
         vcfg = model.cfg.vae
         hist_tokens = self.window + 1 + decoder_history_tokens(vcfg)
@@ -63,18 +68,27 @@ class StreamingReactor:
         self.cache = self.model.generator.new_cache()
         self.prev: dict[str, torch.Tensor] | None = None
         self.decoded_tail: dict[str, torch.Tensor] | None = None  # the token blend's state
-        self.token = 0  # index of the next token
+        self.token = 0  # index of the next reactor token
         self.frames_in = 0
+        self.frames_out = 0
         self.anchor: np.ndarray | None = None
         self.reanchors = 0
         self.root_offset = np.zeros(3)  # [m] root gap at the last re-anchoring, being faded out
         self.fade_done = 0  # frames emitted since then
 
     # -- public ----------------------------------------------------------------------------
+    @property
+    def lag_frames(self) -> int:
+        """Actor frames that must arrive after actor frame k before reactor frame k is out:
+        r - 1 when the reactor's token is conditioned on the actor's token of the same
+        time, 0 with anticipation."""
+        return max(0, self.r - 1 - self.lead * self.r)
+
     @torch.inference_mode()
     def push(self, frames: np.ndarray) -> np.ndarray:
         """Actor frames (n, 56, 3) or one frame (56, 3) -> the reactor frames completed by
-        them, (m, 56, 3) float32 with m a multiple of r (often 0)."""
+        them, (m, 56, 3) float32 with m a multiple of r (often 0); the last of them is
+        reactor frame `frames_out - 1`."""
         f = np.asarray(frames)
         if f.ndim == 2:
             f = f[None]
@@ -88,6 +102,10 @@ class StreamingReactor:
             raise
         out = []
         for frame in f.astype(np.float32):
+            if self.anchor is None:  # a stream's first frame
+                self.anchor = frame[TRANSL_ROW].astype(np.float64)
+                if self.lead:  # token 0 needs no actor token: out at once
+                    out.append(self._emit(None))
             self.pending.append(frame)
             self.frames_in += 1
             if len(self.pending) == self.r:
@@ -107,12 +125,16 @@ class StreamingReactor:
 
     def _token_step(self, chunk: np.ndarray) -> np.ndarray:
         m = self.model
-        if self.anchor is None:
-            self.anchor = chunk[0, TRANSL_ROW].astype(np.float64)
-        elif self._drifted(chunk):
+        if self.token > self.lead and self._drifted(chunk):
             self._reanchor()
         self.actor_hist = np.concatenate([self.actor_hist, chunk])[-self.history_frames:]
         actor = {u: t[:, -1] for u, t in m.encode(self._feats(chunk), self.enc_state).items()}
+        return self._emit(actor)
+
+    def _emit(self, actor: dict[str, torch.Tensor] | None) -> np.ndarray:
+        """The next reactor token's r frames, conditioned on the actor token `actor`
+        ((1, d) per unit; None for an anticipating model's token 0)."""
+        m = self.model
         z = m.generator.step(self.cache, actor, self.token, self.prev)
         tok = _draw(m, z, self.opts, self.generator)  # (1, d) per unit
         feats = m.decode({u: tok[u][:, None] for u in m.units}, self.dec_state)
@@ -124,6 +146,7 @@ class StreamingReactor:
         self.reactor_hist = np.concatenate([self.reactor_hist, pose])[-self.history_frames:]
         self.prev = tok
         self.token += 1
+        self.frames_out += self.r
         return pose
 
     def _continue_root(self, pose: np.ndarray) -> np.ndarray:
@@ -148,13 +171,14 @@ class StreamingReactor:
 
     def _reanchor(self) -> None:
         """Move the anchor to the actor's root at the start of the context window and
-        rebuild every cache from the raw history (both histories end at the same frame)."""
-        m, w = self.model, self.window
-        n_tok = self.actor_hist.shape[0] // self.r
-        start = max(0, n_tok - w)
-        self.anchor = self.actor_hist[start * self.r, TRANSL_ROW].astype(np.float64)
+        rebuild every cache from the raw histories (an anticipating model's reactor
+        history ends one token later than the actor's)."""
+        m, w, r = self.model, self.window, self.r
+        n_a, n_r = self.actor_hist.shape[0] // r, self.reactor_hist.shape[0] // r
+        a0, r0 = self.token - self.lead - n_a, self.token - n_r  # the histories' first tokens
+        self.anchor = self.actor_hist[max(0, n_a - w) * r, TRANSL_ROW].astype(np.float64)
         self.enc_state, self.dec_state = StreamState(), StreamState()
-        actor = m.encode(self._feats(self.actor_hist), self.enc_state)  # (1, n_tok, d)
+        actor = m.encode(self._feats(self.actor_hist), self.enc_state)  # (1, n_a, d)
         reactor = m.encode(self._feats(self.reactor_hist))
         # Fill the decoder caches (the frames are out already). The re-encoded history
         # decodes close to, not exactly onto, what was emitted: the gap at the last frame
@@ -165,9 +189,12 @@ class StreamingReactor:
         self.root_offset = (self.reactor_hist[-1, TRANSL_ROW] - seen[-1, TRANSL_ROW]).astype(np.float64)
         self.fade_done = 0
         self.cache = m.generator.new_cache()
-        first = self.token - n_tok  # absolute index of the history's first token
-        for j in range(start, n_tok):
-            prev = None if j == start else {u: reactor[u][:, j - 1] for u in m.units}
-            m.generator.step(self.cache, {u: actor[u][:, j] for u in m.units}, first + j, prev)
-        self.prev = {u: reactor[u][:, n_tok - 1] for u in m.units}
+        # Replay the last w reactor positions whose conditioning actor token is at hand.
+        j0 = max(r0, self.token - w, a0 + self.lead if a0 > 0 else 0)
+        for j in range(j0, self.token):
+            a = j - self.lead - a0
+            cond = None if j - self.lead < 0 else {u: actor[u][:, a] for u in m.units}
+            prev = None if j == j0 else {u: reactor[u][:, j - 1 - r0] for u in m.units}
+            m.generator.step(self.cache, cond, j, prev)
+        self.prev = {u: reactor[u][:, n_r - 1] for u in m.units}
         self.reanchors += 1

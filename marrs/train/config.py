@@ -34,6 +34,7 @@ class TrainConfig:
     causal: bool | None = None  # override online (True) / offline (False)
     head: str | None = None  # generator ablation: "l2" instead of the diffusion head
     fuse: str | None = None  # generator ablation: "concat" instead of ACF
+    condition: str | None = None  # generator: "past" = anticipation (actor tokens < t)
     units: str | None = None  # ablation: "whole" = no unit division (VAE and generator)
     pos_weight: float | None = None  # VAE: override the joint-position loss weight (0 = off)
 

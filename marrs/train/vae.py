@@ -25,7 +25,7 @@ def build_model(cfg: TrainConfig, vae_losses: VAEConfig | None = None) -> MARRS:
     """The size's model with the run's ablation overrides; `vae_losses` (a trained VAE's
     config) supplies the VAE's loss weights, which do not change the network."""
     mc = model_config(cfg.size)
-    changes: dict[str, Any] = {k: getattr(cfg, k) for k in ("aum", "causal", "head", "fuse")
+    changes: dict[str, Any] = {k: getattr(cfg, k) for k in ("aum", "causal", "head", "fuse", "condition")
                                if getattr(cfg, k) is not None}
     top: dict[str, Any] = {}
     if cfg.units is not None:
