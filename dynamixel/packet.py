@@ -142,3 +142,49 @@ class PacketDecoder:
     @property
     def pending(self) -> int:
         return len(self._buf)
+
+
+# -- Fast Sync Read (0x8A): one status packet from BROADCAST_ID for all the servos read --
+# FF FF FD 00 | FE | LEN | 55 | ERR1 ID1 DATA1 CRC1 | ERR2 ID2 DATA2 CRC2 | ... where each
+# servo appends its block to the packet the previous one started, CRC_k being the CRC of
+# the packet so far (so the last one is the packet's own CRC). The servos do not stuff it.
+FAST_BLOCK_EXTRA = 4  # bytes per servo around its data: error, id, CRC (2)
+
+
+def fast_status_length(n_servos: int, length: int) -> int:
+    """LEN of the status packet answering a Fast Sync Read of `length` bytes from n servos."""
+    return 1 + n_servos * (length + FAST_BLOCK_EXTRA)
+
+
+def fast_status_head(n_servos: int, length: int) -> bytes:
+    """The bytes before the first servo's block (header, id FE, LEN, INST 0x55)."""
+    n = fast_status_length(n_servos, length)
+    return HEADER + bytes((BROADCAST_ID, n & 0xFF, n >> 8, Instruction.STATUS))
+
+
+def fast_status_block(error: int, dxl_id: int, data: bytes, crc: int) -> tuple[bytes, int]:
+    """One servo's block given the CRC of the packet before it -> (block, the CRC of the
+    packet with the block, its own CRC bytes included)."""
+    body = bytes((error, dxl_id)) + bytes(data)
+    crc = crc16(body, crc)
+    tail = bytes((crc & 0xFF, crc >> 8))
+    return body + tail, crc16(tail, crc)
+
+
+def split_fast_status(raw: bytes | bytearray | list[int], ids: list[int] | tuple[int, ...],
+                      length: int) -> dict[int, tuple[int, bytes]] | None:
+    """{id: (error byte, data)} from a whole Fast Sync Read status packet (its CRC already
+    checked), or None when it is not the answer of `ids` in that order with `length` bytes
+    each (another packet, or a chain that stopped part way)."""
+    raw = bytes(raw)
+    if (len(raw) < len(HEADER) + 4 or raw[4] != BROADCAST_ID or raw[7] != Instruction.STATUS
+            or raw[5] | (raw[6] << 8) != fast_status_length(len(ids), length)):
+        return None
+    out, k = {}, len(HEADER) + 4
+    for dxl_id in ids:
+        block = raw[k : k + length + FAST_BLOCK_EXTRA]
+        if len(block) < length + FAST_BLOCK_EXTRA or block[1] != dxl_id:
+            return None
+        out[dxl_id] = (block[0], block[2 : 2 + length])
+        k += length + FAST_BLOCK_EXTRA
+    return out

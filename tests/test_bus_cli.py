@@ -56,8 +56,15 @@ def test_help_explains_every_option(capsys):
 def test_bench_prints_json(capsys):
     assert main(["bench", "--bauds", "2000000", "--servos", "4", "--runs", "2", "--seconds", "0.2"]) == 0
     report = json.loads(capsys.readouterr().out)
-    (r,) = report["results"]
-    assert r["baud"] == 2_000_000 and r["servos"] == 4 and len(r["sustained_hz_per_run"]) == 2
-    assert r["wire_bytes_per_cycle"]["total"] == (10 + 4 + 4 * 5) + (10 + 4 + 4) + 4 * 21
-    assert 0 < r["fraction_of_bound"] and r["cycle_ms_p99"] >= r["cycle_ms_median"]
+    sync, fast = report["results"]
+    for r in (sync, fast):
+        assert r["baud"] == 2_000_000 and r["servos"] == 4 and len(r["sustained_hz_per_run"]) == 2
+        assert 0 < r["fraction_of_bound"] and r["cycle_ms_p99"] >= r["cycle_ms_median"]
+    assert (sync["read"], fast["read"]) == ("SYNC_READ", "FAST_SYNC_READ")
+    # goals (10 + 4 + 4 x 5) + read instruction (10 + 4 + 4) + status: 4 packets of 11 + 10,
+    # or one of 10 + 4 x (10 + 4)
+    assert sync["wire_bytes_per_cycle"]["total"] == (10 + 4 + 4 * 5) + (10 + 4 + 4) + 4 * 21
+    assert fast["wire_bytes_per_cycle"]["total"] == (10 + 4 + 4 * 5) + (10 + 4 + 4) + 10 + 4 * 14
+    assert fast["wire_bound_ms"] < sync["wire_bound_ms"]
+    assert set(report["targets"]) == {"SYNC_READ", "FAST_SYNC_READ"}
     assert {"hardware", "python", "targets"} <= set(report)

@@ -1,10 +1,12 @@
 """Benchmark: sustained control rate of the driver against a virtual OP3-sized chain.
 
 Each cycle is what the controller does: sync write of Goal Position to every
-servo, then sync read of Present Current..Present Position (10 bytes) back.
-The chain runs in its own process (python -m sim.dxl) with wire timing at the
-baud rate, so host and emulator do not share one interpreter lock. The bound
-is the wire time of one cycle's packets plus the servos' return delays.
+servo, then a read of Present Current..Present Position (10 bytes) back: SYNC_READ
+(a status packet per servo, each after its return delay) or FAST_SYNC_READ (one
+status packet for all of them, one return delay). The chain runs in its own process
+(python -m sim.dxl) with wire timing at the baud rate, so host and emulator do not
+share one interpreter lock. The bound is the wire time of one cycle's packets plus
+the servos' return delays.
 """
 
 from __future__ import annotations
@@ -23,17 +25,22 @@ from controller.bus.driver import DynamixelBus
 from controller.bus.errors import BusError
 from controller.bus.testing import demo_table
 from dynamixel.control_table import Reg
+from dynamixel.packet import FAST_BLOCK_EXTRA
 from dynamixel.protocol import BITS_PER_BYTE, INSTRUCTION_OVERHEAD, STATUS_OVERHEAD
 from marrs.hardware import describe
 
 SYNC_HEADER = 4  # start address (2) + data length (2) in SYNC_READ / SYNC_WRITE
 
 
-def cycle_bytes(n: int, write_len: int, read_len: int) -> dict[str, int]:
+READS = ("sync", "fast")  # SYNC_READ, FAST_SYNC_READ
+
+
+def cycle_bytes(n: int, write_len: int, read_len: int, read: str = "sync") -> dict[str, int]:
     """Bytes on the wire for one cycle of n servos (no stuffing assumed)."""
     sync_write = INSTRUCTION_OVERHEAD + SYNC_HEADER + n * (1 + write_len)
-    sync_read = INSTRUCTION_OVERHEAD + SYNC_HEADER + n
-    status = n * (STATUS_OVERHEAD + read_len)
+    sync_read = INSTRUCTION_OVERHEAD + SYNC_HEADER + n  # FAST_SYNC_READ's is the same size
+    status = (n * (STATUS_OVERHEAD + read_len) if read == "sync"
+              else STATUS_OVERHEAD - 1 + n * (read_len + FAST_BLOCK_EXTRA))
     return {"sync_write": sync_write, "sync_read": sync_read, "status_packets": status,
             "total": sync_write + sync_read + status}
 
@@ -72,12 +79,13 @@ class Emulator:
                 self.proc.wait(timeout=3)
 
 
-def bench_one(baud: int, n: int, seconds: float, runs: int, return_delay: int, latency_ms: float) -> dict:
+def bench_one(baud: int, n: int, seconds: float, runs: int, return_delay: int, latency_ms: float,
+              read: str = "sync") -> dict:
     table = demo_table(range(1, n + 1), lower=-1.0, upper=1.0)
     emu = Emulator(f"1-{n}", baud, return_delay)
     try:
         with DynamixelBus(emu.path, baud, table, return_delay=return_delay, latency_ms=latency_ms,
-                          max_step=0.05, log=lambda _m: None) as bus:
+                          max_step=0.05, fast_read=read == "fast", log=lambda _m: None) as bus:
             bus.check_models()
             bus.configure()
             bus.torque_on()
@@ -110,12 +118,14 @@ def bench_one(baud: int, n: int, seconds: float, runs: int, return_delay: int, l
     finally:
         emu.close()
     ct = bus.ct
-    b = cycle_bytes(n, ct[Reg.GOAL_POSITION].size, bus._state_span[1])
-    wire_s = b["total"] * BITS_PER_BYTE / baud + n * return_delay * ct.return_delay_unit_s
+    b = cycle_bytes(n, ct[Reg.GOAL_POSITION].size, bus._state_span[1], read)
+    delays = n if read == "sync" else 1  # return delays before status packets
+    wire_s = b["total"] * BITS_PER_BYTE / baud + delays * return_delay * ct.return_delay_unit_s
     hz = statistics.median(rates)
     ms = np.array(cycles) * 1e3
     return {
         "baud": baud,
+        "read": {"sync": "SYNC_READ", "fast": "FAST_SYNC_READ"}[read],
         "servos": n,
         "sustained_hz_median": round(hz, 1),
         "sustained_hz_per_run": [round(r, 1) for r in rates],
@@ -140,13 +150,15 @@ def bench_one(baud: int, n: int, seconds: float, runs: int, return_delay: int, l
 def run_bench(bauds=(1_000_000, 2_000_000), n: int = 20, seconds: float = 1.0, runs: int = 5,
               return_delay: int = 1, latency_ms: float = 5.0) -> dict:
     load_before = os.getloadavg()
-    results = [bench_one(b, n, seconds, runs, return_delay, latency_ms) for b in bauds]
+    results = [bench_one(b, n, seconds, runs, return_delay, latency_ms, read)
+               for b in bauds for read in READS]
     load_after = os.getloadavg()
-    at2m = next((r for r in results if r["baud"] == 2_000_000), None)
+    at2m = {r["read"]: r for r in results if r["baud"] == 2_000_000}
     return {
         "benchmark": "reactor bus bench",
-        "cycle": "sync write goal_position (4 B) + sync read present_current..present_position (10 B), "
-                 "through DynamixelBus.cycle (checks, clamp, step cap, retries)",
+        "cycle": "sync write goal_position (4 B) + SYNC_READ or FAST_SYNC_READ of "
+                 "present_current..present_position (10 B), through DynamixelBus.cycle (checks, "
+                 "clamp, step cap, retries)",
         "hardware": describe(load_average_1min_before_after=[round(load_before[0], 2),
                                                              round(load_after[0], 2)]),
         "python": platform.python_version(),
@@ -158,11 +170,11 @@ def run_bench(bauds=(1_000_000, 2_000_000), n: int = 20, seconds: float = 1.0, r
         "runs": runs,
         "seconds_per_run": seconds,
         "results": results,
-        "targets": None if at2m is None else {
-            "hz_at_2mbps": at2m["sustained_hz_median"], "meets_125hz": at2m["sustained_hz_median"] >= 125,
-            "fraction_of_bound_at_2mbps": at2m["fraction_of_bound"],
-            "meets_80pct_of_bound": at2m["fraction_of_bound"] >= 0.8,
-        },
+        "targets": {read: {
+            "hz_at_2mbps": r["sustained_hz_median"], "meets_125hz": r["sustained_hz_median"] >= 125,
+            "fraction_of_bound_at_2mbps": r["fraction_of_bound"],
+            "meets_90pct_of_bound": r["fraction_of_bound"] >= 0.9,
+        } for read, r in at2m.items()} or None,
     }
 
 

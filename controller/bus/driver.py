@@ -8,6 +8,10 @@
         while running:
             state = bus.cycle(goals)   # sync write goals, sync read current/velocity/position
 
+The cycle's read is one FAST_SYNC_READ (one status packet for all servos) where the
+servos answer it, found out in configure(); otherwise, and for every retry, a
+SYNC_READ (a status packet per servo, so a missing servo is named).
+
 Every SDK call runs on the port thread (port.py). Goals are checked (NaN ->
 error, nothing sent), clamped to the joint limits, capped per cycle and then
 converted to ticks inside Min/Max Position Limit, which configure() also writes
@@ -51,6 +55,7 @@ from controller.bus.errors import (
 from controller.bus.port import SDK_LATENCY_MS, PortThread
 from controller.bus.safety import ErrorBudget, StepLimiter, stop_on_signals
 from dynamixel.control_table import ControlTable, Reg, Register, load_control_table
+from dynamixel.packet import FAST_BLOCK_EXTRA, split_fast_status
 from dynamixel.protocol import (
     ALERT_BIT,
     BROADCAST_ID,
@@ -156,6 +161,7 @@ class DynamixelBus(AbstractContextManager):
         profile_velocity: int = 0,  # Profile Velocity register (0 = unlimited)
         profile_acceleration: int = 0,  # Profile Acceleration register (0 = unlimited)
         latency_ms: float = SDK_LATENCY_MS,  # the adapter's latency timer; arms reply timeouts
+        fast_read: bool | None = None,  # FAST_SYNC_READ: None = where the servos answer it
         log=None,
     ):
         if retries < 1:
@@ -177,6 +183,7 @@ class DynamixelBus(AbstractContextManager):
         self._port = PortThread(port, baud, latency_ms)
         self.log = log or (lambda msg: print(f"bus: {msg}", file=sys.stderr))
         self.ids = list(table.ids)
+        self.fast_read = fast_read  # None until configure() has asked the servos
         self.stopped: str | None = None  # why the driver stopped, once it has
         self.torque_is_on = False
         self._last: BusState | None = None
@@ -300,11 +307,34 @@ class DynamixelBus(AbstractContextManager):
 
         return self._port.call(op, f"sync read at {address}")
 
+    def _fast_sync_read_raw(self, address: int, length: int, ids: Sequence[int], before=None):
+        """FAST_SYNC_READ: one status packet with every servo's block, error bytes kept
+        (dynamixel.packet.split_fast_status). One failure fails every id. -> {id: _Reply}."""
+
+        def op(p, ph):
+            if before is not None:
+                before(p, ph)
+            result = ph.syncReadTx(p, address, length, list(ids), len(ids), True)
+            if result == COMM_SUCCESS:
+                p.arm_replies(1, STATUS_OVERHEAD - 1 + len(ids) * (length + FAST_BLOCK_EXTRA))
+                rx, result = ph.rxPacket(p, True)
+            if result != COMM_SUCCESS:
+                return {i: _Reply(None, result, 0) for i in ids}
+            blocks = split_fast_status(rx, list(ids), length)
+            if blocks is None:  # another packet, or a chain that stopped part way
+                return {i: _Reply(None, COMM_RX_CORRUPT, 0) for i in ids}
+            return {i: _Reply(bytes(d), COMM_SUCCESS, e) for i, (e, d) in blocks.items()}
+
+        return self._port.call(op, f"fast sync read at {address}")
+
     def _sync_read(self, what: str, address: int, length: int, ids: Sequence[int], regname: str, before=None):
-        """Sync read with retries of the servos that failed; -> ({id: bytes}, alert ids)."""
+        """Sync read with retries of the servos that failed; -> ({id: bytes}, alert ids).
+        The first try is a FAST_SYNC_READ where the servos answer it; retries are plain
+        SYNC_READs of the servos still missing."""
         todo, got, alerts, detail = list(ids), {}, set(), {}
         for attempt in range(1, self.retries + 1):
-            replies = self._sync_read_raw(address, length, todo, before if attempt == 1 else None)
+            read = self._fast_sync_read_raw if attempt == 1 and self.fast_read else self._sync_read_raw
+            replies = read(address, length, todo, before if attempt == 1 else None)
             failed = []
             for i in todo:
                 r = replies[i]
@@ -391,6 +421,22 @@ class DynamixelBus(AbstractContextManager):
             self.write_register(r.id, Reg.MAX_POSITION_LIMIT, int(self.conv.tick_max[k]))
         self._port.port.return_delay_ms = self.return_delay * self.ct.return_delay_unit_s * 1e3
         self._configure_ram(self.ids)
+        self._choose_read()
+
+    def _choose_read(self) -> None:
+        """Ask the servos for a FAST_SYNC_READ of the cycle's registers once: use it when
+        every one answers (XM430 firmware v45+), else SYNC_READ."""
+        if self.fast_read is False:
+            return
+        replies = self._fast_sync_read_raw(*self._state_span, self.ids)
+        ok = all(r.result == COMM_SUCCESS for r in replies.values())
+        if not ok and self.fast_read:
+            raise BusConfigError(f"fast_read was asked for, but the servos on {self._port.path} do not "
+                                 "answer FAST_SYNC_READ (0x8A; XM430 firmware v45 or later does)")
+        if not ok:
+            self.log("the servos do not answer FAST_SYNC_READ (0x8A; XM430 firmware v45+ does): "
+                     "reading with SYNC_READ, one status packet per servo")
+        self.fast_read = ok
 
     def _configure_ram(self, ids: Sequence[int]) -> None:
         for i in ids:

@@ -10,11 +10,12 @@ and the pty live in `link.py`.
 from __future__ import annotations
 
 import threading
+from collections import Counter
 from collections.abc import Iterable, Iterator
 from typing import NamedTuple
 
 from dynamixel.control_table import Reg
-from dynamixel.packet import Packet, encode_status
+from dynamixel.packet import Packet, crc16, encode_status, fast_status_block, fast_status_head
 from dynamixel.protocol import BROADCAST_ID, HardwareError, Instruction, StatusError
 from sim.dxl.backend import MotionBackend
 from sim.dxl.faults import FaultPlan
@@ -39,6 +40,7 @@ class VirtualChain:
         positions: dict[int, int] | None = None,
         backend: MotionBackend | None = None,
         return_delay: int | None = None,
+        fast_sync_read: bool = True,
     ):
         positions = positions or {}
         self.servos = {i: VirtualServo(i, position=positions.get(i)) for i in ids}
@@ -54,8 +56,12 @@ class VirtualChain:
         self.backend = backend
         for s in self.servos.values():
             s.backed = backend is not None
+        # XM430 firmware v45+ answers FAST_SYNC_READ; older servos ignore the instruction
+        # (it is broadcast, so they send nothing back at all)
+        self.fast_sync_read = fast_sync_read
         self.lock = threading.RLock()
         self.instructions = 0  # instruction packets handled
+        self.counts: Counter[int] = Counter()  # of them, by instruction byte
         self.crc_errors = 0
 
     # -- test hooks ------------------------------------------------------------
@@ -86,6 +92,7 @@ class VirtualChain:
         """The replies to one instruction, produced one at a time (consume them in order)."""
         with self.lock:
             self.instructions += 1
+            self.counts[packet.instruction] += 1
             if self.backend is not None:
                 self.update(now)  # physics for every joint; the servos' own model is lazy:
             # each servo brings itself up to `now` when an instruction reaches it
@@ -97,7 +104,10 @@ class VirtualChain:
             if handler is None:
                 s = self._live(packet.id)
                 return iter(self._status(s, StatusError.INSTRUCTION) if s else [])
-            if packet.instruction in (Instruction.SYNC_READ, Instruction.BULK_READ):
+            if packet.instruction == Instruction.FAST_SYNC_READ and not self.fast_sync_read:
+                return iter([])
+            if packet.instruction in (Instruction.SYNC_READ, Instruction.BULK_READ,
+                                      Instruction.FAST_SYNC_READ):
                 return handler(self, packet, now)  # a generator: takes the lock per reply
             return iter(handler(self, packet, now))
 
@@ -211,6 +221,34 @@ class VirtualChain:
                 replies = self._reply(s, error, data, level=1)
             yield from replies
 
+    def _fast_sync_read(self, p: Packet, now: float) -> Iterator[Reply]:
+        """One status packet from BROADCAST_ID, each listed servo appending its block in
+        turn (dynamixel.packet). A servo that stays silent (offline, Status Return Level,
+        an injected drop) leaves the packet cut short there, as on a real chain."""
+        if len(p.params) < 5:
+            return
+        address, length = _u16(p.params, 0), _u16(p.params, 2)
+        ids = p.params[4:]
+        head = fast_status_head(len(ids), length)
+        crc = crc16(head)
+        for k, dxl_id in enumerate(ids):
+            with self.lock:
+                s = self._live(dxl_id)
+                if s is None or s.get(Reg.STATUS_RETURN_LEVEL) < 1:
+                    return
+                s.heard(now)
+                error, data = s.read(address, length)
+                action = self.faults.next_reply(s.id)
+                if not action.send:
+                    return
+                block, crc = fast_status_block(s.error_byte(error), s.id, data, crc)
+                if action.corrupt:
+                    block = block[:-2] + bytes((block[-2] ^ 0xFF, block[-1] ^ 0xFF))
+                # the first servo waits its return delay; the others follow on its heels
+                delay = action.delay + (s.get(Reg.RETURN_DELAY_TIME) * s.table.return_delay_unit_s
+                                        if k == 0 else 0.0)
+            yield Reply(s.id, head + block if k == 0 else block, delay)
+
     def _sync_write(self, p: Packet, now: float) -> list[Reply]:
         if len(p.params) < 5:
             return []
@@ -260,6 +298,7 @@ _HANDLERS = {
     Instruction.REBOOT: VirtualChain._reboot,
     Instruction.SYNC_READ: VirtualChain._sync_read,
     Instruction.SYNC_WRITE: VirtualChain._sync_write,
+    Instruction.FAST_SYNC_READ: VirtualChain._fast_sync_read,
     Instruction.BULK_READ: VirtualChain._bulk_read,
     Instruction.BULK_WRITE: VirtualChain._bulk_write,
 }
