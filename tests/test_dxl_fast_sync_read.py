@@ -4,7 +4,14 @@ uses it where the servos answer it, SYNC_READ where not and for every retry."""
 
 import numpy as np
 import pytest
-from dynamixel_sdk import COMM_RX_CORRUPT, COMM_RX_TIMEOUT, COMM_SUCCESS, GroupSyncRead, PacketHandler, PortHandler
+from dynamixel_sdk import (
+    COMM_RX_CORRUPT,
+    COMM_RX_TIMEOUT,
+    COMM_SUCCESS,
+    GroupSyncRead,
+    PacketHandler,
+    PortHandler,
+)
 
 from controller.bus.testing import demo_table, virtual_robot
 from dynamixel.control_table import Reg, load_control_table
