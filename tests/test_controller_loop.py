@@ -409,9 +409,9 @@ class SlowSink(ProbeSink):
     def command(self, now, q, root_pos, root_quat, actor=None):
         self.frozen.append(0)
         if len(self.frozen) % 10 == 0:
-            if self.spin:
-                end = time.perf_counter() + 0.05
-                while time.perf_counter() < end:
+            if self.spin:  # 50 ms of this thread's CPU time, however long a busy machine takes
+                end = time.thread_time() + 0.05
+                while time.thread_time() < end:
                     pass
             else:
                 time.sleep(0.05)
