@@ -138,6 +138,7 @@ class ModelProcess:
         self.info: dict | None = None
         self.realtime: dict | None = None  # the worker's scheduling (controller.realtime)
         self.r: int | None = None
+        self.lag: int | None = None
         self.pid = self.proc.pid
         self._seq = 0
         self._inflight: deque[tuple[int, float, int]] = deque()  # (seq, sent at, frames)
@@ -165,6 +166,7 @@ class ModelProcess:
             self._unexpected(msg)
         self.info, self.realtime = msg[1], msg[3]
         self.r = int(self.info["r"])
+        self.lag = int(self.info["lag"])
         return self.info
 
     # -- the stage surface ---------------------------------------------------------------

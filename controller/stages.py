@@ -49,6 +49,7 @@ class ModelStage(Protocol):
     answers; computed inside the tick (`pending` always 0) or by a worker."""
 
     r: int  # frames per token
+    lag: int  # actor frames after frame k before reactor frame k is out (r - 1; 0 anticipating)
     pending: int  # actor frames submitted and not yet answered
     in_process: bool
 

@@ -34,7 +34,7 @@ def test_model_stages_are_what_the_loop_expects():
     assert isinstance(InProcessModel(random_model(micro_config(), dtype=torch.float32), untrained=True),
                       ModelStage)
     for member in ("pending", "in_process", "reset", "submit", "collect", "wait", "stats", "close"):
-        assert hasattr(ModelProcess, member), member  # r is set once the worker is ready
+        assert hasattr(ModelProcess, member), member  # r and lag are set once the worker is ready
 
 
 def test_sinks_are_what_the_loop_expects():
