@@ -262,7 +262,7 @@ def send_then_estop(address, actor, n):
 
 
 def test_estop_by_stream_command_holds_and_turns_torque_off(model):
-    from controller.cli.bench_loop import free_port
+    from controller.loop_bench import free_port
     from controller.session import run_session
 
     port = free_port()
