@@ -15,6 +15,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from controller.errors import ControllerError
 from marrs.skeleton import TRANSL_ROW
 
 SHIPPED = Path(__file__).resolve().parents[1] / "marrs" / "weights" / "nano"
@@ -55,8 +56,6 @@ def load_model(path: str | Path | None = None, size: str = "nano", seed: int = 0
         model, _ = checkpoint.load(p)
         info = ModelInfo(str(p), True, model.r, count_parameters(model), lag_frames(model))
     elif path is not None and str(path) != str(SHIPPED):
-        from controller.errors import ControllerError
-
         raise ControllerError(f"{p}: no checkpoint there (needs {checkpoint.CONFIG} and "
                               f"{checkpoint.WEIGHTS}); omit --model for the shipped weights")
     else:
