@@ -12,3 +12,8 @@ class MarrsError(ReactorError):
 
 class DataError(MarrsError, ValueError):
     """Bad motion data: names the file, the key and what was expected."""
+
+
+class MocapError(DataError):
+    """Bad motion-capture input (a BVH or AMASS file, a name map, landmarks): names the
+    file and line, the joint or the field, and what would be valid."""

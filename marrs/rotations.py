@@ -22,12 +22,13 @@ def axis_angle_to_matrix(aa: np.ndarray) -> np.ndarray:
     safe = np.where(small, 1.0, theta)
     a = np.where(small, 1.0 - theta2 / 6.0, np.sin(safe) / safe)  # sin(t)/t
     b = np.where(small, 0.5 - theta2 / 24.0, (1.0 - np.cos(safe)) / (safe * safe))  # (1-cos)/t^2
-    k = _skew(aa)
+    k = skew(aa)
     eye = np.broadcast_to(np.eye(3), k.shape)
     return eye + a * k + b * (k @ k)
 
 
-def _skew(v: np.ndarray) -> np.ndarray:
+def skew(v: np.ndarray) -> np.ndarray:
+    """The cross-product matrix [v]_x (..., 3, 3) of vectors (..., 3)."""
     z = np.zeros(v.shape[:-1])
     x, y, w = v[..., 0], v[..., 1], v[..., 2]
     return np.stack(
@@ -150,3 +151,40 @@ def geodesic_angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     r = np.swapaxes(a, -1, -2) @ b
     c = (np.trace(r, axis1=-2, axis2=-1) - 1.0) / 2.0
     return np.arccos(np.clip(c, -1.0, 1.0))
+
+
+_AXES = {"X": 0, "Y": 1, "Z": 2}
+
+
+def _euler_axes(order: str) -> tuple[int, int, int]:
+    axes = tuple(_AXES.get(c, -1) for c in order.upper())
+    if len(axes) != 3 or -1 in axes or len(set(axes)) != 3:
+        raise ValueError(f"rotation order {order!r}: use three different axes, e.g. 'ZXY'")
+    return axes  # type: ignore[return-value]
+
+
+def euler_to_matrix(angles: np.ndarray, order: str) -> np.ndarray:
+    """`angles (..., 3)` [rad] about the axes of `order` (e.g. 'ZXY'), composed in that order:
+    R = R_Z(a0) @ R_X(a1) @ R_Y(a2) (intrinsic rotations, as BVH lists its channels)."""
+    angles = np.asarray(angles, dtype=np.float64)
+    i, j, k = _euler_axes(order)
+    return _axis_rot(angles[..., 0], i) @ _axis_rot(angles[..., 1], j) @ _axis_rot(angles[..., 2], k)
+
+
+def matrix_to_euler(m: np.ndarray, order: str) -> np.ndarray:
+    """Inverse of `euler_to_matrix`: angles (..., 3) [rad], the middle one in [-pi/2, pi/2].
+    At gimbal lock (middle angle +-pi/2) the last angle is set to 0."""
+    m = np.asarray(m, dtype=np.float64)
+    i, j, k = _euler_axes(order)
+    e = 1.0 if (i, j, k) in ((0, 1, 2), (1, 2, 0), (2, 0, 1)) else -1.0  # cyclic order: +1
+    cos_b = np.hypot(m[..., i, i], m[..., i, j])
+    b = np.arctan2(e * m[..., i, k], cos_b)
+    a = np.arctan2(-e * m[..., j, k], m[..., k, k])
+    c = np.arctan2(-e * m[..., i, j], m[..., i, i])
+    lock = cos_b < 1e-9
+    if np.any(lock):
+        # R = R_i(a) R_j(+-pi/2) with c = 0: a from the rows/columns the lock leaves intact.
+        a_lock = np.arctan2(e * m[..., k, j], m[..., j, j])
+        a = np.where(lock, a_lock, a)
+        c = np.where(lock, 0.0, c)
+    return np.stack([a, b, c], -1)

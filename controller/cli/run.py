@@ -27,7 +27,8 @@ def register(subparsers) -> None:
     p.add_argument("--source", required=True,
                    help="udp://HOST:PORT to listen for actor frames (bind 127.0.0.1 unless you name "
                         "another address), or a clip to replay: .h5 (ReGenNet), .npz/.npy [T,56,3|6], "
-                        "or a recording .jsonl")
+                        "a recording .jsonl, or a mocap file: .bvh (CMU, Mixamo, Noitom, Xsens; options as "
+                        "FILE.bvh?names=cmu&unit=cm&up=z&forward=-y&ground=false) or AMASS .npz")
     p.add_argument("--robot", default="op3", help="robot: op3 or humanoid (default: op3)")
     p.add_argument("--sink", default="sim",
                    help="comma-separated sinks: sim (MuJoCo), dynamixel (the servo bus on --port), "

@@ -12,7 +12,7 @@ __all__ = ["ActorFrame", "FileSource", "Sequencer", "UdpSource", "load_actor", "
 
 def open_source(spec: str, clock, keys: list[str] | None = None, fps: float = 30.0,
                 loop: bool = False):
-    """'udp://HOST:PORT' or a clip path (.h5 / .npz / .npy / recording .jsonl)."""
+    """'udp://HOST:PORT' or a clip path (.h5 / .npz / .npy / recording .jsonl / .bvh / AMASS .npz)."""
     if spec.startswith("udp://"):
         if clock.virtual:
             raise ControllerError("a network stream runs in real time; drop --fast")

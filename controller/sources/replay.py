@@ -18,11 +18,21 @@ from marrs.skeleton import N_ROWS
 
 def load_actor(path: str | Path, keys: list[str] | None = None) -> tuple[np.ndarray, list[tuple[str, int]]]:
     """Actor frames (T, 56, 3) float32 of a clip file and its parts [(key, frames)]; several
-    HDF5 keys are played one after the other."""
+    HDF5 keys are played one after the other. Mocap files (.bvh, AMASS .npz) take options
+    as `PATH?names=mixamo&unit=cm&up=z` (marrs.mocap.files.OPTIONS)."""
+    path, _, query = str(path).partition("?")
     p = Path(path)
     if not p.exists():
         raise ControllerError(f"{p}: no such clip file")
     suf = p.suffix.lower()
+    from marrs.mocap.files import is_mocap, load_mocap, parse_options
+
+    if is_mocap(p):
+        pairs = dict(kv.partition("=")[::2] for kv in query.split("&") if kv)
+        clip = load_mocap(p, **parse_options(pairs))
+        return clip.pose, [(p.stem, len(clip.pose))]
+    if query:
+        raise ControllerError(f"{p}: options ({query!r}) apply to mocap files (.bvh, AMASS .npz) only")
     if suf in (".h5", ".hdf5"):
         from marrs.data.regennet import list_keys, read_clip
 
@@ -48,7 +58,8 @@ def load_actor(path: str | Path, keys: list[str] | None = None) -> tuple[np.ndar
         if not len(a):
             raise ControllerError(f"{p}: the recording holds no actor frames")
         return a, [(p.stem, len(a))]
-    raise ControllerError(f"{p}: unknown clip format {suf!r}; use .h5, .npz, .npy or a recording (.jsonl)")
+    raise ControllerError(f"{p}: unknown clip format {suf!r}; use .h5, .npz, .npy, .bvh, an AMASS .npz "
+                          "or a recording (.jsonl)")
 
 
 class FileSource:

@@ -116,3 +116,19 @@ def write_clips(path: str | Path, clips: Mapping[str, np.ndarray] | list[Clip],
             f.attrs[k] = v
     tmp.replace(path)
     return path
+
+
+def add_clip(path: str | Path, key: str, array: np.ndarray, replace: bool = False) -> Path:
+    """Add one clip [T, 56, 6] to a file (made if missing), keeping the clips it has."""
+    path = Path(path)
+    parse_label(key, str(path))
+    clips: dict[str, np.ndarray] = {}
+    attrs: dict[str, str] = {}
+    if path.exists():
+        with _open(path) as f:
+            clips = {k: f[k][()] for k in f.keys() if isinstance(f[k], h5py.Dataset)}
+            attrs = dict(f.attrs)
+        if key in clips and not replace:
+            raise DataError(f"{path}: already has a clip {key!r} (--replace overwrites it)")
+    clips[key] = validate_clip(np.asarray(array), str(path), key)
+    return write_clips(path, clips, attrs)
