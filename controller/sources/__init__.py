@@ -1,4 +1,5 @@
-"""Actor sources: file replay and the UDP stream; `open_source(spec)` picks one."""
+"""Actor sources: file replay, the UDP stream, mocap streams (VMC, BVH broadcast);
+`open_source(spec)` picks one."""
 
 from __future__ import annotations
 
@@ -12,13 +13,54 @@ __all__ = ["ActorFrame", "FileSource", "Sequencer", "UdpSource", "load_actor", "
 
 def open_source(spec: str, clock, keys: list[str] | None = None, fps: float = 30.0,
                 loop: bool = False):
-    """'udp://HOST:PORT' or a clip path (.h5 / .npz / .npy / recording .jsonl / .bvh / AMASS .npz)."""
+    """'udp://HOST:PORT', 'vmc://HOST:PORT', 'bvh://HOST:PORT?skeleton=FILE.bvh' or a clip
+    path (.h5 / .npz / .npy / recording .jsonl / .bvh / AMASS .npz)."""
+    scheme = spec.partition("://")[0] if "://" in spec else None
+    if scheme in ("vmc", "bvh"):
+        return _mocap_stream(spec, scheme, clock)
     if spec.startswith("udp://"):
         if clock.virtual:
             raise ControllerError("a network stream runs in real time; drop --fast")
         host, port = parse_address(spec[len("udp://"):])
         return UdpSource(host, port, clock=clock)
     if "://" in spec:
-        raise ControllerError(f"source {spec!r}: unknown scheme; use udp://HOST:PORT or a file path")
+        raise ControllerError(f"source {spec!r}: unknown scheme; use udp://HOST:PORT, vmc://HOST:PORT, "
+                              "bvh://HOST:PORT?skeleton=FILE.bvh or a file path")
     actor, _ = load_actor(spec, keys)
     return FileSource(actor, clock, fps=fps, loop=loop, name=spec)
+
+
+def _mocap_stream(spec: str, scheme: str, clock):
+    from controller.sources.stream import split_spec
+
+    if clock.virtual:
+        raise ControllerError("a network stream runs in real time; drop --fast")
+    address, options = split_spec(spec, scheme)
+    if scheme == "vmc":
+        from controller.sources.vmc import DEFAULT_PORT, VmcSource
+
+        if options:
+            raise ControllerError(f"source {spec!r}: vmc:// takes no options")
+        host, port = parse_address(address or f":{DEFAULT_PORT}")
+        return VmcSource(host, port, clock=clock)
+    from controller.sources.bvh_stream import DEFAULT_PORT, BvhStreamSource
+    from marrs.mocap.files import parse_options
+
+    host, port = parse_address(address or f":{DEFAULT_PORT}")
+    skeleton = options.pop("skeleton", None)
+    transport = options.pop("transport", "tcp")
+    if not skeleton:
+        raise ControllerError(f"source {spec!r}: the stream carries no hierarchy; name the performer's "
+                              "BVH file: bvh://HOST:PORT?skeleton=FILE.bvh")
+    fps = options.pop("fps", None)
+    opts = parse_options(options)
+    if fps is not None:
+        try:
+            opts["fps"] = float(fps)
+        except ValueError:
+            raise ControllerError(f"source {spec!r}: fps={fps!r} is not a number") from None
+        if not 1.0 <= opts["fps"] <= 1000.0:
+            raise ControllerError(f"source {spec!r}: fps={fps} outside 1..1000")
+    if "ground" in opts:
+        raise ControllerError(f"source {spec!r}: ground= applies to files only")
+    return BvhStreamSource(host, port, skeleton, transport, clock=clock, **opts)
