@@ -22,10 +22,11 @@ import numpy as np
 
 from marrs.errors import MocapError
 from marrs.kinematics import forward_kinematics
+from marrs.mocap.align import smallest_rotations
 from marrs.mocap.bvh import Bvh, BvhJoint, euler_channels, format_bvh, read_bvh, rotation_values
 from marrs.mocap.clip import FPS, MocapClip, ground_shift, resample
 from marrs.mocap.names import PROFILES, REQUIRED, normalise, profile, writing_names
-from marrs.rotations import matrix_to_axis_angle, rot_z, skew
+from marrs.rotations import matrix_to_axis_angle, rot_z
 from marrs.skeleton import (
     FINGERTIP_LENGTH,
     HEAD_TOP_OFFSET,
@@ -74,14 +75,7 @@ def _snap(v: np.ndarray) -> np.ndarray:
 
 def smallest_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """The rotation of least angle taking direction a onto direction b (3, 3)."""
-    a, b = a / np.linalg.norm(a), b / np.linalg.norm(b)
-    c = float(a @ b)
-    if c < -1.0 + 1e-9:  # opposite: half a turn about any axis perpendicular to a
-        axis = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
-        axis /= np.linalg.norm(axis)
-        return 2.0 * np.outer(axis, axis) - np.eye(3)
-    k = skew(np.cross(a, b))
-    return np.eye(3) + k + k @ k / (1.0 + c)
+    return smallest_rotations(a, b)
 
 
 def best_rotation(src: np.ndarray, dst: np.ndarray) -> np.ndarray | None:

@@ -1,0 +1,137 @@
+"""Camera landmarks -> SMPL-X: landmarks made from project clips by forward kinematics in
+MediaPipe's topology (noise, dropouts) are fitted back; errors in joint positions."""
+
+import numpy as np
+import pytest
+
+from marrs.data.regennet import list_keys, read_clip
+from marrs.errors import MocapError
+from marrs.filtering import OneEuroConfig, OneEuroFilter
+from marrs.kinematics import forward_kinematics
+from marrs.mocap.clip import StreamResampler
+from marrs.mocap.fit import FitConfig, LandmarkFit
+from marrs.mocap.landmarks import BODY, synthetic_landmarks
+from marrs.rotations import axis_angle_to_matrix, geodesic_angle
+from marrs.skeleton import BODY_JOINTS, HAND_JOINTS, JOINT_INDEX, LEFT_HAND, RIGHT_HAND, Skeleton
+
+DEMO = "controller/data/demo_actor.h5"
+
+
+def clips():
+    c = read_clip(DEMO, list_keys(DEMO)[0])
+    return [c.actor.astype(float), c.reactor.astype(float)]
+
+
+def run_fit(pose, skeleton, config=None, **noise):
+    body, vis, hands = synthetic_landmarks(pose, skeleton, rng=np.random.default_rng(1), **noise)
+    fit = LandmarkFit(config)
+    out = [fit.fit(t / 30, body[t], vis[t], (hands[t, 0], hands[t, 1])) for t in range(len(pose))]
+    return fit, out
+
+
+def errors(out, pose, skeleton):
+    keep = [i for i, o in enumerate(out) if o is not None]
+    got, ref = np.array([out[i] for i in keep]), pose[keep]
+    a = forward_kinematics(got, skeleton).positions
+    b = forward_kinematics(ref, skeleton).positions
+    a, b = a - a[:, :1], b - b[:, :1]  # the camera gives no depth: compare about the pelvis
+    e = np.linalg.norm(a - b, axis=-1)
+    rot = geodesic_angle(axis_angle_to_matrix(got[:, :55]), axis_angle_to_matrix(ref[:, :55]))
+    body = [j for j in BODY_JOINTS if j < 22]
+    rel = []
+    for side, hand in (("left", LEFT_HAND), ("right", RIGHT_HAND)):
+        w = JOINT_INDEX[f"{side}_wrist"]
+        rel.append(np.linalg.norm((a[:, list(hand)] - a[:, [w]]) - (b[:, list(hand)] - b[:, [w]]), axis=-1))
+    return {"body_cm": 100 * e[:, body].mean(), "fingers_cm": 100 * e[:, list(HAND_JOINTS)].mean(),
+            "fingers_wrist_cm": 100 * np.concatenate(rel, 1).mean(),
+            "body_deg": np.degrees(rot[:, body].mean()), "kept": len(keep)}
+
+
+def test_exact_landmarks_fit_to_a_few_millimetres():
+    sk = Skeleton.default()
+    for pose in clips():
+        _, out = run_fit(pose, sk, FitConfig(filter=None, height=1.70))
+        e = errors(out, pose, sk)
+        assert e["kept"] == len(pose)
+        assert e["body_cm"] < 0.6 and e["fingers_cm"] < 0.5, e
+
+
+@pytest.mark.parametrize("noise", [0.010, 0.020])
+def test_noisy_landmarks_with_dropouts_fit_within_the_targets(noise):
+    """Landmarks +-1 and +-2 cm (every one, hands too), vanishing for 3-15 frames at random,
+    on a 1.80 m subject whose height the fit estimates: body <= 3 cm mean at both; fingers
+    <= 2 cm mean in the world at 1 cm (their error about the wrist <= 2 cm at 2 cm)."""
+    sk = Skeleton.default(1.80)
+    for pose in clips():
+        fit, out = run_fit(pose, sk, noise=noise, dropout=0.0005)
+        e = errors(out, pose, sk)
+        assert fit.height == pytest.approx(1.80, abs=0.05)
+        assert e["body_cm"] <= 3.0, e
+        assert (e["fingers_cm"] if noise <= 0.01 else e["fingers_wrist_cm"]) <= 2.0, e
+        assert e["kept"] >= 0.9 * len(pose)
+
+
+def test_an_occluded_arm_holds_then_relaxes_to_rest():
+    pose = clips()[0]
+    body, vis, hands = synthetic_landmarks(pose)
+    fit = LandmarkFit(FitConfig(hold_s=0.3, relax_s=0.6))
+    el = JOINT_INDEX["left_elbow"]
+    outs = []
+    for t in range(len(pose)):
+        v = vis[t].copy()
+        if t >= 30:
+            v[[BODY["left_elbow"], BODY["left_wrist"]]] = 0.1  # the arm leaves the view
+        outs.append(fit.fit(t / 30, body[t], v, (None, hands[t, 1])))
+    held = outs[29][el]
+    np.testing.assert_allclose(outs[36][el], held)  # 0.23 s later: held
+    assert np.linalg.norm(outs[48][el]) < np.linalg.norm(held)  # relaxing
+    assert np.linalg.norm(outs[60][el]) < 1e-9  # 1 s later: at rest
+    assert np.linalg.norm(outs[60][JOINT_INDEX["right_elbow"]]) > 0  # the other arm still moves
+
+
+def test_a_lost_person_gives_no_pose_and_starts_afresh():
+    pose = clips()[0][:20]
+    body, vis, hands = synthetic_landmarks(pose)
+    fit = LandmarkFit()
+    assert fit.fit(0.0, body[0], vis[0]) is not None
+    assert fit.fit(1 / 30, None) is None  # nobody in the picture
+    v = vis[2].copy()
+    v[BODY["left_hip"]] = 0.0
+    assert fit.fit(2 / 30, body[2], v) is None  # the torso hidden: no guess either
+    assert fit.fit(3 / 30, body[3], vis[3]) is not None
+    with pytest.raises(MocapError, match="not after"):
+        fit.fit(3 / 30, body[4], vis[4])
+    with pytest.raises(MocapError, match=r"\(33, 3\)"):
+        fit.fit(5 / 30, body[4][:20], vis[4])
+
+
+def test_the_stream_resampler_makes_30_fps_from_any_rate():
+    r = StreamResampler(30.0)
+    out = []
+    t = 0.0
+    rng = np.random.default_rng(0)
+    for _ in range(240):  # 4 s at ~60 Hz with jitter
+        t += 1 / 60 + rng.uniform(-0.003, 0.003)
+        pose = np.zeros((56, 3))
+        pose[55] = [t, 0.0, 0.0]  # the root moves 1 m/s: the frame's x is its time
+        out += r.push(t, pose)
+    ks = [k for k, _, _ in out]
+    assert ks == list(range(len(ks)))
+    times = np.array([tk for _, tk, _ in out])
+    np.testing.assert_allclose(np.diff(times), 1 / 30, atol=1e-9)
+    # interpolated (a sample within 1 % of a period of a grid time is taken as it is)
+    np.testing.assert_allclose([p[55, 0] for _, _, p in out], times, atol=0.01 / 30 + 1e-9)
+    gap = r.push(t + 2.0, np.zeros((56, 3)))  # a 2 s silence: k jumps with the time
+    assert gap[0][0] >= ks[-1] + 59
+
+
+def test_one_euro_takes_the_sample_step():
+    f = OneEuroFilter(1 / 30, OneEuroConfig(min_cutoff=1.0, beta=0.0))
+    g = OneEuroFilter(1 / 30, OneEuroConfig(min_cutoff=1.0, beta=0.0))
+    f(np.zeros(3))
+    g(np.zeros(3))
+    a = f(np.ones(3), dt=1 / 30)
+    b = g(np.ones(3), dt=1 / 10)  # a longer step lets more of the change through
+    assert 0 < a[0] < b[0] < 1
+    with pytest.raises(ValueError, match="dt must be > 0"):
+        f(np.ones(3), dt=0.0)
