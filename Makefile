@@ -4,15 +4,18 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+# The camera's capture process has its own environment: mediapipe 0.10.21 needs numpy < 2.
+CAPTURE_VENV ?= .venv-capture
+CAPTURE_STAMP := $(CAPTURE_VENV)/.installed
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 
-.PHONY: demo test test-slow lint setup sysdeps clean
+.PHONY: demo test test-slow lint setup capture sysdeps clean
 
 demo: $(STAMP)
 	$(BIN)/reactor demo
 
-test: $(STAMP)
+test: $(STAMP) $(CAPTURE_STAMP)
 	$(BIN)/pytest -q
 
 test-slow: $(STAMP)
@@ -41,5 +44,14 @@ $(STAMP): pyproject.toml constraints.txt | sysdeps
 	$(BIN)/python -m pip install -q -c constraints.txt -e '.[dev]'
 	touch $(STAMP)
 
+capture: $(CAPTURE_STAMP)
+
+$(CAPTURE_STAMP): pyproject.toml capture-constraints.txt
+	test -x $(CAPTURE_VENV)/bin/python || $(PYTHON) -m venv $(CAPTURE_VENV)
+	$(CAPTURE_VENV)/bin/python -m pip install -q --upgrade pip
+	$(CAPTURE_VENV)/bin/python -m pip install -q -c capture-constraints.txt mediapipe numpy scikit-image
+	$(CAPTURE_VENV)/bin/python -m pip install -q --no-deps -e .
+	touch $(CAPTURE_STAMP)
+
 clean:
-	rm -rf $(VENV) build *.egg-info
+	rm -rf $(VENV) $(CAPTURE_VENV) build *.egg-info

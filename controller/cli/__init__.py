@@ -24,6 +24,7 @@ GROUPS = [
     "controller.cli.eval",
     "controller.cli.run",
     "controller.cli.send",
+    "controller.cli.capture",
     "controller.cli.replay",
 ]
 

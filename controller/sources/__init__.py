@@ -13,8 +13,19 @@ __all__ = ["ActorFrame", "FileSource", "Sequencer", "UdpSource", "load_actor", "
 
 def open_source(spec: str, clock, keys: list[str] | None = None, fps: float = 30.0,
                 loop: bool = False):
-    """'udp://HOST:PORT', 'vmc://HOST:PORT', 'bvh://HOST:PORT?skeleton=FILE.bvh' or a clip
-    path (.h5 / .npz / .npy / recording .jsonl / .bvh / AMASS .npz)."""
+    """'udp://HOST:PORT', 'vmc://HOST:PORT', 'bvh://HOST:PORT?skeleton=FILE.bvh',
+    'camera:N', 'video:FILE' (through the capture process) or a clip path (.h5 / .npz /
+    .npy / recording .jsonl / .bvh / AMASS .npz)."""
+    for kind in ("camera", "video"):
+        if spec.startswith(kind + ":"):
+            if clock.virtual:
+                raise ControllerError(f"a {kind} runs in real time; drop --fast")
+            from controller.sources.capture import CaptureSource
+
+            what = spec[len(kind) + 1:]
+            if kind == "camera" and not what.isdigit():
+                raise ControllerError(f"source {spec!r}: camera:N takes a device number, e.g. camera:0")
+            return CaptureSource(kind, what, clock=clock)
     scheme = spec.partition("://")[0] if "://" in spec else None
     if scheme in ("vmc", "bvh"):
         return _mocap_stream(spec, scheme, clock)

@@ -18,8 +18,9 @@ origin, at the height that puts the lower foot on the floor.
 
 Visibility: a limb whose landmarks are occluded (visibility < `visible`) holds its last
 rotations for `hold_s`, then relaxes to rest over `relax_s`; a frame without body
-landmarks, or whose torso is occluded, gives no pose (the person is lost: the stream
-pauses and the next frame after it starts a new segment). Landmarks are filtered with a
+landmarks, or whose shoulders are occluded, gives no pose (the person is lost: the stream
+pauses and the next frame after it starts a new segment); the hips, MediaPipe's origin,
+are always taken, even out of the picture. Landmarks are filtered with a
 One-Euro filter at their own sample times.
 """
 
@@ -74,13 +75,14 @@ class FitConfig:
 
 # Limbs: the landmarks that must be visible, the joints whose rotations they drive.
 LIMBS = {
-    **{f"{s}_arm": ((f"{s}_shoulder", f"{s}_elbow", f"{s}_wrist"), (f"{s}_shoulder", f"{s}_elbow"))
-       for s in SIDES},
-    **{f"{s}_leg": ((f"{s}_hip", f"{s}_knee", f"{s}_ankle"), (f"{s}_hip", f"{s}_knee")) for s in SIDES},
+    **{f"{s}_upper_arm": ((f"{s}_shoulder", f"{s}_elbow"), (f"{s}_shoulder",)) for s in SIDES},
+    **{f"{s}_forearm": ((f"{s}_shoulder", f"{s}_elbow", f"{s}_wrist"), (f"{s}_elbow",)) for s in SIDES},
+    **{f"{s}_thigh": ((f"{s}_hip", f"{s}_knee"), (f"{s}_hip",)) for s in SIDES},
+    **{f"{s}_shin": ((f"{s}_hip", f"{s}_knee", f"{s}_ankle"), (f"{s}_knee",)) for s in SIDES},
     **{f"{s}_foot": ((f"{s}_ankle", f"{s}_heel", f"{s}_foot_index"), (f"{s}_ankle",)) for s in SIDES},
     "head": (("nose", "left_ear", "right_ear"), ("neck", "head")),
 }  # fmt: skip
-TORSO = ("left_shoulder", "right_shoulder", "left_hip", "right_hip")
+TORSO = ("left_shoulder", "right_shoulder")  # the hips are MediaPipe's origin: always there
 SEGMENTS = [(f"{s}_{a}", f"{s}_{b}", f"{s}_{c}") for s in SIDES
             for a, b, c in (("shoulder", "elbow", "elbow"), ("elbow", "wrist", "wrist"),
                             ("hip", "knee", "knee"), ("knee", "ankle", "ankle"))]
@@ -295,15 +297,15 @@ class LandmarkFit:
         P[_HIPS] = P[0] + off[_HIPS] @ G[0].T
         # the four limbs: upper bone along its landmarks, bent in the plane of the lower one
         parent = np.concatenate([G[_COLLARS], np.stack([G[0], G[0]])])
-        a = w[_LM_LOWER] - P[_UPPER]  # from where the chain has reached to the next landmark
-        n = cross(unit(a), unit(w[_LM_END] - w[_LM_LOWER]))
-        bent = np.linalg.norm(n, axis=-1) > c.straight
+        a = w[_LM_LOWER] - w[_LM_UPPER]  # the bones point where their landmarks point
+        lower = w[_LM_END] - w[_LM_LOWER]
+        n = cross(unit(a), unit(lower))
+        bent = (np.linalg.norm(n, axis=-1) > c.straight) & ok[_LM_END]  # a hidden end: no twist
         upper = smallest_rotations(np.einsum("nab,nb->na", parent, self.limb_a), a) @ parent
         if bent.any():
             upper[bent] = triad(self.limb_a[bent], self.limb_n[bent], a[bent], n[bent])
         G[_UPPER] = upper
         P[_LOWER] = P[_UPPER] + np.einsum("nab,nb->na", upper, off[_LOWER])
-        lower = w[_LM_END] - P[_LOWER]
         G[_LOWER] = smallest_rotations(np.einsum("nab,nb->na", upper, d[_END]), lower) @ upper
         P[_END] = P[_LOWER] + np.einsum("nab,nb->na", G[_LOWER], off[_END])
         # frames: feet, hands, head
@@ -364,7 +366,7 @@ class LandmarkFit:
         c = self.config
         seen = {name: (all(ok[i] for i in lms), joints) for name, (lms, joints) in self._limbs.items()}
         for k, s in enumerate(SIDES):
-            arm = seen[f"{s}_arm"][0]
+            arm = seen[f"{s}_forearm"][0]
             body_hand = all(ok[BODY[f"{s}_{p}"]] for p in ("wrist", "index", "pinky"))
             seen[f"{s}_wrist"] = (arm and (s in hands or body_hand), np.array([_WRISTS[k]]))
             fingers = np.array([_FINGER_JOINTS[n][k * 5 + f] for f in range(5) for n in range(3)])

@@ -1,0 +1,99 @@
+"""`camera:N` and `video:FILE` sources: the capture process (controller/capture, in the
+capture environment) started as a child, streaming the controller's UDP frames to a port
+of this process's own; what it says (status lines) goes to stderr as it comes."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import threading
+from collections import deque
+
+from controller.capture.env import ROOT, capture_python
+from controller.errors import ControllerError
+from controller.sources.udp import UdpSource
+
+
+class CaptureSource(UdpSource):
+    def __init__(self, kind: str, what: str, clock=None, extra: list[str] | None = None):
+        python = capture_python()
+        super().__init__("127.0.0.1", 0, clock=clock)
+        port = self.address[1]
+        self.name = f"{kind}:{what}"
+        arg = ["--camera", what] if kind == "camera" else ["--video", what, "--end"]
+        cmd = [str(python), "-m", "controller.cli", "capture", *arg, "--to", f"127.0.0.1:{port}",
+               *(extra or [])]
+        self._said: deque[str] = deque(maxlen=20)
+        try:
+            self.proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                         stdin=subprocess.DEVNULL, text=True)
+        except OSError as e:
+            super().close()
+            raise ControllerError(f"{self.name}: cannot start the capture process ({e})") from None
+        self._report: list[str] = []
+        self._err = threading.Thread(target=self._relay, daemon=True, name="capture-stderr")
+        self._err.start()
+        self._out = threading.Thread(target=lambda: self._report.extend(self.proc.stdout), daemon=True)
+        self._out.start()
+        self._watch = threading.Thread(target=self._wait_exit, daemon=True, name="capture-exit")
+        self._watch.start()
+
+    def _relay(self) -> None:
+        for line in self.proc.stderr:
+            line = line.rstrip()
+            self._said.append(line)
+            if line.startswith(("capture:", "reactor capture:")):
+                print(f"{self.name}: {line}", file=sys.stderr, flush=True)
+
+    def _wait_exit(self) -> None:
+        rc = self.proc.wait()
+        self._err.join(timeout=2.0)
+        if rc != 0 and not self._closing:
+            last = next((s for s in reversed(self._said) if s.startswith("reactor capture:")),
+                        self._said[-1] if self._said else "")
+            self.failure = f"the capture process exited with status {rc}: {last}"
+            print(f"{self.name}: {self.failure}", file=sys.stderr, flush=True)
+        self._stop.wait(0.2)  # its last datagrams are read first
+        with self._cond:
+            self.ended = True  # a camera's process only ends on failure; a video's at its end
+            self._cond.notify_all()
+
+    failure: str | None = None
+    _closing = False
+
+    def stats(self) -> dict:
+        import json
+
+        out = super().stats()
+        if self.ended and self.proc.poll() is None:  # the video is done: its report follows
+            try:
+                self.proc.wait(timeout=10.0)
+            except subprocess.TimeoutExpired:
+                pass
+        if self.proc.poll() is not None:
+            self._out.join(timeout=2.0)
+        out["capture_exit"] = self.proc.poll()
+        if self.failure:
+            out["capture_failure"] = self.failure
+        try:
+            out["capture"] = json.loads("".join(self._report)) if self._report else None
+        except json.JSONDecodeError:
+            out["capture"] = None
+        return out
+
+    def close(self) -> None:
+        if self.ended and self.proc.poll() is None:  # a video's end: let it finish its report
+            try:
+                self.proc.wait(timeout=10.0)
+            except subprocess.TimeoutExpired:
+                pass
+        if self.proc.poll() is None:
+            self._closing = True
+            self.proc.terminate()
+            try:
+                self.proc.wait(timeout=5.0)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        self._out.join(timeout=2.0)
+        super().close()

@@ -1,0 +1,89 @@
+"""The camera path through the real MediaPipe, in the capture environment (`make capture`):
+photographs bundled with scikit-image, a video made from one driving `reactor run`, an
+absent camera. Skipped, with the reason, where that environment is not built."""
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from controller.capture.env import ENV_DIR, HOW
+from controller.clock import RealClock
+from controller.errors import ControllerError
+from controller.sources import open_source
+
+PY = ENV_DIR / "bin" / "python"
+needs_env = pytest.mark.skipif(not PY.exists(), reason=HOW)
+
+
+def capture_env(*args, timeout=600):
+    env = {**os.environ, "PYTHONPATH": os.getcwd()}
+    return subprocess.run([str(PY), *args], capture_output=True, text=True, timeout=timeout, env=env)
+
+
+def lines(out: str) -> list[dict]:
+    return [json.loads(s) for s in out.splitlines() if s.startswith("{")]
+
+
+@needs_env
+def test_photographs_of_people_through_mediapipe():
+    r = capture_env("-m", "controller.capture.photos", "--skimage", "astronaut", "camera", "coffee")
+    assert r.returncode == 0, r.stderr[-2000:]
+    got = {d["image"]: d for d in lines(r.stdout)}
+    for name in ("astronaut.png", "camera.png"):
+        d = got[name]
+        assert d["person"] and d["frames"] == 1, d
+        for side in ("left", "right"):
+            arm = d[f"{side}_arm"]
+            # a bone whose landmarks are seen points where they point; a hidden one rests
+            if arm["upper_arm_seen"]:
+                assert arm["upper_arm_deg"] < 1.0, (name, side, arm)
+            if arm["forearm_seen"]:
+                assert arm["forearm_deg"] < 1.0, (name, side, arm)
+    assert any(got["camera.png"][f"{s}_arm"]["forearm_seen"] for s in ("left", "right"))
+    coffee = got["coffee.png"]  # a cup of coffee: nobody, so no frame and a clear status
+    assert not coffee["person"] and coffee["frames"] == 0
+    assert coffee["status"].startswith("no person in view")
+
+
+@needs_env
+def test_an_absent_camera_is_one_line_naming_the_device():
+    r = capture_env("-m", "controller.cli", "capture", "--camera", "9", "--to", "127.0.0.1:9", timeout=120)
+    assert r.returncode == 2
+    err = [s for s in r.stderr.splitlines() if s.strip()]
+    assert err == ["reactor capture: error: camera 9: cannot open /dev/video9 (absent, or busy with "
+                   "another program)"], r.stderr
+
+
+def test_camera_sources_say_how_to_build_the_environment(monkeypatch):
+    monkeypatch.setenv("REACTOR_CAPTURE_PYTHON", "/nonexistent/python")
+    with pytest.raises(ControllerError, match="make capture"):
+        open_source("camera:0", RealClock())
+    with pytest.raises(ControllerError, match="device number"):
+        open_source("camera:front", RealClock())
+
+
+@needs_env
+def test_a_video_of_a_person_drives_reactor_run(tmp_path):
+    """A video made from a bundled photograph -> capture (real MediaPipe, paced like a
+    camera) -> UDP frames -> reactor run -> the simulated OP3, to the end of the video."""
+    video, report = tmp_path / "person.mp4", tmp_path / "report.json"
+    r = capture_env("-m", "controller.capture.photos", "--skimage", "camera", "--video-out", str(video),
+                    "--seconds", "4")
+    assert r.returncode == 0 and video.exists(), r.stderr[-2000:]
+    env = {**os.environ, "PYTHONPATH": os.getcwd()}
+    run = subprocess.run([sys.executable, "-m", "controller.cli", "run", "--source", f"video:{video}",
+                          "--robot", "op3", "--sink", "sim", "--seconds", "120", "--rt-priority", "0",
+                          "--report", str(report)], capture_output=True, text=True, timeout=600, env=env)
+    assert run.returncode == 0, run.stderr[-3000:]
+    rep = json.loads(report.read_text())
+    assert rep["stopped_by"] == "end of stream"
+    src = rep["source"]
+    assert src["capture_exit"] == 0 and "capture_failure" not in src
+    cap = src["capture"]
+    assert cap["frames_with_person"] >= 1 and cap["packets"] >= 1
+    assert src["delivered"] == cap["packets"]  # every packet the capture sent reached the loop
+    assert rep["frames_in"] >= 1
+    assert "person found" in run.stderr
