@@ -5,6 +5,7 @@ import json
 
 import numpy as np
 import pytest
+from mocap_util import DEMO, angle_error, turned_clip
 
 from controller.cli import main
 from controller.clock import VirtualClock
@@ -26,22 +27,10 @@ from marrs.rotations import (
 )  # fmt: skip
 from marrs.skeleton import JOINT_INDEX, JOINT_NAMES, REFERENCE_HEIGHT, Skeleton
 
-DEMO = "controller/data/demo_actor.h5"
-
 
 @pytest.fixture(scope="module")
 def clip():
-    """The demo actor with every joint (fingers, jaw, eyes too) given a random extra turn."""
-    pose = read_clip(DEMO, list_keys(DEMO)[0]).actor[:45].astype(np.float64)
-    rng = np.random.default_rng(7)
-    pose[:, :55] += rng.normal(0.0, 0.6, (1, 55, 3)) + rng.normal(0.0, 0.05, (len(pose), 55, 3))
-    return pose
-
-
-def angle_error(a, b):
-    n = min(len(a), len(b))
-    return geodesic_angle(axis_angle_to_matrix(np.asarray(a[:n, :55], float)),
-                          axis_angle_to_matrix(np.asarray(b[:n, :55], float)))
+    return turned_clip(45, seed=7, spread=0.6)
 
 
 @pytest.mark.parametrize("order", ["XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX"])

@@ -7,6 +7,7 @@ import time
 
 import numpy as np
 import pytest
+from mocap_util import angle_error, turned_clip
 from pythonosc.osc_message_builder import OscMessageBuilder
 
 from controller.clock import RealClock, VirtualClock
@@ -14,27 +15,15 @@ from controller.errors import ControllerError
 from controller.sources import open_source
 from controller.sources.bvh_stream import BvhStreamSource, format_frame
 from controller.sources.vmc import VmcSource, encode_vmc
-from marrs.data.regennet import list_keys, read_clip
 from marrs.mocap.bvh import parse_bvh
 from marrs.mocap.names import writing_names
 from marrs.mocap.retarget import smplx_to_bvh
-from marrs.rotations import axis_angle_to_matrix, geodesic_angle
 from marrs.skeleton import JOINT_INDEX
-
-DEMO = "controller/data/demo_actor.h5"
 
 
 @pytest.fixture(scope="module")
 def clip():
-    pose = read_clip(DEMO, list_keys(DEMO)[0]).actor[:40].astype(np.float64)
-    rng = np.random.default_rng(3)
-    pose[:, :55] += rng.normal(0.0, 0.5, (1, 55, 3)) + rng.normal(0.0, 0.05, (len(pose), 55, 3))
-    return pose
-
-
-def angle_error(a, b):
-    return geodesic_angle(axis_angle_to_matrix(np.asarray(a[:, :55], float)),
-                          axis_angle_to_matrix(np.asarray(b[:, :55], float)))
+    return turned_clip(40, seed=3, spread=0.5)
 
 
 def collect(src, n, timeout=10.0):

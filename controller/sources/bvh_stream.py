@@ -22,9 +22,8 @@ import socket
 import numpy as np
 
 from controller.errors import ControllerError
-from controller.sources.frame import MAX_DATAGRAM
 from controller.sources.stream import StreamSource
-from marrs.mocap.bvh import read_bvh
+from marrs.mocap.bvh import is_number, read_bvh
 from marrs.mocap.retarget import BvhRetarget, load_names
 
 DEFAULT_PORT = 7002
@@ -49,16 +48,7 @@ class BvhStreamSource(StreamSource):
         self.transport, self.host, self.port = transport, host, port
         self.sock: socket.socket | None = None
         if transport == "udp":
-            self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            try:
-                self.sock.bind((host, port))
-            except OSError as e:
-                self.sock.close()
-                raise ControllerError(f"cannot listen on udp {host}:{port} for bvh:// "
-                                      f"({e.strerror or e})") from None
-            self.sock.settimeout(0.05)
-            self.address = self.sock.getsockname()
-            self._start(self._receive_udp)
+            self.listen_udp(host, port, lambda data, arrival: self.feed(data, arrival, final=True))
         else:
             self.sock = self._connect(connect_timeout)
             self.address = (host, port)
@@ -72,16 +62,6 @@ class BvhStreamSource(StreamSource):
                                   f"({e.strerror or e}); is the sender's TCP server on?") from None
         s.settimeout(0.05)
         return s
-
-    def _receive_udp(self) -> None:
-        while not self._stop.is_set():
-            try:
-                data = self.sock.recv(MAX_DATAGRAM)
-            except TimeoutError:
-                continue
-            except OSError:
-                break
-            self.feed(data, self._now(), final=True)
 
     def _receive_tcp(self) -> None:
         pending = b""
@@ -149,22 +129,11 @@ class BvhStreamSource(StreamSource):
         self._anchor = (arrival, n)
         return arrival
 
-    def close(self) -> None:
-        super().close()
-        if self.sock is not None:
-            self.sock.close()
-
 
 def _numbers_after_header(tokens: list[str]) -> list[float] | None:
     """The values of a frame line past its header ("0 Avatar00 ..." or "Avatar00 ...");
     None where a word appears among the values."""
-    def number(tok: str) -> bool:
-        try:
-            float(tok)
-            return True
-        except ValueError:
-            return False
-
+    number = is_number
     skip = 0
     if tokens and not number(tokens[0]):
         skip = 1

@@ -6,6 +6,7 @@ cannot be read is dropped and counted by reason in `rejected`."""
 
 from __future__ import annotations
 
+import socket
 import threading
 import time
 from collections import Counter, deque
@@ -14,7 +15,7 @@ from urllib.parse import parse_qsl
 import numpy as np
 
 from controller.errors import ControllerError
-from controller.sources.frame import BadPacket, Packet, check_pose
+from controller.sources.frame import MAX_DATAGRAM, BadPacket, Packet, check_pose
 from controller.sources.sequencer import ActorFrame, Sequencer
 from marrs.mocap.clip import FPS, StreamResampler
 
@@ -33,6 +34,31 @@ class StreamSource:
         self._stop = threading.Event()
         self._resampler = StreamResampler(fps)
         self._thread: threading.Thread | None = None
+
+    def listen_udp(self, host: str, port: int, on_datagram) -> None:
+        """Bind a UDP socket and hand each datagram to `on_datagram(data, arrival)` from
+        the receiver thread."""
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        try:
+            self.sock.bind((host, port))
+        except OSError as e:
+            self.sock.close()
+            raise ControllerError(f"cannot listen on {self.name} ({e.strerror or e})") from None
+        self.address = self.sock.getsockname()
+        self.sock.settimeout(0.05)
+
+        def receive() -> None:
+            while not self._stop.is_set():
+                try:
+                    data = self.sock.recv(MAX_DATAGRAM)
+                except TimeoutError:
+                    continue
+                except OSError:
+                    break
+                on_datagram(data, self._now())
+
+        self._start(receive)
 
     def _start(self, target) -> None:
         self._thread = threading.Thread(target=target, name=self.name, daemon=True)
@@ -74,6 +100,8 @@ class StreamSource:
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=1.0)
+        if getattr(self, "sock", None) is not None:
+            self.sock.close()
 
 
 def split_spec(spec: str, scheme: str) -> tuple[str, dict[str, str]]:

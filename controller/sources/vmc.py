@@ -12,15 +12,12 @@ from __future__ import annotations
 
 import logging
 import os
-import socket
 
 import numpy as np
 from pythonosc.osc_bundle_builder import IMMEDIATELY, OscBundleBuilder
 from pythonosc.osc_message_builder import OscMessageBuilder
 from pythonosc.osc_packet import OscPacket, ParseError
 
-from controller.errors import ControllerError
-from controller.sources.frame import MAX_DATAGRAM
 from controller.sources.stream import StreamSource
 from marrs.mocap.vmc import UNITY_TO_JOINT, bones_to_pose, pose_to_bones
 
@@ -45,26 +42,7 @@ class VmcSource(StreamSource):
         self._bones: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self._dirty = False
         self._sender_time: float | None = None
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
-        try:
-            self.sock.bind((host, port))
-        except OSError as e:
-            self.sock.close()
-            raise ControllerError(f"cannot listen on vmc://{host}:{port} ({e.strerror or e})") from None
-        self.address = self.sock.getsockname()
-        self.sock.settimeout(0.05)
-        self._start(self._receive)
-
-    def _receive(self) -> None:
-        while not self._stop.is_set():
-            try:
-                data = self.sock.recv(MAX_DATAGRAM)
-            except TimeoutError:
-                continue
-            except OSError:
-                break
-            self.handle(data, self._now())
+        self.listen_udp(host, port, self.handle)
 
     def handle(self, data: bytes, arrival: float) -> None:
         """One datagram: an OSC bundle or message."""
@@ -118,10 +96,6 @@ class VmcSource(StreamSource):
                 self.reject("args")
         elif address not in FRAME_ENDS:
             self.counts["other_messages"] += 1
-
-    def close(self) -> None:
-        super().close()
-        self.sock.close()
 
 
 def encode_vmc(pose: np.ndarray, t: float) -> bytes:

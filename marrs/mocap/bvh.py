@@ -270,7 +270,7 @@ def _motion(path: str, lines: list[str], motion_at: int, joints: list[BvhJoint])
         try:
             row = np.array([float(v) for v in vals])
         except ValueError:
-            bad = next(k for k, v in enumerate(vals) if not _is_float(v))
+            bad = next(k for k, v in enumerate(vals) if not is_number(v))
             raise MocapError(f"{path}:{lineno}: frame {f}: joint {owner[bad][0]!r} {owner[bad][1]} "
                              f"is {vals[bad]!r}, not a number") from None
         if not np.isfinite(row).all():
@@ -281,7 +281,7 @@ def _motion(path: str, lines: list[str], motion_at: int, joints: list[BvhJoint])
     return frames, frame_time, motion
 
 
-def _is_float(s: str) -> bool:
+def is_number(s: str) -> bool:
     try:
         float(s)
         return True
