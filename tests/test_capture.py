@@ -87,3 +87,15 @@ def test_a_video_of_a_person_drives_reactor_run(tmp_path):
     assert src["delivered"] == cap["packets"]  # every packet the capture sent reached the loop
     assert rep["frames_in"] >= 1
     assert "person found" in run.stderr
+
+
+@needs_env
+def test_reactor_run_on_an_absent_camera_says_one_line(tmp_path):
+    env = {**os.environ, "PYTHONPATH": os.getcwd()}
+    run = subprocess.run([sys.executable, "-m", "controller.cli", "run", "--source", "camera:9",
+                          "--robot", "op3", "--sink", "sim", "--seconds", "5", "--rt-priority", "0"],
+                         capture_output=True, text=True, timeout=600, env=env)
+    assert run.returncode == 2
+    err = [s for s in run.stderr.splitlines() if s.strip() and "camera" in s]
+    assert err == ["reactor run: error: camera 9: cannot open /dev/video9 (absent, or busy with another "
+                   "program)"], run.stderr

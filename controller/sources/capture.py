@@ -15,7 +15,8 @@ from controller.sources.udp import UdpSource
 
 
 class CaptureSource(UdpSource):
-    def __init__(self, kind: str, what: str, clock=None, extra: list[str] | None = None):
+    def __init__(self, kind: str, what: str, clock=None, extra: list[str] | None = None,
+                 start_timeout: float = 120.0):
         python = capture_python()
         super().__init__("127.0.0.1", 0, clock=clock)
         port = self.address[1]
@@ -24,6 +25,8 @@ class CaptureSource(UdpSource):
         cmd = [str(python), "-m", "controller.cli", "capture", *arg, "--to", f"127.0.0.1:{port}",
                *(extra or [])]
         self._said: deque[str] = deque(maxlen=20)
+        self._up = threading.Event()
+        self._got_status = False
         try:
             self.proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                          stdin=subprocess.DEVNULL, text=True)
@@ -37,22 +40,38 @@ class CaptureSource(UdpSource):
         self._out.start()
         self._watch = threading.Thread(target=self._wait_exit, daemon=True, name="capture-exit")
         self._watch.start()
+        # Up: its first status line (a frame went through). Failed to start (no such camera,
+        # a video it cannot read): its one-line error becomes ours.
+        if not self._up.wait(start_timeout) and self.proc.poll() is None:
+            self.close()
+            raise ControllerError(f"{self.name}: the capture process gave no frame within "
+                                  f"{start_timeout:.0f} s")
+        if self.proc.poll() not in (None, 0) and not self._got_status:
+            self.close()
+            raise ControllerError(self._error_line() or f"{self.name}: the capture process failed")
 
     def _relay(self) -> None:
         for line in self.proc.stderr:
             line = line.rstrip()
             self._said.append(line)
-            if line.startswith(("capture:", "reactor capture:")):
+            if line.startswith("capture:"):
+                self._got_status = True
+                self._up.set()
                 print(f"{self.name}: {line}", file=sys.stderr, flush=True)
+
+    def _error_line(self) -> str:
+        prefix = "reactor capture: error: "
+        last = next((s for s in reversed(self._said) if s.startswith(prefix)), "")
+        return last[len(prefix):]
 
     def _wait_exit(self) -> None:
         rc = self.proc.wait()
         self._err.join(timeout=2.0)
-        if rc != 0 and not self._closing:
-            last = next((s for s in reversed(self._said) if s.startswith("reactor capture:")),
-                        self._said[-1] if self._said else "")
+        if rc != 0 and not self._closing and self._got_status:
+            last = self._error_line() or (self._said[-1] if self._said else "")
             self.failure = f"the capture process exited with status {rc}: {last}"
             print(f"{self.name}: {self.failure}", file=sys.stderr, flush=True)
+        self._up.set()
         self._stop.wait(0.2)  # its last datagrams are read first
         with self._cond:
             self.ended = True  # a camera's process only ends on failure; a video's at its end
