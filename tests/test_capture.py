@@ -84,7 +84,7 @@ def test_a_video_of_a_person_drives_reactor_run(tmp_path):
     assert src["capture_exit"] == 0 and "capture_failure" not in src
     cap = src["capture"]
     assert cap["frames_with_person"] >= 1 and cap["packets"] >= 1
-    assert src["delivered"] == cap["packets"]  # every packet the capture sent reached the loop
+    assert src["received"] == cap["packets"]  # every packet the capture sent reached the source
     assert rep["frames_in"] >= 1
     assert "person found" in run.stderr
 

@@ -28,7 +28,8 @@ def register(subparsers) -> None:
                    help="udp://HOST:PORT to listen for actor frames (bind 127.0.0.1 unless you name "
                         "another address), vmc://HOST:PORT (VMC over OSC, default port 39539), "
                         "bvh://HOST:PORT?skeleton=FILE.bvh (BVH broadcast: connects over TCP, "
-                        "&transport=udp listens), or a clip to replay: .h5 (ReGenNet), .npz/.npy [T,56,3|6], "
+                        "&transport=udp listens), camera:N or video:FILE (through the capture "
+                        "process; needs `make capture`), or a clip to replay: .h5 (ReGenNet), .npz/.npy [T,56,3|6], "
                         "a recording .jsonl, or a mocap file: .bvh (CMU, Mixamo, Noitom, Xsens; options as "
                         "FILE.bvh?names=cmu&unit=cm&up=z&forward=-y&ground=false) or AMASS .npz")
     p.add_argument("--robot", default="op3", help="robot: op3 or humanoid (default: op3)")
