@@ -14,22 +14,36 @@ from controller.errors import ControllerError
 from controller.sinks.recorder import read_recording
 from controller.sources.frame import Packet, check_pose
 from controller.sources.sequencer import ActorFrame, Sequencer
-from marrs.data.clips import SUFFIXES, load_motion
 
 
 def load_actor(path: str | Path, keys: list[str] | None = None) -> tuple[np.ndarray, list[tuple[str, int]]]:
-    """Actor frames (T, 56, 3) float32 of a clip file (marrs.data.clips) or a recording, and
-    its parts [(key, frames)]; several HDF5 keys are played one after the other."""
+    """Actor frames (T, 56, 3) float32 of a clip file (marrs.data.clips), a mocap file or a
+    recording, and its parts [(key, frames)]; several HDF5 keys are played one after the
+    other. Mocap files (.bvh, AMASS .npz) take options as `PATH?names=mixamo&unit=cm&up=z`
+    (marrs.mocap.files.OPTIONS)."""
+    # Imported here: the camera's capture process imports controller.sources (for the wire
+    # format) in its own environment, which has neither h5py (clips) nor the mocap readers' needs.
+    from marrs.data.clips import SUFFIXES, load_motion
+    from marrs.mocap.files import is_mocap, load_mocap, parse_options
+
+    path, _, query = str(path).partition("?")
     p = Path(path)
-    if p.suffix.lower() == ".jsonl" or p.name.endswith(".rec"):
-        if not p.exists():
-            raise ControllerError(f"{p}: no such clip file")
+    if not p.exists():
+        raise ControllerError(f"{p}: no such clip file")
+    suf = p.suffix.lower()
+    if is_mocap(p):
+        pairs = dict(kv.partition("=")[::2] for kv in query.split("&") if kv)
+        clip = load_mocap(p, **parse_options(pairs))
+        return clip.pose, [(p.stem, len(clip.pose))]
+    if query:
+        raise ControllerError(f"{p}: options ({query!r}) apply to mocap files (.bvh, AMASS .npz) only")
+    if suf == ".jsonl" or p.name.endswith(".rec"):
         a = read_recording(p).actor
         if not len(a):
             raise ControllerError(f"{p}: the recording holds no actor frames")
         return a, [(p.stem, len(a))]
-    if p.suffix.lower() not in SUFFIXES:
-        raise ControllerError(f"{p}: unknown clip format {p.suffix!r}; use {', '.join(SUFFIXES)} "
+    if suf not in SUFFIXES:
+        raise ControllerError(f"{p}: unknown clip format {suf!r}; use .h5, .npz, .npy, .bvh, an AMASS .npz "
                               "or a recording (.jsonl)")
     motions = [load_motion(p, k) for k in keys] if keys else [load_motion(p)]
     return (np.concatenate([m.actor for m in motions]).astype(np.float32),
