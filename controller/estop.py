@@ -1,6 +1,9 @@
-"""The e-stop: a latch that a signal (SIGUSR1, or SIGTERM: a service manager's stop), a key
-(e or space on the terminal) or a stream command (an e-stop packet) sets; the loop then
-holds and turns torque off, and stays stopped until restarted."""
+"""The stop latch: set once, by the first of an operator e-stop (SIGUSR1, the key e or space
+on the terminal, an e-stop packet on the stream), a signal to stop (SIGINT: Ctrl-C;
+SIGTERM: a service manager's stop) or a fault; the loop then holds, turns torque off and
+ends, with the kind and reason of that first trigger (controller/stops.py gives each kind
+its exit status). A second Ctrl-C while the loop is already stopping raises
+KeyboardInterrupt, for a session stuck on the way out (torque still goes off on close)."""
 
 from __future__ import annotations
 
@@ -11,30 +14,41 @@ import threading
 
 
 class EStop:
-    SIGNALS = (signal.SIGUSR1, signal.SIGTERM)
+    SIGNALS = {signal.SIGUSR1: "estop", signal.SIGTERM: "sigterm", signal.SIGINT: "sigint"}
 
     def __init__(self):
         self._event = threading.Event()
+        self._lock = threading.Lock()
         self.reason: str | None = None
+        self.kind: str | None = None  # "estop" | "sigint" | "sigterm" | "fault"
         self._old_handlers: dict[int, object] = {}
         self._tty: tuple | None = None
 
-    def trigger(self, reason: str) -> None:
-        if not self._event.is_set():
-            self.reason = reason
-            self._event.set()
+    def trigger(self, reason: str, kind: str = "estop") -> None:
+        with self._lock:
+            if not self._event.is_set():
+                self.reason, self.kind = reason, kind
+                self._event.set()
+
+    def fault(self, reason: str) -> None:
+        self.trigger(reason, "fault")
 
     @property
     def active(self) -> bool:
         return self._event.is_set()
 
     def install_signal(self) -> None:
-        """SIGUSR1 and SIGTERM -> e-stop (only from the main thread). Without this SIGTERM
-        would end the process where it stands, torque on."""
+        """SIGUSR1 -> e-stop, SIGINT and SIGTERM -> stop (only from the main thread). Without
+        this SIGTERM would end the process where it stands, torque on, and SIGINT would raise
+        wherever the main thread happens to be."""
         if threading.current_thread() is threading.main_thread():
-            for sig in self.SIGNALS:
-                name = signal.Signals(sig).name
-                self._old_handlers[sig] = signal.signal(sig, lambda *_, n=name: self.trigger(f"signal {n}"))
+            for sig, kind in self.SIGNALS.items():
+                self._old_handlers[sig] = signal.signal(sig, lambda s, _f, k=kind: self._signal(s, k))
+
+    def _signal(self, sig: int, kind: str) -> None:
+        if sig == signal.SIGINT and self.kind == "sigint":
+            raise KeyboardInterrupt  # Ctrl-C twice: stop waiting for the orderly stop
+        self.trigger(f"signal {signal.Signals(sig).name}", kind)
 
     def watch_keys(self) -> bool:
         """Read single keys from the terminal (cbreak mode); 'e' or space -> e-stop.

@@ -26,7 +26,9 @@ scheduled), not working; the first 50 missed ticks are listed with both figures.
 from __future__ import annotations
 
 import gc
+import sys
 import time
+import traceback
 from collections import defaultdict, deque
 from dataclasses import dataclass
 
@@ -35,6 +37,8 @@ import numpy as np
 from controller.errors import ControllerError
 from controller.estop import EStop
 from controller.safety import SafetyFilter
+from controller.stops import exit_status
+from controller.stops import stopped_by as stop_text
 from controller.watchdog import Watchdog
 
 STAGES = ("receive", "model", "retarget", "safety", "sinks", "sinks_idle", "record", "tick")
@@ -92,12 +96,27 @@ class ReactionLoop:
         if self.recorder is not None:
             self.recorder.event(t - self.t0, what, **info)
 
-    def _stop_all(self, reason: str) -> None:
+    def _stop_all(self) -> None:
+        """Hold and turn torque off on every sink (each tried even if another fails), then
+        log the stop: kind and reason are the e-stop latch's first trigger."""
         now = self.clock.now()
+        failed = []
         for s in self.sinks:
-            s.torque_off(now)
-        self._event("estop", reason=reason)
-        self.stopped_by = f"estop: {reason}"
+            try:
+                s.torque_off(now)
+            except Exception as e:  # noqa: BLE001 - the other sinks still stop
+                failed.append(f"{getattr(s, 'name', s)}: {type(e).__name__}: {e}")
+        kind, reason = self.estop.kind or "estop", self.estop.reason or "unknown"
+        self.stopped_by = stop_text(kind, reason)
+        self._event("stop", kind=kind, reason=reason, **({"torque_off_failed": failed} if failed else {}))
+
+    def _fault(self) -> str | None:
+        """The first fault a sink, the source or the recorder reports (their threads set it)."""
+        for part in (*self.sinks, self.source, self.recorder):
+            fault = getattr(part, "fault", None) if part is not None else None
+            if fault:
+                return f"{getattr(part, 'name', type(part).__name__)}: {fault}"
+        return None
 
     # -- the loop ----------------------------------------------------------------------------
     def run(self) -> dict:
@@ -144,13 +163,12 @@ class ReactionLoop:
                     break
                 if self.source.estop_requested:
                     self.estop.trigger("stream command")
-                if self.estop.active:
-                    self._stop_all(self.estop.reason)
-                    break
-                fault = next((s.fault for s in self.sinks if getattr(s, "fault", None)), None)
+                fault = self._fault()
                 if fault:
-                    self.estop.trigger(f"sink fault: {fault}")
-                    continue
+                    self.estop.fault(fault)
+                if self.estop.active:
+                    self._stop_all()
+                    break
                 frames = self._wait(next_wake)
                 if not frames and self.source.ended and not self.reactor.pending:
                     self.stopped_by = "end of stream"
@@ -160,14 +178,21 @@ class ReactionLoop:
                 for _, state in self.watchdog.events[wd_seen:]:
                     self._event(f"watchdog:{state}")
                 wd_seen = len(self.watchdog.events)
-        except ControllerError as e:  # the model worker died or failed: stop safely, then say so
-            if not self.estop.active:
-                self.estop.trigger(f"error: {e}".splitlines()[0])
-                self._stop_all(self.estop.reason)
-            raise
+        except Exception as e:  # noqa: BLE001 - the model worker died, a stage failed: stop safely, say so
+            if not isinstance(e, ControllerError):
+                traceback.print_exc(file=sys.stderr)  # a bug: its traceback, after the safe stop below
+            self.estop.fault(f"{type(e).__name__}: {e}".splitlines()[0])
+            self._stop_all()
         finally:
-            metrics = [s.close() for s in self.sinks]
+            metrics = [self._close(s) for s in self.sinks]
         return self.report(metrics)
+
+    @staticmethod
+    def _close(sink) -> dict:
+        try:
+            return sink.close()
+        except Exception as e:  # noqa: BLE001
+            return {"sink": getattr(sink, "name", "?"), "fault": f"close failed: {type(e).__name__}: {e}"}
 
     def _wait(self, next_wake: float) -> list:
         """Actor frames, waiting until `next_wake` at most; returns early, possibly with no
@@ -304,6 +329,7 @@ class ReactionLoop:
                     "max": round(float(a.max()), 3), "n": len(a)}
         return {
             "stopped_by": self.stopped_by,
+            "exit_status": exit_status(self.stopped_by),
             "seconds": round(self.clock.now() - self.t0, 3),
             "virtual_time": bool(getattr(self.clock, "virtual", False)),
             "frames_in": self.frames_in,

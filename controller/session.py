@@ -18,6 +18,7 @@ from controller.estop import EStop
 from controller.loop import LoopConfig, ReactionLoop, wall_clock_stamp
 from controller.realtime import realtime
 from controller.safety import SafetyConfig, SafetyFilter
+from controller.stops import exit_status
 from controller.watchdog import Watchdog, WatchdogConfig
 
 SINKS = ("sim", "dynamixel", "virtual")
@@ -187,7 +188,8 @@ def _run_loop(o: SessionOptions, clock, robot, reactor, info, estop: EStop, reta
             report = loop.run()
         finally:
             if recorder is not None:
-                recorder.close({"stopped_by": loop.stopped_by, "commands": loop.commands})
+                recorder.close({"stopped_by": loop.stopped_by, "exit_status": exit_status(loop.stopped_by),
+                                "commands": loop.commands})
     finally:
         source.close()
         for s in sinks:

@@ -276,7 +276,8 @@ def test_estop_by_stream_command_holds_and_turns_torque_off(model):
     th.join()
     assert rep["stopped_by"] == "estop: stream command"
     assert sink.limp  # torque off: the actuators follow the joints
-    assert any(e["what"] == "estop" for e in rep["events"]) and rep["frames_in"] >= 25
+    assert [(e["kind"], e["reason"]) for e in rep["events"] if e["what"] == "stop"] == [("estop", "stream command")]
+    assert rep["frames_in"] >= 25 and rep["exit_status"] == 3
 
 
 def test_estop_by_signal(model, clip):
@@ -286,7 +287,7 @@ def test_estop_by_signal(model, clip):
     timer.start()
     rep, sink = run_session(options(clip, model, max_seconds=20))
     timer.cancel()
-    assert rep["stopped_by"] == "estop: signal SIGUSR1" and sink.limp
+    assert rep["stopped_by"] == "estop: signal SIGUSR1" and sink.limp and rep["exit_status"] == 3
 
 
 def test_sigterm_stops_reactor_run_cleanly_with_torque_off(tmp_path, clip):
@@ -306,9 +307,9 @@ def test_sigterm_stops_reactor_run_cleanly_with_torque_off(tmp_path, clip):
     out, err = p.communicate(timeout=60)
     assert p.returncode == 0, err[-2000:]
     rep = json.loads(report.read_text())
-    assert rep["stopped_by"] == "estop: signal SIGTERM"
-    # the e-stop event is logged after every sink's torque_off
-    assert [e["reason"] for e in rep["events"] if e["what"] == "estop"] == ["signal SIGTERM"]
+    assert rep["stopped_by"] == "signal SIGTERM" and rep["exit_status"] == 0
+    # the stop event is logged after every sink's torque_off
+    assert [e["reason"] for e in rep["events"] if e["what"] == "stop"] == ["signal SIGTERM"]
 
 
 class ProbeSink:

@@ -138,12 +138,12 @@ def test_worker_killed_mid_stream_stops_the_loop_with_an_error_and_torque_off(ac
             killed.append(time.perf_counter())
             os.kill(w.pid, signal.SIGKILL)
         threading.Thread(target=kill_after_commands, daemon=True).start()
-        with pytest.raises(ModelWorkerError, match=r"died .*killed by signal SIGKILL"):
-            loop.run()
+        rep = loop.run()  # a fault stop: the report says why, no exception
     assert killed and time.perf_counter() - killed[0] < 3.0  # at once, not after a timeout
     assert sink.limp  # torque off, as for an e-stop
-    assert loop.stopped_by.startswith("estop: error: model worker")
-    assert any(e["what"] == "estop" for e in loop.events)
+    assert rep["stopped_by"].startswith("fault: ModelWorkerError: model worker")
+    assert "killed by signal SIGKILL" in rep["stopped_by"] and rep["exit_status"] == 4
+    assert [e["kind"] for e in loop.events if e["what"] == "stop"] == ["fault"]
     assert w.proc.exitcode == -signal.SIGKILL
 
 

@@ -7,7 +7,8 @@ from __future__ import annotations
 
 import importlib
 
-BENCHES = ["controller.cli.bench_retarget", "controller.cli.bench_model", "controller.cli.bench_loop"]
+BENCHES = ["controller.cli.bench_retarget", "controller.cli.bench_model", "controller.cli.bench_loop",
+           "controller.cli.bench_fuzz"]
 
 
 def register(subparsers) -> None:

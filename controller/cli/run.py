@@ -5,11 +5,16 @@
 Actor frames (UDP: see README "Running the controller" for the frame format; or a clip
 file) -> online MARRS -> retargeting -> watchdog -> safety filter -> sinks. The model runs
 in a worker process by default (frames in, reactor frames out over a pipe; the loop never
-waits on it); if the worker dies or stops answering, the loop holds, turns torque off and
-exits with an error (status 2). E-stop: SIGUSR1, the key 'e' or space (with --keys), or an
-e-stop packet on the stream: the loop holds, turns torque off and exits (status 3).
-Ctrl-C and SIGTERM (a service manager's stop) stop cleanly: hold, torque off, status 0.
-Prints the session report as JSON at the end.
+waits on it).
+
+Stopping. E-stop: SIGUSR1, the key 'e' or space (with --keys), or an e-stop packet on the
+stream. Ctrl-C (SIGINT) and SIGTERM (a service manager's stop) stop too. A fault stops the
+session by itself: the bus fails past its error budget or a servo reports a hardware
+error, the model worker dies or stops answering, a thread of the session (stream
+receiver, bus, recorder) dies, the recording cannot be written. Every one of these holds
+the last command, turns torque off on every sink, prints the session report as JSON
+(stdout; --report also writes it) with `stopped_by` and `exit_status`, ends the recording
+with the same, and exits with the status of its kind:
 """
 
 from __future__ import annotations
@@ -17,13 +22,16 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 
 from controller.cli import loop_options
 
 
 def register(subparsers) -> None:
+    from controller.stops import help_text
+
     p = subparsers.add_parser("run", help="run the real-time reaction controller",
-                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+                              description=__doc__ + "\n" + help_text() + "\n", formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--source", required=True,
                    help="udp://HOST:PORT to listen for actor frames (bind 127.0.0.1 unless you name "
                         "another address), or a clip to replay: .h5 (ReGenNet), .npz/.npy [T,56,3|6], "
@@ -64,6 +72,7 @@ def run(args) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
     from controller.safety import SafetyConfig
     from controller.session import SessionOptions, dump, run_session
+    from controller.stops import EXIT_STATUS
     from controller.watchdog import WatchdogConfig
 
     opts = SessionOptions(
@@ -78,5 +87,6 @@ def run(args) -> int:
     print(json.dumps(report, indent=1, default=float))
     if args.report:
         dump(report, args.report)
-    stopped = report["stopped_by"] or ""
-    return 3 if stopped.startswith("estop") and stopped != "estop: signal SIGTERM" else 0
+    if report["exit_status"] == EXIT_STATUS["fault"]:
+        print(f"reactor run: {report['stopped_by']} (robot stopped, torque off)", file=sys.stderr)
+    return report["exit_status"]

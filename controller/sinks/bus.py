@@ -56,6 +56,12 @@ class BusSink:
         self.last_root = (np.asarray(root_pos), np.asarray(root_quat))
 
     def _run(self) -> None:
+        try:
+            self._cycles()
+        except BaseException as e:  # noqa: BLE001 - a dead bus thread must stop the session
+            self.fault = f"bus thread died: {type(e).__name__}: {e}"
+
+    def _cycles(self) -> None:
         next_t = time.perf_counter()
         while not self._stop.is_set():
             t0 = time.perf_counter()
@@ -145,7 +151,10 @@ class VirtualRig:
         self.sink.name = "dynamixel (virtual chain backed by MuJoCo)"
         self.frames_qpos: list[np.ndarray] = []
         self.frames_actor: list = []
-        self.fault = None
+
+    @property
+    def fault(self) -> str | None:
+        return self.sink.fault
 
     # The loop talks to the rig as to any sink.
     def start(self, q_rest, root_pos, root_quat, now):
@@ -168,7 +177,6 @@ class VirtualRig:
                 self.physics.set_mocap(*self.scene.actor_mocap(actor))
             self.frames_qpos.append(self.physics.qpos())
         self.frames_actor.append(None if actor is None else np.asarray(actor))
-        self.fault = self.sink.fault
 
     def torque_off(self, now):
         self.sink.torque_off(now)

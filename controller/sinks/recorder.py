@@ -6,7 +6,8 @@ pose, latency and per-stage timings), "event" (watchdog, e-stop, errors, source 
 and "end" (final counters). Arrays are base64 float32. Every record is one write() to the
 file (unbuffered), so a killed process loses nothing written; os.fsync runs at least once
 a second, so a power cut loses at most the last second. A torn last line is skipped when
-reading.
+reading. A write that fails (disk full, file gone) never raises into the loop: `fault`
+says why (the loop then stops the session safely) and later records are counted as lost.
 """
 
 from __future__ import annotations
@@ -42,18 +43,40 @@ class Recorder:
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._dirty = False
+        self.fault: str | None = None
+        self.lost = 0  # records not written after a fault
+        self.name = f"recorder {self.path}"
         self.write({"kind": "header", "format": FORMAT, "version": VERSION, **header})
         self._sync = threading.Thread(target=self._fsync_loop, args=(fsync_every,),
                                       name="recorder-fsync", daemon=True)
         self._sync.start()
 
     def write(self, record: dict[str, Any]) -> None:
-        line = (json.dumps(record, separators=(",", ":"), default=_default) + "\n").encode()
+        try:
+            line = (json.dumps(record, separators=(",", ":"), default=_default) + "\n").encode()
+        except (TypeError, ValueError) as e:
+            self._failed(f"a {record.get('kind')!r} record cannot be written as JSON ({e})")
+            return
         with self._lock:
             if self._fd < 0:
                 return
-            os.write(self._fd, line)
+            if self.fault:
+                self.lost += 1
+                return
+            try:
+                n = os.write(self._fd, line)
+                if n != len(line):
+                    raise OSError(f"short write: {n} of {len(line)} bytes")
+            except OSError as e:
+                self.fault = f"cannot write {self.path} ({e})"
+                self.lost += 1
+                return
             self._dirty = True
+
+    def _failed(self, why: str) -> None:
+        with self._lock:
+            self.fault = self.fault or why
+            self.lost += 1
 
     def actor(self, t: float, frame) -> None:
         self.write({"kind": "actor", "t": round(t, 6), "i": frame.index, "seq": frame.seq,
@@ -72,19 +95,25 @@ class Recorder:
         self.write({"kind": "event", "t": round(t, 6), "what": what, **info})
 
     def _fsync_loop(self, every: float) -> None:
-        while not self._stop.wait(every):
-            self._flush()
+        try:
+            while not self._stop.wait(every):
+                self._flush()
+        except BaseException as e:  # noqa: BLE001 - never silently
+            self.fault = self.fault or f"recorder thread died: {type(e).__name__}: {e}"
 
     def _flush(self) -> None:
         with self._lock:
             if self._fd >= 0 and self._dirty:
-                os.fsync(self._fd)
+                try:
+                    os.fsync(self._fd)
+                except OSError as e:
+                    self.fault = self.fault or f"cannot sync {self.path} ({e})"
                 self._dirty = False
 
     def close(self, summary: dict[str, Any] | None = None) -> None:
         if self._fd < 0:
             return
-        self.write({"kind": "end", **(summary or {})})
+        self.write({"kind": "end", **(summary or {}), **({"lost_records": self.lost} if self.lost else {})})
         self._stop.set()
         self._sync.join(timeout=2.0)
         self._flush()

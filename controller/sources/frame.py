@@ -16,8 +16,11 @@ JSON (one UTF-8 object per datagram, first byte "{"):
     {"v": 1, "seq": 12, "t": 0.4, "pose": [[x, y, z], ... 56 rows]}
     {"v": 1, "cmd": "estop"}      {"v": 1, "cmd": "end"}
 
-`decode` validates everything (size, magic, version, kind, shape, finite, plausible ranges)
-and raises `BadPacket` with a short `reason` that the source counts.
+`decode` validates everything (size, magic, version, kind, field types, shape, finite,
+plausible ranges) and raises `BadPacket` with a short `reason` that the source counts; it
+raises nothing else for any input (tests/test_controller_fuzz.py, `reactor bench fuzz`).
+JSON fields are typed strictly: "v" and "seq" integers (not booleans, not 1.0), "t" a
+finite number, "pose" 56 rows of 3 numbers (no strings, no nesting deeper than that).
 """
 
 from __future__ import annotations
@@ -40,9 +43,10 @@ KINDS = {KIND_FRAME: "frame", KIND_ESTOP: "estop", KIND_END: "end"}
 MAX_ROTATION = 2.0 * np.pi + 1e-3  # [rad] an axis-angle longer than a full turn is junk
 MAX_ROOT_DISTANCE = 100.0  # [m] root from the world origin
 MAX_DATAGRAM = 65_507
+MAX_SEQ = 0xFFFFFFFF
 
 # Every reason a packet can be rejected for (the source keeps one counter each).
-REASONS = ("size", "magic", "version", "kind", "json", "shape", "nonfinite", "range")
+REASONS = ("size", "magic", "version", "kind", "json", "type", "shape", "nonfinite", "range")
 
 
 class BadPacket(ControllerError):
@@ -83,10 +87,12 @@ def check_pose(pose: np.ndarray) -> np.ndarray:
     if not np.isfinite(pose).all():
         row = int(np.argwhere(~np.isfinite(pose))[0][0])
         raise BadPacket("nonfinite", f"row {row} is not finite")
-    norms = np.linalg.norm(pose[:N_JOINTS], axis=1)
+    with np.errstate(over="ignore"):  # float32 near its max: the norm is inf, still "range"
+        norms = np.linalg.norm(pose[:N_JOINTS].astype(np.float64), axis=1)
+        root = float(np.linalg.norm(pose[N_JOINTS].astype(np.float64)))
     if norms.max() > MAX_ROTATION:
         raise BadPacket("range", f"row {int(norms.argmax())} rotates {norms.max():.3g} rad > 2 pi")
-    if np.linalg.norm(pose[N_JOINTS]) > MAX_ROOT_DISTANCE:
+    if root > MAX_ROOT_DISTANCE:
         raise BadPacket("range", f"root {pose[N_JOINTS].tolist()} is more than "
                                  f"{MAX_ROOT_DISTANCE} m from the origin")
     return pose
@@ -114,26 +120,90 @@ def decode(data: bytes) -> Packet:
     return Packet("frame", seq, ts, check_pose(pose.astype(np.float32)))
 
 
+def _is_int(x) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool)
+
+
+def _is_number(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+def _seq(doc: dict, default: int | None) -> int:
+    if "seq" not in doc and default is not None:
+        return default
+    seq = doc.get("seq")
+    if not _is_int(seq):
+        raise BadPacket("type", f"'seq' is {_show(seq)}; it must be an integer 0..{MAX_SEQ}")
+    if not 0 <= seq <= MAX_SEQ:
+        raise BadPacket("range", f"sequence number {_show(seq)} outside 0..{MAX_SEQ}")
+    return seq
+
+
+def _timestamp(doc: dict, default: float | None) -> float:
+    if "t" not in doc and default is not None:
+        return default
+    t = doc.get("t")
+    if not _is_number(t):
+        raise BadPacket("type", f"'t' is {_show(t)}; it must be a number [s]")
+    try:
+        t = float(t)
+    except OverflowError:  # an integer too large for a float
+        raise BadPacket("range", f"'t' = {_show(t)} does not fit a float64") from None
+    if not np.isfinite(t):
+        raise BadPacket("nonfinite", "timestamp is not finite")
+    return t
+
+
+def _pose(rows) -> np.ndarray:
+    if not isinstance(rows, list) or len(rows) != N_ROWS:
+        n = len(rows) if isinstance(rows, list) else _show(rows)
+        raise BadPacket("shape", f"'pose' must be a list of {N_ROWS} rows [x, y, z], got {n}")
+    for k, row in enumerate(rows):
+        if not isinstance(row, list) or len(row) != 3:
+            raise BadPacket("shape", f"pose row {k} is {_show(row)}, expected [x, y, z]")
+        if not all(_is_number(x) for x in row):
+            raise BadPacket("type", f"pose row {k} is {_show(row)}; its entries must be numbers")
+    try:
+        pose = np.array(rows, dtype=np.float64)
+    except OverflowError:  # an integer beyond float64
+        raise BadPacket("range", "a pose entry does not fit a float64") from None
+    with np.errstate(over="ignore", invalid="ignore"):
+        return check_pose(pose.astype(np.float32))  # beyond float32 -> inf -> "nonfinite"
+
+
+def _show(x, n: int = 40) -> str:
+    """A short, safe rendering of a value from the wire (it may be huge)."""
+    if _is_int(x) and x.bit_length() > 64:
+        return f"an integer of {x.bit_length()} bits"
+    text = repr(x) if isinstance(x, (int, float, str, bool)) or x is None else type(x).__name__
+    return text if len(text) <= n else text[: n - 3] + "..."
+
+
 def _decode_json(data: bytes) -> Packet:
     try:
         doc = json.loads(data.decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise BadPacket("json", f"not JSON ({e})") from None
+    except (UnicodeDecodeError, ValueError) as e:  # JSONDecodeError, and ints too long to parse
+        raise BadPacket("json", f"not JSON ({str(e)[:80]})") from None
+    except RecursionError:
+        raise BadPacket("json", "JSON nested too deeply") from None
     if not isinstance(doc, dict):
         raise BadPacket("json", f"expected an object, got {type(doc).__name__}")
-    if doc.get("v") != VERSION:
-        raise BadPacket("version", f"version {doc.get('v')!r}, this controller speaks {VERSION}")
+    v = doc.get("v")
+    if not _is_int(v) or v != VERSION:
+        raise BadPacket("version", f"version {_show(v)}, this controller speaks {VERSION}")
     if "cmd" in doc:
-        if doc["cmd"] not in ("estop", "end"):
-            raise BadPacket("kind", f"command {doc['cmd']!r}; commands are 'estop', 'end'")
-        return Packet(doc["cmd"], int(doc.get("seq", 0)), float(doc.get("t", 0.0)), None)
-    try:
-        seq, ts = int(doc["seq"]), float(doc["t"])
-        pose = np.asarray(doc["pose"], dtype=np.float32)
-    except (KeyError, TypeError, ValueError) as e:
-        raise BadPacket("json", f"a frame needs 'seq', 't' and 'pose' ({e})") from None
-    if not 0 <= seq <= 0xFFFFFFFF:
-        raise BadPacket("range", f"sequence number {seq} outside 0..2^32-1")
-    if not np.isfinite(ts):
-        raise BadPacket("nonfinite", "timestamp is not finite")
-    return Packet("frame", seq, ts, check_pose(pose))
+        cmd = doc["cmd"]
+        if cmd not in ("estop", "end") or not isinstance(cmd, str):
+            raise BadPacket("kind", f"command {_show(cmd)}; commands are 'estop', 'end'")
+        # an e-stop acts even when its optional fields are junk: stopping is always safe
+        try:
+            seq, t = _seq(doc, 0), _timestamp(doc, 0.0)
+        except BadPacket:
+            if cmd != "estop":
+                raise
+            seq, t = 0, 0.0
+        return Packet(cmd, seq, t, None)
+    for key in ("seq", "t", "pose"):
+        if key not in doc:
+            raise BadPacket("json", f"a frame needs 'seq', 't' and 'pose'; {key!r} is missing")
+    return Packet("frame", _seq(doc, None), _timestamp(doc, None), _pose(doc["pose"]))

@@ -1,8 +1,12 @@
 """The network stream: actor frames as UDP datagrams (controller/sources/frame.py).
 
 A receiver thread reads datagrams, stamps each with its arrival time, validates and
-sequences it, and queues the frames; `poll` hands them to the loop. Rejected packets are
-counted by reason. Binds to 127.0.0.1 unless told otherwise.
+sequences it, and queues the frames; `poll` hands them to the loop. Every datagram is
+either accepted (counted by kind) or rejected (counted by reason); a datagram that makes
+the decoder or sequencer fail in a way they do not name is rejected as "internal" (its
+first error kept in the stats), and the receiver goes on. Should the thread fail anyway,
+`fault` says why and the loop stops the session safely. Binds to 127.0.0.1 unless told
+otherwise.
 """
 
 from __future__ import annotations
@@ -10,6 +14,7 @@ from __future__ import annotations
 import socket
 import threading
 import time
+import traceback
 from collections import Counter, deque
 
 from controller.errors import ControllerError
@@ -34,6 +39,9 @@ class UdpSource:
                  clock=None):
         self.sequencer = sequencer or Sequencer()
         self.rejected: Counter[str] = Counter()
+        self.accepted: Counter[str] = Counter()
+        self.first_internal: str | None = None  # the first unnamed decoder/sequencer failure
+        self.fault: str | None = None  # set if the receiver thread itself dies
         self.ended = False
         self.estop_requested = False
         self.name = f"udp://{host}:{port}"
@@ -54,40 +62,67 @@ class UdpSource:
         self._thread.start()
 
     def _receive(self) -> None:
-        while not self._stop.is_set():
-            try:
-                data = self.sock.recv(MAX_DATAGRAM)
-            except TimeoutError:
-                continue
-            except OSError:
-                break
-            arrival = self._now()
-            try:
-                pkt = decode(data)
-            except BadPacket as e:
-                self.rejected[e.reason] += 1
-                continue
+        try:
+            while not self._stop.is_set():
+                try:
+                    data = self.sock.recv(MAX_DATAGRAM)
+                except TimeoutError:
+                    continue
+                except OSError:
+                    if self._stop.is_set():
+                        break
+                    raise
+                self.handle(data, self._now())
+        except BaseException as e:  # noqa: BLE001 - never silently: the loop stops safely on it
+            self.fault = f"udp receiver thread died: {type(e).__name__}: {e}"
+            traceback.print_exc()
             with self._cond:
-                if pkt.kind == "estop":
-                    self.estop_requested = True
-                elif pkt.kind == "end":
-                    self.ended = True
-                else:
-                    self._frames.extend(self.sequencer.accept(pkt, arrival))
                 self._cond.notify_all()
+
+    def handle(self, data: bytes, arrival: float) -> None:
+        """One datagram: accepted (frames queued, commands latched) or counted as rejected."""
+        try:
+            pkt = decode(data)
+        except BadPacket as e:
+            self.rejected[e.reason] += 1
+            return
+        except Exception as e:  # noqa: BLE001 - a decoder bug must not end the stream
+            self._internal(e)
+            return
+        with self._cond:
+            if pkt.kind == "estop":
+                self.estop_requested = True
+            elif pkt.kind == "end":
+                self.ended = True
+            else:
+                try:
+                    self._frames.extend(self.sequencer.accept(pkt, arrival))
+                except Exception as e:  # noqa: BLE001
+                    self._internal(e)
+                    return
+            self.accepted[pkt.kind] += 1
+            self._cond.notify_all()
+
+    def _internal(self, e: Exception) -> None:
+        self.rejected["internal"] += 1
+        self.first_internal = self.first_internal or f"{type(e).__name__}: {e}"[:300]
 
     def poll(self, timeout: float) -> list[ActorFrame]:
         """Every frame queued by now; waits up to `timeout` [s] for one when none is."""
         with self._cond:
-            if not self._frames and not self.ended and not self.estop_requested:
+            if not self._frames and not self.ended and not self.estop_requested and not self.fault:
                 self._cond.wait(timeout)
             out = list(self._frames)
             self._frames.clear()
         return out
 
     def stats(self) -> dict:
-        return {"source": self.name, **dict(self.sequencer.counts),
-                "rejected": dict(self.rejected), "rejected_total": sum(self.rejected.values())}
+        out = {"source": self.name, **dict(self.sequencer.counts), "accepted": dict(self.accepted),
+               "rejected": dict(self.rejected), "rejected_total": sum(self.rejected.values()),
+               "receiver_alive": self._thread.is_alive() or self._stop.is_set(), "fault": self.fault}
+        if self.first_internal:
+            out["first_internal_error"] = self.first_internal
+        return out
 
     def close(self) -> None:
         self._stop.set()
