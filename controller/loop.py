@@ -152,7 +152,7 @@ class ReactionLoop:
         for s in sorted(self.sinks, key=lambda s: not getattr(s, "measured", False)):
             q = s.start(self.rest.q if q0 is None else q0, self.rest.root_pos, self.rest.root_quat, self.t0)
             q0 = q if q0 is None else q0
-        self.safety.reset(self.rest.q if q0 is None else q0)
+        self.safety.reset(self.rest.q if q0 is None else q0, self.t0)
         self._event("start", sinks=[s.name for s in self.sinks])
         next_wake = self.t0 + self.period
         wd_seen = len(self.watchdog.events)
@@ -278,7 +278,7 @@ class ReactionLoop:
             self._account(tm, t_start, c_start, work)
             return
         t = clock.now()
-        q = self.safety(target)
+        q = self.safety(target, t)  # the caps hold over the loop clock's time, however ticks fall
         t_cmd = clock.now()
         tm["safety"] = t_cmd - t
         latency = None

@@ -160,15 +160,16 @@ def _run_loop(o: SessionOptions, clock, robot, reactor, info, estop: EStop, reta
             from controller.bus.servo_table import ServoTable
             from controller.sinks.bus import VirtualRig
 
-            rig = VirtualRig(scene, ServoTable.from_robot(robot), rate_hz=o.bus_hz, baud=o.baud)
+            rig = VirtualRig(scene, ServoTable.from_robot(robot), rate_hz=o.bus_hz, baud=o.baud, safety=o.safety)
             sinks.append(rig)
             video_sink = video_sink or rig
         if "dynamixel" in o.sinks:
             from controller.bus import DynamixelBus
             from controller.bus.servo_table import ServoTable
-            from controller.sinks.bus import BusSink
+            from controller.sinks.bus import BusSink, bus_caps
 
-            bus = DynamixelBus(o.port, o.baud, ServoTable.from_robot(robot), latency_ms=1.0).open()
+            bus = DynamixelBus(o.port, o.baud, ServoTable.from_robot(robot), latency_ms=1.0,
+                               **bus_caps(o.safety, o.bus_hz)).open()
             sinks.append(BusSink(bus, rate_hz=o.bus_hz, takeover=o.takeover))
         if o.keyboard:
             estop.watch_keys()

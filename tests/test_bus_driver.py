@@ -15,7 +15,8 @@ from sim.dxl.protocol import HardwareError
 @pytest.fixture
 def robot():
     table = demo_table(range(1, 5))
-    with virtual_robot(table, max_step=0.2) as (chain, link, bus):
+    # the per-cycle step cap alone (the wall-clock caps: tests/test_bus_rate.py)
+    with virtual_robot(table, max_step=0.2, max_velocity=None) as (chain, link, bus):
         yield table, chain, bus
 
 

@@ -9,9 +9,12 @@
             state = bus.cycle(goals)   # sync write goals, sync read current/velocity/position
 
 Every SDK call runs on the port thread (port.py). Goals are checked (NaN ->
-error, nothing sent), clamped to the joint limits, capped per cycle and then
-converted to ticks inside Min/Max Position Limit, which configure() also writes
-into each servo. A failed cycle is retried; failures are tolerated within the
+error, nothing sent), clamped to the joint limits, moved toward under the
+velocity and acceleration caps (max_velocity, max_acceleration) over the
+monotonic time since the previous goal write, capped per cycle (max_step) and
+then converted to ticks inside Min/Max Position Limit, which configure() also
+writes into each servo: whatever the caller's timing, the goals on the wire
+never move faster than the caps. A failed cycle is retried; failures are tolerated within the
 error budget, then the driver stops the robot (torque off) and raises
 SafeStopError. Hardware errors (alert bit in a status packet) make the driver
 read Hardware Error Status, stop the robot and raise HardwareFaultError. Torque
@@ -52,6 +55,7 @@ from controller.bus.errors import (
 from controller.bus.port import SDK_LATENCY_MS, PortThread
 from controller.bus.safety import ErrorBudget, StepLimiter, stop_on_signals
 from controller.bus.servo_table import ServoTable
+from controller.safety import RateLimiter, SafetyConfig
 from sim.dxl.protocol import (
     ALERT_BIT,
     BROADCAST_ID,
@@ -146,6 +150,9 @@ class DynamixelBus(AbstractContextManager):
         retries: int = 3,
         error_budget_s: float = 0.5,
         max_step: float = 0.1,  # [rad] per cycle
+        max_velocity: float | None = SafetyConfig.max_velocity,  # [rad/s] of the goals sent; None: off
+        max_acceleration: float = SafetyConfig.max_acceleration,  # [rad/s^2]
+        max_dt: float = 0.02,  # [s] the longest time step one write may use (after a pause: from rest)
         watchdog_s: float = 0.1,  # servo-side Bus Watchdog; 0 disables
         return_delay: int = 1,  # Return Delay Time register [2 us]
         profile_velocity: int = 0,  # Profile Velocity register (0 = unlimited)
@@ -164,6 +171,11 @@ class DynamixelBus(AbstractContextManager):
         self.retries = retries
         self.budget = ErrorBudget(error_budget_s)
         self.limiter = StepLimiter(max_step)
+        self.rate = None if max_velocity is None else RateLimiter(self.conv.lower, self.conv.upper, max_velocity,
+                                                                  max_acceleration, max_dt)
+        self.max_dt = max_dt
+        self._rate_t: float | None = None  # time.monotonic() of the last goal write
+        self._pending: tuple | None = None  # (goals [rad], velocity [rad/s], time) of the job not yet sent
         self.watchdog_units = round(watchdog_s / self.ct.watchdog_unit_s)
         if not 0 <= self.watchdog_units <= self.reg(Reg.BUS_WATCHDOG).max:
             raise BusConfigError(f"watchdog_s {watchdog_s} s is outside 0..{self.reg(Reg.BUS_WATCHDOG).max * self.ct.watchdog_unit_s} s")
@@ -176,7 +188,8 @@ class DynamixelBus(AbstractContextManager):
         self.torque_is_on = False
         self._last: BusState | None = None
         self._last_cycle_end: float | None = None
-        self.stats = {"cycles": 0, "retries": 0, "failed_cycles": 0, "clamped": 0, "capped": 0}
+        self.stats = {"cycles": 0, "retries": 0, "failed_cycles": 0, "clamped": 0, "capped": 0,
+                      "rate_limited": 0}
         first, last = Reg.PRESENT_CURRENT, Reg.PRESENT_POSITION
         self._state_span = self.ct.span(first, last)
 
@@ -402,6 +415,9 @@ class DynamixelBus(AbstractContextManager):
         ticks = self.conv.to_ticks(state.position)
         self._sync_write(Reg.GOAL_POSITION, dict(zip(self.ids, ticks.tolist(), strict=True)))
         self.limiter.reset(self.conv.to_radians(ticks))
+        if self.rate is not None:
+            self.rate.reset(self.conv.to_radians(ticks))
+        self._rate_t = time.monotonic()
         self.torque_is_on = True
         try:
             for i in self.ids:
@@ -499,22 +515,44 @@ class DynamixelBus(AbstractContextManager):
         """Check, clamp, cap and sync-write goals [rad]; returns the ticks sent."""
         job, ticks = self._goal_job(q)
         self._port.call(job, "sync write goal_position")
-        self.limiter.commit(self.conv.to_radians(ticks))
+        self._commit()
         return ticks
 
     def _goal_job(self, q):
-        """(port job writing the goals, their ticks): checked, clamped, step-capped."""
+        """(port job writing the goals, their ticks): checked, clamped, rate-limited,
+        step-capped. `_commit()` once the job was sent."""
         self._check_running()
         q = self.conv.check(q)  # NaN / shape -> BusConfigError, nothing sent
         if not self.torque_is_on:
             raise BusError("goals before torque_on(): nothing would hold the robot safely")
         clamped = self.conv.clamp(q)
         self.stats["clamped"] += int(np.count_nonzero(clamped != q))
-        capped = self.limiter.limit(clamped)
-        self.stats["capped"] += int(np.count_nonzero(capped != clamped))
+        now = time.monotonic()
+        goal, dt = clamped, 0.0
+        if self.rate is not None:
+            elapsed = now - self._rate_t
+            dt = min(elapsed, self.max_dt)
+            # after a pause longer than max_dt the goals stood still: start again from rest
+            v_prev = self.rate.v if elapsed <= self.max_dt else np.zeros_like(self.rate.v)
+            goal, _, limited = self.rate.propose(clamped, dt, v_prev)
+            self.stats["rate_limited"] += limited
+        capped = self.limiter.limit(goal)
+        self.stats["capped"] += int(np.count_nonzero(capped != goal))
         ticks = self.conv.to_ticks(capped)
+        # the caps go on from the unrounded goal: rounding to ticks adds half a tick of
+        # noise to each write, never a drift of the velocity
+        v = None if self.rate is None else (capped - self.rate.q) / dt if dt > 1e-6 else self.rate.v
+        self._pending = (self.conv.to_radians(ticks), capped, v, now)
         self._rearm_watchdog_if_stale()
         return self._sync_write_job(Reg.GOAL_POSITION, dict(zip(self.ids, ticks.tolist(), strict=True))), ticks
+
+    def _commit(self) -> None:
+        """The goals of the last job reached the wire: they are where the caps start from."""
+        sent, goal, v, t = self._pending
+        self.limiter.commit(sent)
+        if self.rate is not None:
+            self.rate.accept(goal, v)
+        self._rate_t = t
 
     def _rearm_watchdog_if_stale(self) -> None:
         """After a pause longer than the servo watchdog, its goals would be refused
@@ -537,7 +575,7 @@ class DynamixelBus(AbstractContextManager):
                 state = self.read_state(before=job)  # one port job: sync write, then sync read
             finally:
                 if job.sent:
-                    self.limiter.commit(self.conv.to_radians(ticks))
+                    self._commit()
         except PortLostError as e:
             self.safe_stop(f"serial port {self._port.path} lost")
             raise SafeStopError(f"serial port {self._port.path} lost mid-run; robot stopped ({e})") from e

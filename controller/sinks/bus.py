@@ -1,5 +1,8 @@
 """The Dynamixel sink: a thread that owns the bus cycle at the sink's rate (125 Hz), each
-cycle sending the interpolated goal and reading the servos back.
+cycle handing the driver the latest safe command and reading the servos back. The driver
+moves the goals toward it under the velocity and acceleration caps over the wall-clock
+time of its own writes (controller/bus/driver.py), so the goals on the wire hold the caps
+whatever the timing of the loop's commands.
 
 `virtual_bus_sink` builds the "both at once" rig: the real SDK and driver talking, over a
 pseudo-terminal, to the virtual XM430 chain whose motors are the simulated robot's joints
@@ -18,7 +21,6 @@ from controller.bus import DynamixelBus
 from controller.bus.errors import BusError
 from controller.bus.servo_table import ServoTable
 from controller.errors import ControllerError
-from controller.interpolation import Interpolator
 from sim.dxl.backend import JointMount, MujocoBackend
 
 
@@ -38,6 +40,7 @@ class BusSink:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._prev_goal: np.ndarray | None = None
+        self._target: np.ndarray | None = None  # the latest safe command [rad]
         self.cycle_ms: list[float] = []
 
     def start(self, q_rest, root_pos, root_quat, now: float) -> np.ndarray:
@@ -45,14 +48,13 @@ class BusSink:
         self.bus.configure(takeover=self.takeover)
         state = self.bus.torque_on()  # holds the present pose
         q0 = np.asarray(state.position, float)
-        self.interp = Interpolator(q0, self.loop_period)
+        self._target = q0.copy()
         self._thread = threading.Thread(target=self._run, name="bus-sink", daemon=True)
         self._thread.start()
         return q0
 
     def command(self, now: float, q, root_pos, root_quat, actor=None) -> None:
-        # The bus thread samples on time.perf_counter(); commands are stamped on it too.
-        self.interp.push(time.perf_counter(), q)
+        self._target = np.array(q, dtype=float)  # one reference swap: the bus thread reads it whole
         self.last_root = (np.asarray(root_pos), np.asarray(root_quat))
 
     def _run(self) -> None:
@@ -65,7 +67,7 @@ class BusSink:
         next_t = time.perf_counter()
         while not self._stop.is_set():
             t0 = time.perf_counter()
-            goal = self.interp.sample(t0)
+            goal = self._target
             try:
                 state = self.bus.cycle(goal)
             except (BusError, ControllerError) as e:
@@ -78,7 +80,8 @@ class BusSink:
                 self._err_sq += float(np.mean(err**2))
                 self._err_max = max(self._err_max, float(np.abs(err).max()))
                 self._n += 1
-            self._prev_goal = goal
+            limiter = getattr(self.bus, "limiter", None)  # the goal the driver actually sent
+            self._prev_goal = goal if limiter is None else limiter.last
             self.cycles += 1
             if self.on_cycle is not None:
                 self.on_cycle(self)
@@ -110,6 +113,15 @@ class BusSink:
                 "tracking_max_rad": self._err_max, "driver": dict(self.bus.stats)}
 
 
+def bus_caps(safety, rate_hz: float) -> dict:
+    """The driver's goal caps from the session's safety config (None: its defaults); one
+    write may use up to 2.5 bus periods of motion (a late cycle catches up, a stall does not)."""
+    from controller.safety import SafetyConfig
+
+    c = safety or SafetyConfig()
+    return {"max_velocity": c.max_velocity, "max_acceleration": c.max_acceleration, "max_dt": 2.5 / rate_hz}
+
+
 class PinnedBackend(MujocoBackend):
     """The simulated joints behind the virtual servos, with the robot's root held on the
     latest commanded root pose at every backend step (the bus drives joints only)."""
@@ -134,7 +146,7 @@ class VirtualRig:
     measured = True
 
     def __init__(self, scene, table: ServoTable, rate_hz: float = 125.0, loop_hz: float = 30.0,
-                 baud: int = 2_000_000, wire_timing: bool = True):
+                 baud: int = 2_000_000, wire_timing: bool = True, safety=None):
         from sim.dxl import VirtualBus, VirtualChain
         from sim.physics import Physics
 
@@ -146,7 +158,7 @@ class VirtualRig:
         self._stack = ExitStack()
         self.link = self._stack.enter_context(VirtualBus(self.chain, baud=baud if wire_timing else None))
         self.bus = self._stack.enter_context(DynamixelBus(self.link.path, baud, table, latency_ms=5.0,
-                                                          log=lambda m: None))
+                                                          log=lambda m: None, **bus_caps(safety, rate_hz)))
         self.sink = BusSink(self.bus, rate_hz, loop_hz)
         self.sink.name = "dynamixel (virtual chain backed by MuJoCo)"
         self.frames_qpos: list[np.ndarray] = []

@@ -56,6 +56,7 @@ class VirtualServo:
         self.registered: tuple[int, bytes] | None = None  # REG_WRITE (address, data)
         self.reboots = 0
         self.goal_writes: deque[int] = deque(maxlen=100_000)  # every Goal Position that reached it [tick]
+        self.goal_log: deque[tuple[float, int]] = deque(maxlen=1_000_000)  # (time [s], tick) of each
         self._refresh_present()
 
     # -- register access -------------------------------------------------
@@ -125,7 +126,9 @@ class VirtualServo:
         goal = self.table[Reg.GOAL_POSITION]
         if self._touches(address, len(data), Reg.GOAL_POSITION) and address <= goal.address \
                 and goal.end <= address + len(data):
-            self.goal_writes.append(goal.decode(data[goal.address - address : goal.end - address]))
+            tick = goal.decode(data[goal.address - address : goal.end - address])
+            self.goal_writes.append(tick)
+            self.goal_log.append((now, tick))
         error = self.check_write(address, data)
         if error:
             return error
