@@ -76,8 +76,68 @@ def test_sequencer_counts_late_frames_and_sender_restarts():
     late = packets([5])[0]
     assert sq.accept(late, late.timestamp + 0.5)  # delivered, but counted
     assert sq.counts["late"] == 1
-    f = sq.accept(packets([0])[0]._replace(seq=0xFFFF_0000), 1.0)
-    assert f[0].new_segment and sq.counts["restart"] == 1
+    # a restarted sender: the first packet of the new numbering is held, the second confirms it
+    assert sq.accept(packets([0])[0]._replace(seq=0xFFFF_0000), 1.0) == []
+    f = sq.accept(packets([0])[0]._replace(seq=0xFFFF_0001), 1.03)
+    assert [x.seq for x in f] == [0xFFFF_0000, 0xFFFF_0001] and f[0].new_segment and not f[1].new_segment
+    assert sq.counts["restart"] == 1 and sq.counts["outlier"] == 1
+
+
+def test_one_far_sequence_number_is_dropped_not_a_reset_nor_billions_lost():
+    """A packet numbered far ahead (or far back) among a live stream: counted once as an
+    outlier, the stream goes on without a new segment and with no frames counted lost."""
+    sq = Sequencer()
+    out = []
+    for p in packets(range(10)):
+        out += sq.accept(p, p.timestamp)
+    for bad in (0x7FFF_FFFF, 3_000_000_000, 5, 0xFFFF_FF00):
+        p = packets([10])[0]._replace(seq=bad)
+        out += sq.accept(p, p.timestamp)
+    for p in packets(range(10, 20)):
+        out += sq.accept(p, p.timestamp)
+    assert [f.seq for f in out] == list(range(20)) and not any(f.new_segment for f in out)
+    c = sq.counts
+    assert c["outlier"] == 3 and c["out_of_order"] == 1  # 5 is just old
+    assert c["gap_lost"] == 0 and c["restart"] == 0
+
+
+def test_a_long_gap_counts_at_most_what_the_time_allows():
+    sq = Sequencer()
+    for p in packets(range(5)):
+        sq.accept(p, p.timestamp)
+    p = packets([400])[0]  # 13 s later by its number, and it arrives 13 s later: a real gap
+    f = sq.accept(p, p.timestamp)
+    assert f[0].new_segment and sq.counts["gap_lost"] == 395
+    p = packets([100_000])[0]._replace(timestamp=400 / 30 + 0.1)  # arrives 0.1 s later: no
+    assert sq.accept(p, p.timestamp) == [] and sq.counts["gap_lost"] == 395
+
+
+def test_one_far_future_timestamp_marks_nothing_late():
+    sq = Sequencer(late_s=0.1)
+    out = []
+    for p in packets(range(30)):
+        out += sq.accept(p, p.timestamp + 0.01)
+    poison = packets([30])[0]._replace(timestamp=1e9)
+    out += sq.accept(poison, 30 / 30 + 0.01)
+    for p in packets(range(31, 200)):
+        out += sq.accept(p, p.timestamp + 0.01)
+    assert len(out) == 200 and sq.counts["late"] == 0 and sq.counts["clock_outlier"] == 1
+    # a truly late frame is still seen
+    p = packets([200])[0]
+    sq.accept(p, p.timestamp + 0.5)
+    assert sq.counts["late"] == 1
+
+
+def test_a_sender_whose_clock_jumps_is_followed_after_a_few_frames():
+    sq = Sequencer(late_s=0.1, confirm=3)
+    for p in packets(range(30)):
+        sq.accept(p, p.timestamp)
+    for p in packets(range(30, 100)):  # the sender's clock jumped 1000 s ahead
+        sq.accept(p._replace(timestamp=p.timestamp + 1000), p.timestamp)
+    assert sq.counts["clock_reset"] == 1 and sq.counts["clock_outlier"] == 2 and sq.counts["late"] == 0
+    p = packets([100])[0]
+    sq.accept(p._replace(timestamp=p.timestamp + 1000), p.timestamp + 0.5)
+    assert sq.counts["late"] == 1
 
 
 def test_udp_source_burst_malformed_and_counts():
