@@ -149,9 +149,14 @@ class ReactionLoop:
         # Sinks that measure a real pose (the servo bus) start first: the commands begin
         # where that robot stands, and simulations are put there too.
         q0 = None
-        for s in sorted(self.sinks, key=lambda s: not getattr(s, "measured", False)):
-            q = s.start(self.rest.q if q0 is None else q0, self.rest.root_pos, self.rest.root_quat, self.t0)
-            q0 = q if q0 is None else q0
+        try:
+            for s in sorted(self.sinks, key=lambda s: not getattr(s, "measured", False)):
+                q = s.start(self.rest.q if q0 is None else q0, self.rest.root_pos, self.rest.root_quat, self.t0)
+                q0 = q if q0 is None else q0
+        except BaseException:  # a sink that cannot start (a servo missing): the others are closed, torque off
+            for s in self.sinks:
+                self._close(s)
+            raise
         self.safety.reset(self.rest.q if q0 is None else q0, self.t0)
         self._event("start", sinks=[s.name for s in self.sinks])
         next_wake = self.t0 + self.period

@@ -55,6 +55,7 @@ class SessionOptions:
     model_process: bool = True  # the model in a worker process (False: inside the loop's process)
     freeze_gc: bool = True  # keep the session's objects out of the collector while the loop runs
     rt_priority: int = 0  # SCHED_FIFO priority of the loop's threads (the worker's is one less); 0 = off
+    on_loop: object = None  # called with the ReactionLoop just before it runs (the soak injects faults)
 
 
 def run_session(o: SessionOptions) -> tuple[dict, object]:
@@ -183,6 +184,8 @@ def _run_loop(o: SessionOptions, clock, robot, reactor, info, estop: EStop, reta
                             Watchdog(rest.q, o.watchdog), clock, rest, estop=estop,
                             recorder=recorder, placer=placer,
                             config=LoopConfig(max_seconds=o.max_seconds, freeze_gc=o.freeze_gc))
+        if o.on_loop is not None:
+            o.on_loop(loop)
         try:
             report = loop.run()
         finally:

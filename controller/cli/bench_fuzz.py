@@ -4,7 +4,9 @@ Seeded datagrams over both wire formats and all kinds (controller/sources/fuzz.p
 70% of them mutated: first --packets straight through the decoder (every one must be
 accepted or rejected with a reason: `crashes` counts anything else), then --udp of them
 sent to a live receiver on 127.0.0.1 followed by one e-stop (every datagram counted, the
-receiver alive, the e-stop obeyed).
+receiver alive, the e-stop obeyed). Datagrams the kernel drops on a full socket buffer
+(a loaded machine) never reach the receiver: they are read from /proc/net/snmp and
+reported as `kernel_drops`.
 """
 
 from __future__ import annotations
@@ -40,7 +42,8 @@ def run(args) -> int:
                desc="receiver", unit="pkt", mininterval=2.0)
     received = fuzz.through_receiver(gen)
     t2 = time.perf_counter()
-    ok = (decoded["crashes"] == 0 and received["uncounted"] == 0 and received["receiver_alive"]
+    lost = received["uncounted"] if received["kernel_drops"] is None else received["uncounted_beyond_kernel_drops"]
+    ok = (decoded["crashes"] == 0 and lost == 0 and received["receiver_alive"]
           and received["fault"] is None and received["estop_after_obeyed"])
     report = {"hardware": describe(threads=1), "seed": args.seed, "ok": ok,
               "decoder": {"packets": args.packets, "seconds": round(t1 - t0, 1), **decoded},

@@ -157,7 +157,9 @@ class VirtualRig:
         self.chain = VirtualChain(table.ids, backend=self.backend, return_delay=1)
         self._stack = ExitStack()
         self.link = self._stack.enter_context(VirtualBus(self.chain, baud=baud if wire_timing else None))
-        self.bus = self._stack.enter_context(DynamixelBus(self.link.path, baud, table, latency_ms=5.0,
+        # reply timeouts as for the SDK's default 16 ms latency timer: a loaded machine that
+        # answers a ping late is not taken for a servo missing
+        self.bus = self._stack.enter_context(DynamixelBus(self.link.path, baud, table, latency_ms=16.0,
                                                           log=lambda m: None, **bus_caps(safety, rate_hz)))
         self.sink = BusSink(self.bus, rate_hz, loop_hz)
         self.sink.name = "dynamixel (virtual chain backed by MuJoCo)"

@@ -162,6 +162,7 @@ def through_receiver(datagrams, pace_every: int = 100) -> dict:
     src = UdpSource("127.0.0.1", 0)
     tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sent = 0
+    drops0 = kernel_udp_drops()
     try:
         for d in datagrams:
             if is_estop(d):
@@ -180,7 +181,10 @@ def through_receiver(datagrams, pace_every: int = 100) -> dict:
         while not src.estop_requested and time.perf_counter() < deadline:
             src.poll(0.01)
         st = src.stats()
+        drops = None if drops0 is None else kernel_udp_drops() - drops0
         return {"sent": sent, "counted": counted, "uncounted": sent - counted,
+                "kernel_drops": drops,  # full socket buffers (this host, every socket): never read
+                "uncounted_beyond_kernel_drops": None if drops is None else max(sent - counted - drops, 0),
                 "receiver_alive": st["receiver_alive"], "fault": st["fault"],
                 "estop_after_obeyed": src.estop_requested, "accepted": st["accepted"],
                 "rejected": st["rejected"], "sequencer": {k: v for k, v in st.items() if isinstance(v, int)}}
@@ -195,3 +199,13 @@ def is_estop(d: bytes) -> bool:
         return wire.decode(d).kind == "estop"
     except Exception:  # noqa: BLE001
         return False
+
+
+def kernel_udp_drops() -> int | None:
+    """The host's count of UDP datagrams dropped on full receive buffers (RcvbufErrors in
+    /proc/net/snmp), None where it cannot be read."""
+    try:
+        lines = [ln.split() for ln in open("/proc/net/snmp").read().splitlines() if ln.startswith("Udp:")]
+        return int(lines[1][lines[0].index("RcvbufErrors")])
+    except (OSError, ValueError, IndexError):
+        return None
