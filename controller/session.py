@@ -164,11 +164,15 @@ def _run_loop(o: SessionOptions, clock, robot, reactor, info, estop: EStop, reta
             sinks.append(rig)
             video_sink = video_sink or rig
         if "dynamixel" in o.sinks:
-            from controller.bus import DynamixelBus
+            from controller.bus import DynamixelBus, calibration
             from controller.sinks.bus import BusSink, bus_caps
 
-            bus = DynamixelBus(o.port, o.baud, robot.servos, latency_ms=1.0,
-                               **bus_caps(o.safety, o.bus_hz)).open()
+            table = robot.servos
+            offsets = calibration.load(robot.name)  # measured by `reactor bus calibrate`, if it was
+            if offsets is not None:
+                table = calibration.apply(table, offsets, str(calibration.calibration_path(robot.name)))
+                print(f"reactor: zero offsets from {calibration.calibration_path(robot.name)}", file=sys.stderr)
+            bus = DynamixelBus(o.port, o.baud, table, latency_ms=1.0, **bus_caps(o.safety, o.bus_hz)).open()
             sinks.append(BusSink(bus, rate_hz=o.bus_hz, takeover=o.takeover))
         if o.keyboard:
             estop.watch_keys()

@@ -1,8 +1,9 @@
 """The stream watchdog: silence -> hold -> blend to rest; frames back -> smooth resume.
 
 States: "streaming"; "hold" once no frame has arrived for `timeout` [s] (the last command
-is held); "rest" while blending from the held pose to the rest pose over `blend` [s]
-(smoothstep) and holding it after; "resume" for `resume` [s] after frames return, blending
+is held, for `hold` [s]: a short dropout resumes from where the robot stood); "rest" while
+blending from the held pose to the rest pose over `blend` [s] (smoothstep) and holding it
+after; "resume" for `resume` [s] after frames return, blending
 from where the watchdog left the robot to the live commands. The safety filter still
 follows, so no jump can leave it.
 """
@@ -17,6 +18,7 @@ import numpy as np
 @dataclass(frozen=True)
 class WatchdogConfig:
     timeout: float = 0.2  # [s] of silence before holding
+    hold: float = 0.3  # [s] the last pose is held before the blend to rest starts
     blend: float = 1.0  # [s] from the held pose to rest
     resume: float = 0.5  # [s] from the watchdog's pose back to the live commands
 
@@ -57,8 +59,12 @@ class Watchdog:
             if self.state in ("streaming", "resume"):
                 self._held = self._out if self._out is not None else self.rest
                 self._set("hold", now)
-                self._set("rest", now)
-            x = smoothstep((now - self.last_frame - c.timeout) / c.blend)
+            silent = now - self.last_frame - c.timeout
+            if self.state == "hold" and silent < c.hold:
+                self._out = self._held.copy()
+                return self._out.copy()
+            self._set("rest", now)
+            x = smoothstep((silent - c.hold) / c.blend)
             self._out = (1 - x) * self._held + x * self.rest
             return self._out.copy()
         if command is None:

@@ -235,7 +235,7 @@ def test_rest_is_reached_during_a_stall(model):
         rec.close()
         r = read_recording(f"{d}/r.jsonl")
     t = r.q_t
-    stall = (t > 1.0 + 0.2 + 1.0 + 0.3)  # after the timeout, the 1 s blend and the filter's catch-up
+    stall = (t > 1.0 + 0.2 + 0.3 + 1.0 + 0.3)  # after the timeout, the hold, the 1 s blend, the filter's catch-up
     assert stall.any()
     assert np.allclose(r.q[stall], np.clip(rest.q, *robot.joint_limits.T), atol=0.03)
 

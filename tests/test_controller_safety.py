@@ -59,16 +59,21 @@ def test_watchdog_holds_blends_to_rest_and_resumes_smoothly():
     assert w.state == "streaming" and np.allclose(out, live)
     stall = t
     outs = []
-    while t < stall + 1.5:  # silence
+    held = []
+    while t < stall + 1.8:  # silence
         t += DT
         o = w(t, None)
         if t - stall <= 0.2:
             assert o is None  # not yet silent: nothing new
+        elif t - stall <= 0.2 + 0.3 - 1e-9:
+            held.append(o)
+            assert w.state == "hold"
         else:
             outs.append(o)
+    assert len(held) >= 8 and np.allclose(held, live)  # the documented hold: 0.3 s at the last pose
     assert w.state == "rest"
-    assert np.allclose(outs[0], live, atol=0.01)  # starts from the held pose
-    assert np.allclose(outs[-1], rest)  # at rest within 1 s after the 200 ms timeout
+    assert np.allclose(outs[0], live, atol=0.01)  # the blend starts from the held pose
+    assert np.allclose(outs[-1], rest)  # at rest within 1 s after the 200 ms timeout and 0.3 s hold
     steps = np.abs(np.diff(outs, axis=0)).max()
     assert steps < 0.1  # a blend, not a jump
     w.frame_arrived(t)

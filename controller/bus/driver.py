@@ -57,6 +57,7 @@ from controller.safety import RateLimiter, SafetyConfig
 from dynamixel.control_table import ControlTable, Reg, Register, load_control_table
 from dynamixel.protocol import (
     ALERT_BIT,
+    BITS_PER_BYTE,
     BROADCAST_ID,
     ERROR_NUMBER_MASK,
     INSTRUCTION_LENGTH_EXTRA,
@@ -205,7 +206,26 @@ class DynamixelBus(AbstractContextManager):
     def open(self) -> DynamixelBus:
         self._port.open()
         atexit.register(self.close)  # torque off even if the program forgets to close
+        self._check_usb_latency()
         return self
+
+    def _check_usb_latency(self) -> None:
+        """Read the USB adapter's latency timer: warn with the fix when it is long, arm the
+        reply timeouts for it, and keep the cycle rate it allows (`usb`, and in stats)."""
+        from controller.bus.bench import cycle_bytes
+        from controller.bus.usb_latency import check
+
+        _, span = self._state_span
+        b = cycle_bytes(len(self.ids), self.reg(Reg.GOAL_POSITION).size, span)
+        wire_ms = b["total"] * BITS_PER_BYTE / self._port.baud * 1e3
+        self.usb = check(self._port.path, wire_ms)
+        if self.usb.timer_ms is not None:
+            self.stats["usb_latency_timer_ms"] = self.usb.timer_ms
+            self.stats["usb_reachable_hz"] = self.usb.reachable_hz
+            # replies wait up to the timer in the adapter: time them out no sooner
+            self._port.port.latency_ms = max(self._port.port.latency_ms, float(self.usb.timer_ms))
+        if self.usb.warning:
+            self.log(self.usb.warning)
 
     def __enter__(self) -> DynamixelBus:
         return self.open()
@@ -394,7 +414,8 @@ class DynamixelBus(AbstractContextManager):
         live = [self._label(i) for i, v in torque.items() if v]
         if live and not takeover:
             raise BusConfigError(f"torque is already on at start-up for {', '.join(live)}; refusing to "
-                                 "reconfigure a live robot (turn it off, or pass takeover=True)")
+                                 "reconfigure a live robot (turn its torque off first, or take it over as it stands: "
+                                 "reactor run --takeover; DynamixelBus.configure(takeover=True) in code)")
         if live:
             self._sync_write(Reg.TORQUE_ENABLE, {i: 0 for i in self.ids})
         for k, r in enumerate(self.table):
@@ -625,11 +646,15 @@ class DynamixelBus(AbstractContextManager):
         self.safe_stop(str(err))
         raise err
 
-    def reboot_faulted(self, settle_s: float = 1.0) -> list[int]:
-        """Reboot only the servos whose Hardware Error Status is set, wait for them to
-        answer again, restore their RAM settings. Torque stays off. -> rebooted ids."""
-        errors = self.read_hardware_errors()
-        faulted = [i for i, b in errors.items() if b]
+    def reboot_faulted(self, settle_s: float = 1.0, ids: Iterable[int] | None = None) -> list[int]:
+        """Reboot only the servos whose Hardware Error Status is set (or those of `ids`),
+        wait for them to answer again, restore their RAM settings. Torque stays off.
+        -> rebooted ids. (`reactor bus reboot` on the command line.)"""
+        if ids is not None:
+            faulted = [self.table.by_id(i).id for i in ids]  # unknown id -> error naming the table's
+        else:
+            errors = self.read_hardware_errors()
+            faulted = [i for i, b in errors.items() if b]
         for i in faulted:
             self._unicast("reboot", i, None, lambda p, ph, i=i: (None, *ph.reboot(p, i)))
         deadline = time.monotonic() + settle_s

@@ -50,7 +50,8 @@ class HardwareFaultError(ServoStatusError):
         self.faults, self.bits = faults, bits
         listing = "; ".join(f"{s}: {d}" for s, d in faults.items())
         BusError.__init__(self, f"hardware error on {len(faults)} servo(s): {listing} "
-                          "(torque is off; reboot_faulted() clears it)")
+                          "(torque is off; fix the cause, then `reactor bus reboot --port PORT --robot ROBOT` "
+                          "clears it)")
         self.servo, self.register, self.tries, self.error_byte = ", ".join(faults), "hardware_error_status", 1, 0
 
 

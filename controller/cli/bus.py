@@ -12,7 +12,7 @@ DEFAULT_BAUD = 2_000_000
 def register(subparsers) -> None:
     bus = subparsers.add_parser(
         "bus",
-        help="Dynamixel servo bus: scan, monitor, emulate, bench",
+        help="Dynamixel servo bus: scan, monitor, reboot, calibrate, emulate, bench",
         description="Talk to a Dynamixel Protocol 2.0 bus through dynamixel-sdk, or run a virtual "
                     "chain of XM430-W350 servos on a pseudo-terminal that behaves like one.",
     )
@@ -37,6 +37,29 @@ def register(subparsers) -> None:
     p.add_argument("--count", type=int, default=0, help="stop after this many readings (default 0: until Ctrl-C)")
     p.add_argument("--json", action="store_true", help="one JSON object per reading instead of a table")
     p.set_defaults(func=_monitor)
+
+    p = sub.add_parser("reboot", help="reboot servos with a hardware error (torque stays off)",
+                       description="Read every servo's Hardware Error Status and reboot those with one set "
+                                   "(or the --ids given), wait for them to answer again and restore their "
+                                   "settings. Torque stays off. Fix the cause (overload, heat, voltage) first.")
+    _port_args(p)
+    p.add_argument("--robot", default="op3", help="robot whose servo table to use (default op3)")
+    p.add_argument("--ids", default=None, help="reboot these ids whatever their status, e.g. '3' or '1-20'")
+    p.set_defaults(func=_reboot)
+
+    p = sub.add_parser("calibrate", help="measure and store the robot's zero offsets (read-only)",
+                       description="Hold the robot in its zero pose (every joint at 0 rad, as the robot's "
+                                   "model defines it) with torque off, then run this: it reads every servo, "
+                                   "computes the zero offset that makes its present reading 0 rad and stores "
+                                   "the offsets per robot outside the repository (--out, else "
+                                   "$REACTOR_CONFIG_DIR or ~/.config/reactor, calibration/<robot>.json). "
+                                   "`reactor run --sink dynamixel` uses them from then on. Nothing is written "
+                                   "to the servos.")
+    _port_args(p)
+    p.add_argument("--robot", default="op3", help="robot whose servo table to use (default op3)")
+    p.add_argument("--readings", type=int, default=10, help="reads to average (default 10)")
+    p.add_argument("--out", default=None, help="write the calibration here instead")
+    p.set_defaults(func=_calibrate)
 
     p = sub.add_parser("emulate", help="run a virtual servo chain on a pty until stopped",
                        description="Start virtual XM430-W350 servos with the robot's ids on a pseudo-terminal, "
@@ -124,6 +147,42 @@ def _monitor(a) -> int:
                 sys.stdout.flush()
             k += 1
             time.sleep(max(0.0, 1.0 / a.rate - (time.monotonic() - t0)))
+    return 0
+
+
+def _reboot(a) -> int:
+    from controller.bus.driver import DynamixelBus
+    from dynamixel.protocol import ids_from_text
+    from retarget.robots import load_servo_table
+
+    table = load_servo_table(a.robot)
+    with DynamixelBus(a.port, a.baud, table, latency_ms=a.latency_ms) as bus:
+        bus.check_models()
+        done = bus.reboot_faulted(ids=ids_from_text(a.ids) if a.ids else None)
+        errors = bus.read_hardware_errors()
+    print(f"rebooted {len(done)} servo(s): {', '.join(table.label(i) for i in done) or 'none had an error'}")
+    left = [table.label(i) for i, b in errors.items() if b]
+    if left:
+        print(f"still faulted: {', '.join(left)}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _calibrate(a) -> int:
+    from pathlib import Path
+
+    from controller.bus import calibration
+    from controller.bus.driver import DynamixelBus
+    from retarget.robots import load_servo_table
+
+    table = load_servo_table(a.robot)
+    with DynamixelBus(a.port, a.baud, table, latency_ms=a.latency_ms) as bus:  # read-only
+        bus.check_models()
+        offsets = calibration.measure(bus, a.readings)
+    path = calibration.save(a.robot, offsets, a.port, Path(a.out) if a.out else None)
+    for r in table:
+        print(f"  {r.id:3d} {r.joint:14s} zero offset {r.zero_offset:+.4f} -> {offsets[r.joint]:+.4f} rad")
+    print(f"wrote {path}")
     return 0
 
 

@@ -46,5 +46,14 @@ def run(args) -> int:
     write_session_video(scene, qpos, actor or [None] * len(qpos), out, args.width, args.height,
                         every=args.every, fast=True)
     print(f"wrote {out}: {len(rec.q)} commands, {len(rec.actor)} actor frames"
-          f"{', the recording ends torn (the session was killed)' if rec.torn or rec.end is None else ''}")
+          f"{_ending(rec)}")
     return 0
+
+
+def _ending(rec) -> str:
+    """How the recording ends, as the reader found it."""
+    if rec.torn:
+        return "; its last line is torn (the session was killed mid-write; that line is skipped)"
+    if rec.end is None:
+        return "; it has no end line (the session was killed; every line written is intact)"
+    return f"; the session stopped: {rec.end.get('stopped_by')}"

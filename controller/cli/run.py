@@ -63,7 +63,7 @@ def register(subparsers) -> None:
     p.add_argument("--max-acceleration", type=float, default=40.0,
                    help="joint acceleration cap [rad/s^2] (default: 40)")
     p.add_argument("--watchdog-ms", type=float, default=200.0,
-                   help="stream silence before holding [ms] (default: 200); then blend to rest in 1 s")
+                   help="stream silence before holding [ms] (default: 200); the last pose is then held 0.3 s and blended to rest over 1 s")
     p.add_argument("--report", help="also write the JSON report to this file")
     p.set_defaults(func=run)
 
