@@ -150,6 +150,12 @@ def _run_loop(o: SessionOptions, clock, robot, reactor, info, estop: EStop, reta
     from controller.sources import open_source
 
     source = open_source(o.source, clock, keys=o.keys, loop=o.loop_clip)
+    frames = len(getattr(source, "actor", ()))
+    if hasattr(source, "actor") and not o.loop_clip and frames <= info.lag:
+        source.close()
+        raise ControllerError(f"{o.source}: {frames} frame(s); the model answers actor frame k once frame "
+                              f"k + {info.lag} has arrived, so no frame of this clip would be answered: a "
+                              f"clip needs at least {info.lag + 1} frames (or --loop)")
     sinks, video_sink = [], None
     try:
         if "sim" in o.sinks:

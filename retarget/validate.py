@@ -7,8 +7,8 @@ import numpy as np
 from marrs.skeleton import JOINT_NAMES, N_JOINTS, N_ROWS, PARENTS, Skeleton
 from retarget.errors import RetargetError
 
-MAX_ROTATION = 2.0 * np.pi + 1e-3  # [rad] an axis-angle vector longer than a full turn
-MAX_DISTANCE = 100.0  # [m] of the pelvis from the world origin
+from marrs.data.regennet import MAX_ROOT_DISTANCE as MAX_DISTANCE  # noqa: E402 - the limits every command checks
+from marrs.data.regennet import MAX_ROTATION  # noqa: E402
 MIN_PELVIS_HEIGHT = -1.0  # [m] below the ground (y up)
 BONE_TOLERANCE = 0.25  # relative bone-length mismatch allowed for joint positions
 

@@ -59,3 +59,18 @@ def test_a_torn_last_line_is_skipped(tmp_path):
     os.close(fd)
     got = read_recording(path)
     assert got.torn and len(got.q) == 1 and got.events[0]["what"] == "something" and got.end is None
+
+
+def test_replay_says_how_a_recording_ends(tmp_path):
+    """An intact recording of a killed session is not "torn"; a cut last line is."""
+    from controller.cli.replay import _ending
+    from controller.sinks.recorder import Recorder, read_recording
+
+    r = Recorder(tmp_path / "k.jsonl", {"robot": "op3", "joint_names": ["a"]})
+    r.event(0.1, "start")
+    os.close(r._fd)  # the process dies here: no end line, nothing cut
+    rec = read_recording(tmp_path / "k.jsonl")
+    assert "no end line" in _ending(rec) and "intact" in _ending(rec) and "torn" not in _ending(rec)
+    with open(tmp_path / "k.jsonl", "ab") as f:
+        f.write(b'{"kind": "ev')
+    assert "torn" in _ending(read_recording(tmp_path / "k.jsonl"))

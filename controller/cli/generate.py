@@ -35,12 +35,12 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _read_actor(args: argparse.Namespace):
     import numpy as np
 
-    from marrs.data.regennet import list_keys, read_clip
+    from marrs.data.regennet import check_motion, list_keys, read_clip
     from marrs.errors import DataError
 
     path = Path(args.actor)
     if path.suffix == ".npy":
-        return path.stem, np.load(path)
+        return path.stem, check_motion(np.load(path), str(path))[..., 0:3]
     keys = list_keys(path)
     key = args.key
     if key is None:

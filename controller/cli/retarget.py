@@ -59,12 +59,12 @@ def load_people(path: str, key: str | None):
         clip = read_clip(p, key)
         return key, clip.actor, clip.reactor
     if p.suffix == ".npy":
-        a = np.load(p)
-        if a.ndim == 3 and a.shape[1:] == (56, 6):
+        from marrs.data.regennet import check_motion
+
+        a = check_motion(np.load(p), str(p))  # shape, values, ranges: the check every command shares
+        if a.shape[2] == 6:
             return p.stem, a[..., 0:3], a[..., 3:6]
-        if a.ndim == 3 and a.shape[1:] == (56, 3):
-            return p.stem, None, a
-        raise ControllerError(f"{p}: array of shape {a.shape}; expected [T, 56, 6] or [T, 56, 3]")
+        return p.stem, None, a
     raise ControllerError(f"{p}: unknown clip format {p.suffix!r}; use .h5 or .npy")
 
 

@@ -32,6 +32,7 @@ from typing import NamedTuple
 import numpy as np
 
 from controller.errors import ControllerError
+from marrs.data.regennet import MAX_ROOT_DISTANCE, MAX_ROTATION  # the limits every command checks
 from marrs.skeleton import N_JOINTS, N_ROWS
 
 MAGIC = b"RXAF"
@@ -40,8 +41,6 @@ HEADER = struct.Struct("<4sBBHId")  # magic, version, kind, reserved, seq, times
 FRAME_BYTES = HEADER.size + N_ROWS * 3 * 4  # 692
 KIND_FRAME, KIND_ESTOP, KIND_END = 0, 1, 2
 KINDS = {KIND_FRAME: "frame", KIND_ESTOP: "estop", KIND_END: "end"}
-MAX_ROTATION = 2.0 * np.pi + 1e-3  # [rad] an axis-angle longer than a full turn is junk
-MAX_ROOT_DISTANCE = 100.0  # [m] root from the world origin
 MAX_DATAGRAM = 65_507
 MAX_SEQ = 0xFFFFFFFF
 

@@ -11,9 +11,9 @@ from pathlib import Path
 import numpy as np
 
 from controller.errors import ControllerError
-from controller.sources.frame import Packet, check_pose
+from controller.sources.frame import Packet
 from controller.sources.sequencer import ActorFrame, Sequencer
-from marrs.skeleton import N_ROWS
+from marrs.data.regennet import check_motion
 
 
 def load_actor(path: str | Path, keys: list[str] | None = None) -> tuple[np.ndarray, list[tuple[str, int]]]:
@@ -36,18 +36,15 @@ def load_actor(path: str | Path, keys: list[str] | None = None) -> tuple[np.ndar
             a = data[name]
         else:
             a = data
-        if a.ndim == 3 and a.shape[1:] == (N_ROWS, 6):
-            a = a[..., 0:3]
-        if a.ndim != 3 or a.shape[1:] != (N_ROWS, 3):
-            raise ControllerError(f"{p}: array of shape {a.shape}; expected [T, 56, 3] or [T, 56, 6]")
-        return a.astype(np.float32), [(p.stem, len(a))]
+        a = check_motion(a, str(p))  # shape, values, ranges: the check every command shares
+        return a[..., 0:3], [(p.stem, len(a))]
     if suf == ".jsonl" or p.name.endswith(".rec"):
         from controller.sinks.recorder import read_recording
 
         a = read_recording(p).actor
         if not len(a):
             raise ControllerError(f"{p}: the recording holds no actor frames")
-        return a, [(p.stem, len(a))]
+        return check_motion(a, str(p)), [(p.stem, len(a))]
     raise ControllerError(f"{p}: unknown clip format {suf!r}; use .h5, .npz, .npy or a recording (.jsonl)")
 
 
@@ -56,11 +53,7 @@ class FileSource:
 
     def __init__(self, actor: np.ndarray, clock, fps: float = 30.0, loop: bool = False,
                  name: str = "file"):
-        for i, pose in enumerate(actor):
-            try:
-                check_pose(np.asarray(pose))
-            except ControllerError as e:
-                raise ControllerError(f"{name}: frame {i}: {e}") from None
+        actor = check_motion(actor, name)[..., 0:3]
         self.actor, self.clock, self.fps, self.loop, self.name = actor, clock, fps, loop, name
         self.sequencer = Sequencer()
         self.ended = False

@@ -45,11 +45,24 @@ def key_style(key: str, where: str = "") -> str:
         f"(e.g. 'S001C001P001R001A058') or a Chi3D key ending in '_' + an integer (e.g. 's02_Hug_4')")
 
 
+N_NTU_CLASSES = 120  # NTU RGB+D 120: action codes A001..A120
+
+
 def parse_label(key: str, where: str = "") -> int:
-    """The integer label ReGenNet derives from a clip key."""
+    """The integer label ReGenNet derives from a clip key; a label outside its dataset's
+    classes (NTU A001..A120, Chi3D 0..7) is a DataError naming the valid ones."""
+    pre = where + ": " if where else ""
     if key_style(key, where) == "ntu":
-        return int(_NTU.search(key).group(1)) - 1
-    return int(_CHI3D.search(key).group(1))
+        code = int(_NTU.search(key).group(1))
+        if not 1 <= code <= N_NTU_CLASSES:
+            raise DataError(f"{pre}clip key {key!r}: action code A{code:03d} is not an NTU120 class "
+                            f"(A001..A{N_NTU_CLASSES:03d})")
+        return code - 1
+    label = int(_CHI3D.search(key).group(1))
+    if not 0 <= label < len(CHI3D_ACTIONS):
+        raise DataError(f"{pre}clip key {key!r}: label {label} is not a Chi3D class; the classes are "
+                        + ", ".join(f"{i} {n}" for i, n in enumerate(CHI3D_ACTIONS)))
+    return label
 
 
 def label_name(label: int, style: str) -> str:

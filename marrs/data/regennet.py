@@ -37,6 +37,45 @@ class Clip:
         return np.concatenate([self.actor, self.reactor], axis=-1).astype(np.float32)
 
 
+MAX_ROTATION = 2.0 * np.pi + 1e-3  # [rad] an axis-angle longer than a full turn is junk
+MAX_ROOT_DISTANCE = 100.0  # [m] a root further from the world origin is junk
+
+
+def check_motion(motion, where: str, min_frames: int = 1) -> np.ndarray:
+    """The one check every command applies to motion it reads: one person's [T, 56, 3] or a
+    clip's [T, 56, 6] (actor 0:3, reactor 3:6), at least `min_frames` frames, floating
+    point, every value finite, every rotation within a full turn and every root within
+    MAX_ROOT_DISTANCE of the origin. -> float32; DataError naming `where`, the frame and row."""
+    a = np.asarray(motion)
+    if a.ndim != 3 or a.shape[1] != N_ROWS or a.shape[2] not in (3, 6):
+        raise DataError(f"{where}: motion of shape {tuple(a.shape)}; expected [T, {N_ROWS}, 3] (one person: "
+                        f"55 axis-angle rows + root translation) or [T, {N_ROWS}, 6] (actor 0:3, reactor 3:6)")
+    if not (np.issubdtype(a.dtype, np.floating) or np.issubdtype(a.dtype, np.integer)):
+        raise DataError(f"{where}: motion of dtype {a.dtype}; expected float32")
+    if a.shape[0] < min_frames:
+        raise DataError(f"{where}: {a.shape[0]} frame(s); at least {min_frames} needed")
+    a = a.astype(np.float32, copy=False)
+    bad = ~np.isfinite(a)
+    if bad.any():
+        t, row, ch = np.argwhere(bad)[0]
+        raise DataError(f"{where}: a non-finite value at frame {t}, row {row}, channel {ch} "
+                        f"({int(bad.sum())} in all); every value must be finite")
+    for p in range(a.shape[2] // 3):
+        person = a[..., 3 * p : 3 * p + 3].astype(np.float64)
+        who = ("actor", "reactor")[p] if a.shape[2] == 6 else "person"
+        rot = np.linalg.norm(person[:, : N_ROWS - 1], axis=-1)
+        if rot.max() > MAX_ROTATION:
+            t, row = np.unravel_index(int(rot.argmax()), rot.shape)
+            raise DataError(f"{where}: {who} frame {t}, row {row} rotates {rot.max():.3g} rad; an axis-angle "
+                            f"rotation is at most 2 pi")
+        root = np.linalg.norm(person[:, N_ROWS - 1], axis=-1)
+        if root.max() > MAX_ROOT_DISTANCE:
+            t = int(root.argmax())
+            raise DataError(f"{where}: {who} root at frame {t} is {root.max():.3g} m from the origin; at most "
+                            f"{MAX_ROOT_DISTANCE:g} m")
+    return a
+
+
 def validate_clip(array: np.ndarray, where: str, key: str) -> np.ndarray:
     """Check one clip array's shape and values; the error names file, key and expectation."""
     if array.ndim != 3 or array.shape[1:] != (N_ROWS, 6):
@@ -46,11 +85,7 @@ def validate_clip(array: np.ndarray, where: str, key: str) -> np.ndarray:
         raise DataError(f"{where}: clip {key!r} has no frames")
     if not np.issubdtype(array.dtype, np.floating):
         raise DataError(f"{where}: clip {key!r} has dtype {array.dtype}; expected float32")
-    bad = ~np.isfinite(array)
-    if bad.any():
-        t, row, ch = np.argwhere(bad)[0]
-        raise DataError(f"{where}: clip {key!r} has a non-finite value at frame {t}, row {row}, "
-                        f"channel {ch} ({int(bad.sum())} in all); every value must be finite")
+    check_motion(array, f"{where}: clip {key!r}")
     return array
 
 
