@@ -38,6 +38,8 @@ PARENTS: tuple[int, ...] = (
 
 N_JOINTS = 55
 N_ROWS = 56  # 55 rotations + the root translation
+MAX_ROTATION = 2.0 * np.pi + 1e-3  # [rad] an axis-angle longer than a full turn is junk
+MAX_ROOT_DISTANCE = 100.0  # [m] a root further from the world origin is junk
 TRANSL_ROW = 55
 JOINT_INDEX: dict[str, int] = {n: i for i, n in enumerate(JOINT_NAMES)}
 

@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from marrs.skeleton import JOINT_NAMES, N_JOINTS, N_ROWS, PARENTS, Skeleton
+from marrs.skeleton import JOINT_NAMES, MAX_ROTATION, N_JOINTS, N_ROWS, PARENTS, Skeleton
+from marrs.skeleton import MAX_ROOT_DISTANCE as MAX_DISTANCE  # the limits every command checks
 from retarget.errors import RetargetError
 
-from marrs.data.regennet import MAX_ROOT_DISTANCE as MAX_DISTANCE  # noqa: E402 - the limits every command checks
-from marrs.data.regennet import MAX_ROTATION  # noqa: E402
 MIN_PELVIS_HEIGHT = -1.0  # [m] below the ground (y up)
 BONE_TOLERANCE = 0.25  # relative bone-length mismatch allowed for joint positions
 

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from marrs.data.labels import parse_label
-from marrs.data.regennet import check_motion, write_clips
+from marrs.data.regennet import check_motion
 from marrs.errors import DataError
 
 

@@ -32,8 +32,12 @@ from typing import NamedTuple
 import numpy as np
 
 from controller.errors import ControllerError
-from marrs.data.regennet import MAX_ROOT_DISTANCE, MAX_ROTATION  # the limits every command checks
-from marrs.skeleton import N_JOINTS, N_ROWS
+from marrs.skeleton import (  # the limits every command checks
+    MAX_ROOT_DISTANCE,
+    MAX_ROTATION,
+    N_JOINTS,
+    N_ROWS,
+)
 
 MAGIC = b"RXAF"
 VERSION = 1

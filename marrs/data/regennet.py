@@ -15,7 +15,7 @@ import numpy as np
 
 from marrs.data.labels import parse_label
 from marrs.errors import DataError
-from marrs.skeleton import N_ROWS
+from marrs.skeleton import MAX_ROOT_DISTANCE, MAX_ROTATION, N_ROWS
 
 
 @dataclass(frozen=True)
@@ -35,10 +35,6 @@ class Clip:
     def stacked(self) -> np.ndarray:
         """The clip in file layout, (T, 56, 6) float32."""
         return np.concatenate([self.actor, self.reactor], axis=-1).astype(np.float32)
-
-
-MAX_ROTATION = 2.0 * np.pi + 1e-3  # [rad] an axis-angle longer than a full turn is junk
-MAX_ROOT_DISTANCE = 100.0  # [m] a root further from the world origin is junk
 
 
 def check_motion(motion, where: str, min_frames: int = 1) -> np.ndarray:
