@@ -3,7 +3,8 @@
 Each session streams the demo clip over UDP at 30 Hz into the real controller (shipped
 model in its worker process, op3, the `virtual` sink: the real SDK and driver on the
 virtual XM430 chain backed by MuJoCo, with wire timing) and records it. Throughout,
-hostile datagrams (controller/sources/fuzz.py, e-stops left out) go to the same port.
+hostile datagrams (controller/sources/fuzz.py, valid e-stop and end commands left out) go
+to the same port.
 On a seeded schedule each session also gets bus reply faults within the error budget
 (dropped, corrupted, delayed replies) and ends one of four ways: its time limit, an
 e-stop packet, the model worker killed (SIGKILL), or a servo hardware error (overload).
@@ -51,7 +52,9 @@ class _Traffic:
 
         self.addr = ("127.0.0.1", port)
         self.actor, self.fuzz_hz = actor, fuzz_hz
-        self.hostile = (d for d in fuzz.packets(seed) if not fuzz.is_estop(d))
+        # the valid commands among them (e-stop, end of stream) are not hostile: the schedule
+        # sends its own e-stops, and an end would end the session early
+        self.hostile = (d for d in fuzz.packets(seed) if fuzz.command_kind(d) is None)
         self.stop = threading.Event()
         self.frames = self.fuzzed = 0
         self.seq = 0

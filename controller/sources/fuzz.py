@@ -193,12 +193,18 @@ def through_receiver(datagrams, pace_every: int = 100) -> dict:
         src.close()
 
 
+def command_kind(d: bytes) -> str | None:
+    """"estop" or "end" when a datagram decodes as that command, else None."""
+    try:
+        kind = wire.decode(d).kind
+    except Exception:  # noqa: BLE001
+        return None
+    return kind if kind != "frame" else None
+
+
 def is_estop(d: bytes) -> bool:
     """Whether a datagram decodes as an e-stop."""
-    try:
-        return wire.decode(d).kind == "estop"
-    except Exception:  # noqa: BLE001
-        return False
+    return command_kind(d) == "estop"
 
 
 def kernel_udp_drops() -> int | None:
