@@ -228,7 +228,7 @@ def test_rest_is_reached_during_a_stall(model):
     rest = rest_frame(robot)
     with tempfile.TemporaryDirectory() as d:
         rec = Recorder(f"{d}/r.jsonl", {"robot": "op3", "joint_names": list(robot.joint_names)})
-        loop = ReactionLoop(StallingSource(actor[:80], clock, t0=1.0, t1=9.0), ReactorStage(model, untrained=True),
+        loop = ReactionLoop(StallingSource(actor[:100], clock, t0=1.0, t1=9.0), ReactorStage(model, untrained=True),
                             RetargetStage(robot), [], SafetyFilter(robot.joint_limits, 1 / 30),
                             Watchdog(rest.q), clock, rest, recorder=rec)
         loop.run()

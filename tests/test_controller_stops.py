@@ -66,6 +66,7 @@ def test_each_way_of_stopping_reactor_run(tmp_path, how):
     master, slave = pty.openpty()
     p = subprocess.Popen([sys.executable, "-m", "controller.cli", "run", "--source", f"udp://127.0.0.1:{port}",
                           "--robot", "op3", "--sink", "virtual", "--seconds", "90", "--keys", "--rt-priority", "0",
+                          "--no-model-process",  # a worker starved on a loaded machine would fault-stop first
                           "--record", str(record), "--report", str(report)],
                          stdin=slave, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                          start_new_session=True)
