@@ -34,8 +34,12 @@ def register(subparsers) -> None:
                               description=__doc__ + "\n" + help_text() + "\n", formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--source", required=True,
                    help="udp://HOST:PORT to listen for actor frames (bind 127.0.0.1 unless you name "
-                        "another address), or a clip to replay: .h5 (ReGenNet), .npz/.npy [T,56,3|6], "
-                        "or a recording .jsonl")
+                        "another address), vmc://HOST:PORT (VMC over OSC, default port 39539), "
+                        "bvh://HOST:PORT?skeleton=FILE.bvh (BVH broadcast: connects over TCP, "
+                        "&transport=udp listens), camera:N or video:FILE (through the capture "
+                        "process; needs `make capture`), or a clip to replay: .h5 (ReGenNet), .npz/.npy [T,56,3|6], "
+                        "a recording .jsonl, or a mocap file: .bvh (CMU, Mixamo, Noitom, Xsens; options as "
+                        "FILE.bvh?names=cmu&unit=cm&up=z&forward=-y&ground=false) or AMASS .npz")
     p.add_argument("--robot", default="op3", help="robot: op3 or humanoid (default: op3)")
     p.add_argument("--sink", default="sim",
                    help="comma-separated sinks: sim (MuJoCo), dynamixel (the servo bus on --port), "
