@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from controller.bus import DynamixelBus
+from controller.bus import DynamixelBus, calibration
 from controller.clock import RealClock, VirtualClock
 from controller.errors import ControllerError
 from controller.estop import EStop
@@ -24,11 +24,12 @@ from controller.model_stage import InProcessModel, ModelInfo, given_model, load_
 from controller.realtime import realtime
 from controller.retarget_stage import ActorPlacer, RetargetStage, rest_frame
 from controller.safety import SafetyConfig, SafetyFilter
-from controller.sinks.bus import BusSink, VirtualRig
+from controller.sinks.bus import BusSink, VirtualRig, bus_caps
 from controller.sinks.recorder import Recorder
 from controller.sinks.sim import SimSink
-from controller.sources import open_source
+from controller.sources import FileSource, open_source
 from controller.stages import Clock, ModelStage, Sink, Source
+from controller.stops import exit_status
 from controller.watchdog import Watchdog, WatchdogConfig
 from retarget.robots import load_robot
 from sim import render
@@ -65,6 +66,7 @@ class SessionOptions:
     watchdog: WatchdogConfig = field(default_factory=WatchdogConfig)
     model_process: bool = True  # the model in a worker process (False: inside the loop's process)
     rt_priority: int = 0  # SCHED_FIFO priority of the loop's threads (the worker's is one less); 0 = off
+    on_loop: object = None  # called with the ReactionLoop just before it runs (the soak injects faults)
 
 
 def run_session(o: SessionOptions, given: tuple | None = None,
@@ -143,6 +145,11 @@ def _run_loop(o: SessionOptions, open_given, clock, robot, reactor, info, estop:
               placer) -> tuple[dict, object]:
     """Source, sinks, recorder and the loop, opened and closed around one run."""
     source = open_given(clock) if open_given else open_source(o.source, clock, keys=o.keys, loop=o.loop_clip)
+    if isinstance(source, FileSource) and not o.loop_clip and len(source.actor) <= info.lag:
+        source.close()
+        raise ControllerError(f"{o.source}: {len(source.actor)} frame(s); the model answers actor frame k once "
+                              f"frame k + {info.lag} has arrived, so no frame of this clip would be answered: a "
+                              f"clip needs at least {info.lag + 1} frames (or --loop)")
     sinks: list[Sink] = []
     video_sink, bus = None, None
     try:
@@ -150,11 +157,16 @@ def _run_loop(o: SessionOptions, open_given, clock, robot, reactor, info, estop:
             video_sink = SimSink(scene, control_hz=o.sim_hz, keep_frames=o.video is not None)
             sinks.append(video_sink)
         if "virtual" in o.sinks:
-            rig = VirtualRig(scene, robot.servos, rate_hz=o.bus_hz, baud=o.baud)
+            rig = VirtualRig(scene, robot.servos, rate_hz=o.bus_hz, baud=o.baud, safety=o.safety)
             sinks.append(rig)
             video_sink = video_sink or rig
         if "dynamixel" in o.sinks:
-            bus = DynamixelBus(o.port, o.baud, robot.servos, latency_ms=1.0).open()
+            table = robot.servos
+            offsets = calibration.load(robot.name)  # measured by `reactor bus calibrate`, if it was
+            if offsets is not None:
+                table = calibration.apply(table, offsets, str(calibration.calibration_path(robot.name)))
+                print(f"reactor: zero offsets from {calibration.calibration_path(robot.name)}", file=sys.stderr)
+            bus = DynamixelBus(o.port, o.baud, table, latency_ms=1.0, **bus_caps(o.safety, o.bus_hz)).open()
             sinks.append(BusSink(bus, rate_hz=o.bus_hz, takeover=o.takeover))
         if o.keyboard:
             estop.watch_keys()
@@ -170,11 +182,14 @@ def _run_loop(o: SessionOptions, open_given, clock, robot, reactor, info, estop:
                             Watchdog(rest.q, o.watchdog), clock, rest, estop=estop,
                             recorder=recorder, placer=placer,
                             config=LoopConfig(max_seconds=o.max_seconds))
+        if o.on_loop is not None:
+            o.on_loop(loop)
         try:
             report = loop.run()
         finally:
             if recorder is not None:
-                recorder.close({"stopped_by": loop.stopped_by, "commands": loop.commands})
+                recorder.close({"stopped_by": loop.stopped_by, "exit_status": exit_status(loop.stopped_by),
+                                "commands": loop.commands})
     finally:
         source.close()
         if bus is not None:  # the driver this session opened (the virtual rig closes its own)

@@ -12,8 +12,9 @@ import numpy as np
 
 from controller.errors import ControllerError
 from controller.sinks.recorder import read_recording
-from controller.sources.frame import Packet, check_pose
+from controller.sources.frame import Packet
 from controller.sources.sequencer import ActorFrame, Sequencer
+from marrs.data.regennet import check_motion
 
 
 def load_actor(path: str | Path, keys: list[str] | None = None) -> tuple[np.ndarray, list[tuple[str, int]]]:
@@ -34,14 +35,14 @@ def load_actor(path: str | Path, keys: list[str] | None = None) -> tuple[np.ndar
     if is_mocap(p):
         pairs = dict(kv.partition("=")[::2] for kv in query.split("&") if kv)
         clip = load_mocap(p, **parse_options(pairs))
-        return clip.pose, [(p.stem, len(clip.pose))]
+        return check_motion(clip.pose, str(p)), [(p.stem, len(clip.pose))]
     if query:
         raise ControllerError(f"{p}: options ({query!r}) apply to mocap files (.bvh, AMASS .npz) only")
     if suf == ".jsonl" or p.name.endswith(".rec"):
         a = read_recording(p).actor
         if not len(a):
             raise ControllerError(f"{p}: the recording holds no actor frames")
-        return a, [(p.stem, len(a))]
+        return check_motion(a, str(p)), [(p.stem, len(a))]
     if suf not in SUFFIXES:
         raise ControllerError(f"{p}: unknown clip format {suf!r}; use .h5, .npz, .npy, .bvh, an AMASS .npz "
                               "or a recording (.jsonl)")
@@ -55,11 +56,7 @@ class FileSource:
 
     def __init__(self, actor: np.ndarray, clock, fps: float = 30.0, loop: bool = False,
                  name: str = "file"):
-        for i, pose in enumerate(actor):
-            try:
-                check_pose(np.asarray(pose))
-            except ControllerError as e:
-                raise ControllerError(f"{name}: frame {i}: {e}") from None
+        actor = check_motion(actor, name)[..., 0:3]
         self.actor, self.clock, self.fps, self.loop, self.name = actor, clock, fps, loop, name
         self.sequencer = Sequencer()
         self.ended = False

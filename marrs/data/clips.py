@@ -5,8 +5,9 @@
 
 Files: `.h5`/`.hdf5` in the ReGenNet layout (a clip by key, or the `index`-th key), `.npy`
 or `.npz` arrays `[T, 56, 6]` (actor 0:3, reactor 3:6) or `[T, 56, 3]` (one person: it is
-`actor`, `reactor` is None). Every array is checked as `regennet.validate_clip` checks a
-file's clips (shape, float dtype, finite values); the error names the file.
+`actor`, `reactor` is None). Every array is checked by `regennet.check_motion`, as a
+file's clips are (shape, dtype, finite values, rotations and root in range); the error
+names the file.
 
 Subject skeletons: a file may carry its clips' skeletons in an HDF5 attribute `skeletons`
 (JSON `{key: {"actor": offsets, "reactor": offsets}}`, as the bundled demo clip does), or
@@ -23,7 +24,7 @@ from typing import NamedTuple
 import h5py
 import numpy as np
 
-from marrs.data.regennet import list_keys, read_clip, validate_clip
+from marrs.data.regennet import check_motion, list_keys, read_clip
 from marrs.errors import DataError
 from marrs.skeleton import Skeleton
 from marrs.synth.dataset import load_manifest, subject_skeletons
@@ -64,14 +65,9 @@ def load_motion(path: str | Path, key: str | None = None, index: int = 0) -> Mot
             a = data
     except (OSError, ValueError) as e:
         raise DataError(f"{p}: not a readable NumPy file (truncated or corrupt?): {e}") from None
-    a = np.asarray(a)
-    if a.ndim == 3 and a.shape[-1] == 3:  # one person: checked as the actor half of a clip
-        validate_clip(np.concatenate([a, np.zeros_like(a)], axis=-1), str(p), p.stem)
-        return Motion(p.stem, a.astype(np.float32), None)
-    try:
-        a = validate_clip(a, str(p), p.stem).astype(np.float32, copy=False)
-    except DataError as e:
-        raise DataError(f"{e}; a single person is [T, 56, 3]") from None
+    a = check_motion(a, str(p))  # shape, values, ranges: the check every command shares
+    if a.shape[2] == 3:
+        return Motion(p.stem, a, None)
     return Motion(p.stem, a[..., 0:3], a[..., 3:6])
 
 
