@@ -57,18 +57,16 @@ def run(args: argparse.Namespace) -> int:
     from marrs.data.regennet import Clip, write_clips
     from marrs.model import checkpoint
     from marrs.model.sampling import generate
-    from marrs.model.streaming import StreamingReactor
+    from marrs.model.streaming import StreamingReactor, stream_clip
 
     key, actor = _read_actor(args)
     model, _ = checkpoint.load(args.model, device=args.device)
     over = dict(method=args.method, steps=args.steps, temperature=args.temperature)
     if args.mode == "stream":
-        s = StreamingReactor(model, seed=args.seed, **over)
-        reactor = s.push(actor)
-        pad = (-len(actor)) % model.r  # finish the last token by repeating the last frame
-        if pad:
-            reactor = np.concatenate([reactor, s.push(np.repeat(actor[-1:], pad, 0))])
-        reactor = reactor[: len(actor)]
+        from tqdm import tqdm
+
+        with tqdm(total=len(actor), desc="generate", unit="frame", mininterval=2.0) as bar:
+            reactor = stream_clip(StreamingReactor(model, seed=args.seed, **over), actor, progress=bar.update)
     else:
         with torch.inference_mode():
             reactor = generate(model, actor, args.mode, seed=args.seed, iterations=args.iterations, **over)

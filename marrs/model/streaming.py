@@ -198,3 +198,20 @@ class StreamingReactor:
             m.generator.step(self.cache, cond, j, prev)
         self.prev = {u: reactor[u][:, n_r - 1] for u in m.units}
         self.reanchors += 1
+
+
+def stream_clip(reactor: StreamingReactor, actor: np.ndarray, chunk: int = 240, progress=None) -> np.ndarray:
+    """The reactor's frames for a whole clip (T, 56, 3), pushed `chunk` frames at a time (a
+    long clip shows progress and holds one chunk of inputs at once; the frames are those of
+    one push, streaming being exact across calls); the last token is finished by repeating
+    the last frame. `progress(n)` is called with each chunk's frame count."""
+    out = []
+    for start in range(0, len(actor), chunk):
+        part = actor[start : start + chunk]
+        out.append(reactor.push(part))
+        if progress is not None:
+            progress(len(part))
+    pad = (-len(actor)) % reactor.model.r
+    if pad:
+        out.append(reactor.push(np.repeat(actor[-1:], pad, 0)))
+    return np.concatenate(out)[: len(actor)]
