@@ -30,14 +30,26 @@ def test_arrays_of_one_or_two_persons(tmp_path):
     assert np.array_equal(npz.actor, two.actor) and npz.actor.dtype == np.float32
 
 
+def _still(frames: int, channels: int = 6) -> np.ndarray:
+    return np.zeros((frames, 56, channels), np.float32)
+
+
+def _with(a, index, value):
+    a = a.copy()
+    a[index] = value
+    return a
+
+
 @pytest.mark.parametrize(
     ("array", "msg"),
     [
-        (np.zeros((10, 55, 6), np.float32), r"shape \(10, 55, 6\); expected \[T, 56, 6\].*a single person is \[T, 56, 3\]"),
+        (_still(10)[:, :55], r"shape \(10, 55, 6\); expected \[T, 56, 3\] \(one person"),
         (np.zeros((10, 56, 4), np.float32), r"shape \(10, 56, 4\)"),
-        (np.zeros((0, 56, 6), np.float32), "has no frames"),
+        (_still(0), r"0 frame\(s\); at least 1 needed"),
         (np.full((4, 56, 3), np.nan, np.float32), "non-finite value at frame 0"),
-        (np.zeros((4, 56, 6), np.int32), "dtype int32; expected float32"),
+        (_with(_still(4, 3), (2, 55, 0), 1e6), "person root at frame 2 is 1e\\+06 m from the origin"),
+        (_with(_still(4), (1, 3, 4), 9.0), "reactor frame 1, row 3 rotates 9 rad"),
+        (np.array([["x"] * 6] * 56 * 4).reshape(4, 56, 6), "dtype <U1; expected float32"),
     ],
 )
 def test_bad_arrays_name_the_file_and_what_was_expected(tmp_path, array, msg):
