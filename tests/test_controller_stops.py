@@ -15,7 +15,7 @@ import time
 
 import pytest
 
-from controller.cli.bench_loop import free_port
+from controller.loop_bench import free_port
 from controller.sinks.recorder import read_recording
 from controller.sources import frame as wire
 from controller.sources.replay import load_actor
