@@ -6,7 +6,10 @@
 - fit alone: milliseconds per frame of the fit on the landmarks those frames gave;
 - capture -> packet: from a frame's capture to its UDP packet leaving (landmarks, fit,
   resampling, encoding, send) to a local socket.
-Several runs; each run's figures and their medians (p50 and p99 per frame). The machine
+Wall-clock figures, and the process's CPU time per frame (`fps_on_a_free_core` = frames
+per CPU second: what one core gives when nothing else wants it; MediaPipe's threads all
+run on the pinned core, so this counts them). Several runs; each run's figures and their
+medians (p50 and p99 per frame). The machine
 and its load come with them (marrs.hardware.describe), and a reference figure measured
 in the same run (a 3 x 3 matrix product in numpy) to scale by on a shared machine.
 """
@@ -83,21 +86,26 @@ def run(args) -> int:
                 yield time.perf_counter(), frame
 
         cap = Capture(_Recording(landmarker, recorded), LandmarkFit(FitConfig()), status=lambda _msg: None)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         rep = run_capture(cap, frames(), to=rx.getsockname())
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
         landmarker.close()
         fit = LandmarkFit(FitConfig())
-        fit_ms = []
+        fit_ms, fit_cpu_ms = [], []
         for i, lm in enumerate(recorded):
-            a = time.perf_counter()
+            a, ac = time.perf_counter(), time.thread_time()
             fit.fit(i / 30, lm.body, lm.visibility, lm.hands, lm.aspect)
             if lm.body is not None:
                 fit_ms.append((time.perf_counter() - a) * 1e3)
-        runs.append({"fps": round(args.frames / wall, 2), "frames_with_person": rep["frames_with_person"],
+                fit_cpu_ms.append((time.thread_time() - ac) * 1e3)
+        runs.append({"fps": round(args.frames / wall, 2),
+                     "cpu_ms_per_frame": round(cpu / args.frames * 1e3, 2),
+                     "fps_on_a_free_core": round(args.frames / cpu, 2),
+                     "frames_with_person": rep["frames_with_person"],
                      "landmarks_ms_p50": rep["landmarks_ms_p50"], "landmarks_ms_p99": rep["landmarks_ms_p99"],
                      "fit_alone_ms_p50": round(float(np.median(fit_ms)), 3) if fit_ms else None,
                      "fit_alone_ms_p99": round(float(np.percentile(fit_ms, 99)), 3) if fit_ms else None,
+                     "fit_alone_cpu_ms_p50": round(float(np.median(fit_cpu_ms)), 3) if fit_cpu_ms else None,
                      "capture_to_packet_ms_p50": rep["capture_to_packet_ms_p50"],
                      "capture_to_packet_ms_p99": rep["capture_to_packet_ms_p99"]})
     rx.close()

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
+_I3 = np.eye(3)
+
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a x b over the last axis (several times faster than np.cross on small arrays)."""
@@ -16,7 +18,7 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def unit(v: np.ndarray) -> np.ndarray:
-    n = np.sqrt(np.sum(v * v, -1, keepdims=True))
+    n = np.sqrt((v * v).sum(-1, keepdims=True))
     return v / np.maximum(n, 1e-12)
 
 
@@ -25,16 +27,16 @@ def smallest_rotations(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     turn about an axis perpendicular to a where they are opposite."""
     a, b = unit(np.asarray(a, dtype=np.float64)), unit(np.asarray(b, dtype=np.float64))
     v = cross(a, b)
-    c = np.sum(a * b, -1)
+    c = (a * b).sum(-1)
     opposite = c < -1.0 + 1e-9
     if np.any(opposite):
         helper = np.where(np.abs(a[..., :1]) < 0.9, [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])
         axis = unit(cross(a, helper))
-        half_turn = 2.0 * axis[..., :, None] * axis[..., None, :] - np.eye(3)
+        half_turn = 2.0 * axis[..., :, None] * axis[..., None, :] - _I3
     k = np.zeros(v.shape + (3,))
     k[..., 0, 1], k[..., 0, 2], k[..., 1, 2] = -v[..., 2], v[..., 1], -v[..., 0]
     k[..., 1, 0], k[..., 2, 0], k[..., 2, 1] = v[..., 2], -v[..., 1], v[..., 0]
-    r = np.eye(3) + k + (k @ k) / np.maximum(1.0 + c, 1e-12)[..., None, None]
+    r = _I3 + k + (k @ k) / np.maximum(1.0 + c, 1e-12)[..., None, None]
     return np.where(opposite[..., None, None], half_turn, r) if np.any(opposite) else r
 
 
@@ -42,7 +44,7 @@ def frames(first: np.ndarray, second: np.ndarray) -> np.ndarray:
     """Orthonormal frames (..., 3, 3), columns: first, second made perpendicular to it,
     their cross product."""
     e1 = unit(first)
-    e2 = unit(second - np.sum(second * e1, -1, keepdims=True) * e1)
+    e2 = unit(second - (second * e1).sum(-1, keepdims=True) * e1)
     return np.stack([e1, e2, cross(e1, e2)], -1)
 
 

@@ -275,7 +275,7 @@ class LandmarkFit:
     def _globals(self, w: np.ndarray, ok: np.ndarray, hands: dict) -> tuple[np.ndarray, np.ndarray]:
         """World rotations (55, 3, 3) and positions (55, 3) (hips' centre at the origin)."""
         c, off, d = self.config, self.off, self.dir
-        G = np.broadcast_to(np.eye(3), (N_JOINTS, 3, 3)).copy()
+        G = np.empty((N_JOINTS, 3, 3))
         P = np.zeros((N_JOINTS, 3))
         L = BODY
         up = 0.5 * (w[L["left_shoulder"]] + w[L["right_shoulder"]]) - 0.5 * (w[L["left_hip"]] + w[L["right_hip"]])
