@@ -91,7 +91,10 @@ def render_clip_with(clips, out: Path, view: str = "side", azimuth=None, elevati
                     middles.append(f)
                 yield f
 
-    write_video(out, frames())
+    from tqdm import tqdm
+
+    total = sum(c.frames for c, _, _ in clips)
+    write_video(out, tqdm(frames(), total=total, desc=f"render {out.name}", unit="frame", mininterval=2.0))
     if sheet is not None and middles:
         import imageio.v2 as imageio
 
