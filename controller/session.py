@@ -18,6 +18,7 @@ from controller.estop import EStop
 from controller.loop import LoopConfig, ReactionLoop, wall_clock_stamp
 from controller.realtime import realtime
 from controller.safety import SafetyConfig, SafetyFilter
+from controller.stops import exit_status
 from controller.watchdog import Watchdog, WatchdogConfig
 
 SINKS = ("sim", "dynamixel", "virtual")
@@ -54,6 +55,7 @@ class SessionOptions:
     model_process: bool = True  # the model in a worker process (False: inside the loop's process)
     freeze_gc: bool = True  # keep the session's objects out of the collector while the loop runs
     rt_priority: int = 0  # SCHED_FIFO priority of the loop's threads (the worker's is one less); 0 = off
+    on_loop: object = None  # called with the ReactionLoop just before it runs (the soak injects faults)
 
 
 def run_session(o: SessionOptions) -> tuple[dict, object]:
@@ -148,6 +150,12 @@ def _run_loop(o: SessionOptions, clock, robot, reactor, info, estop: EStop, reta
     from controller.sources import open_source
 
     source = open_source(o.source, clock, keys=o.keys, loop=o.loop_clip)
+    frames = len(getattr(source, "actor", ()))
+    if hasattr(source, "actor") and not o.loop_clip and frames <= info.lag:
+        source.close()
+        raise ControllerError(f"{o.source}: {frames} frame(s); the model answers actor frame k once frame "
+                              f"k + {info.lag} has arrived, so no frame of this clip would be answered: a "
+                              f"clip needs at least {info.lag + 1} frames (or --loop)")
     sinks, video_sink = [], None
     try:
         if "sim" in o.sinks:
@@ -158,14 +166,19 @@ def _run_loop(o: SessionOptions, clock, robot, reactor, info, estop: EStop, reta
         if "virtual" in o.sinks:
             from controller.sinks.bus import VirtualRig
 
-            rig = VirtualRig(scene, robot.servos, rate_hz=o.bus_hz, baud=o.baud)
+            rig = VirtualRig(scene, robot.servos, rate_hz=o.bus_hz, baud=o.baud, safety=o.safety)
             sinks.append(rig)
             video_sink = video_sink or rig
         if "dynamixel" in o.sinks:
-            from controller.bus import DynamixelBus
-            from controller.sinks.bus import BusSink
+            from controller.bus import DynamixelBus, calibration
+            from controller.sinks.bus import BusSink, bus_caps
 
-            bus = DynamixelBus(o.port, o.baud, robot.servos, latency_ms=1.0).open()
+            table = robot.servos
+            offsets = calibration.load(robot.name)  # measured by `reactor bus calibrate`, if it was
+            if offsets is not None:
+                table = calibration.apply(table, offsets, str(calibration.calibration_path(robot.name)))
+                print(f"reactor: zero offsets from {calibration.calibration_path(robot.name)}", file=sys.stderr)
+            bus = DynamixelBus(o.port, o.baud, table, latency_ms=1.0, **bus_caps(o.safety, o.bus_hz)).open()
             sinks.append(BusSink(bus, rate_hz=o.bus_hz, takeover=o.takeover))
         if o.keyboard:
             estop.watch_keys()
@@ -181,11 +194,14 @@ def _run_loop(o: SessionOptions, clock, robot, reactor, info, estop: EStop, reta
                             Watchdog(rest.q, o.watchdog), clock, rest, estop=estop,
                             recorder=recorder, placer=placer,
                             config=LoopConfig(max_seconds=o.max_seconds, freeze_gc=o.freeze_gc))
+        if o.on_loop is not None:
+            o.on_loop(loop)
         try:
             report = loop.run()
         finally:
             if recorder is not None:
-                recorder.close({"stopped_by": loop.stopped_by, "commands": loop.commands})
+                recorder.close({"stopped_by": loop.stopped_by, "exit_status": exit_status(loop.stopped_by),
+                                "commands": loop.commands})
     finally:
         source.close()
         for s in sinks:
