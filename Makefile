@@ -49,7 +49,7 @@ capture: $(CAPTURE_STAMP)
 $(CAPTURE_STAMP): pyproject.toml capture-constraints.txt
 	test -x $(CAPTURE_VENV)/bin/python || $(PYTHON) -m venv $(CAPTURE_VENV)
 	$(CAPTURE_VENV)/bin/python -m pip install -q --upgrade pip
-	$(CAPTURE_VENV)/bin/python -m pip install -q -c capture-constraints.txt mediapipe numpy scikit-image
+	$(CAPTURE_VENV)/bin/python -m pip install -q -c capture-constraints.txt mediapipe numpy scikit-image h5py
 	$(CAPTURE_VENV)/bin/python -m pip install -q --no-deps -e .
 	touch $(CAPTURE_STAMP)
 
