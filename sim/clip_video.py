@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 from PIL import Image, ImageDraw
+from tqdm import tqdm
 
 from marrs.data.clips import ClipSkeletons
 from marrs.data.labels import key_style, label_name, parse_label
@@ -43,7 +44,8 @@ def render_clips(clips: list[tuple[Clip, Skeleton | None, Skeleton | None]], out
                     middles.append(f)
                 yield f
 
-    write_video(out, frames())
+    total = sum(c.frames for c, _, _ in clips)
+    write_video(out, tqdm(frames(), total=total, desc=f"render {out.name}", unit="frame", mininterval=2.0))
     if sheet is not None and middles:
         Image.fromarray(tile(middles, 4)).save(sheet)
     return out
