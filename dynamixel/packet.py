@@ -9,7 +9,16 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-from dynamixel.protocol import BROADCAST_ID, CRC_POLY, CRC_SIZE, HEADER, STUFF_BYTE, Instruction
+from dynamixel.protocol import (
+    BROADCAST_ID,
+    CRC_POLY,
+    CRC_SIZE,
+    HEADER,
+    INSTRUCTION_OVERHEAD,
+    STATUS_OVERHEAD,
+    STUFF_BYTE,
+    Instruction,
+)
 
 
 def _crc_table() -> tuple[int, ...]:
@@ -188,3 +197,16 @@ def split_fast_status(raw: bytes | bytearray | list[int], ids: list[int] | tuple
         out[dxl_id] = (block[0], block[2 : 2 + length])
         k += length + FAST_BLOCK_EXTRA
     return out
+
+
+SYNC_HEADER = 4  # start address (2) + data length (2) in SYNC_READ / SYNC_WRITE
+
+
+def cycle_bytes(n: int, write_len: int, read_len: int, read: str = "sync") -> dict[str, int]:
+    """Bytes on the wire for one cycle of n servos (no stuffing assumed)."""
+    sync_write = INSTRUCTION_OVERHEAD + SYNC_HEADER + n * (1 + write_len)
+    sync_read = INSTRUCTION_OVERHEAD + SYNC_HEADER + n  # FAST_SYNC_READ's is the same size
+    status = (n * (STATUS_OVERHEAD + read_len) if read == "sync"
+              else STATUS_OVERHEAD - 1 + n * (read_len + FAST_BLOCK_EXTRA))
+    return {"sync_write": sync_write, "sync_read": sync_read, "status_packets": status,
+            "total": sync_write + sync_read + status}

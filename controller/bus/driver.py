@@ -57,9 +57,10 @@ from controller.bus.errors import (
 )
 from controller.bus.port import SDK_LATENCY_MS, PortThread
 from controller.bus.safety import ErrorBudget, StepLimiter, stop_on_signals
+from controller.bus.usb_latency import check
 from controller.safety import RateLimiter, SafetyConfig
 from dynamixel.control_table import ControlTable, Reg, Register, load_control_table
-from dynamixel.packet import FAST_BLOCK_EXTRA, split_fast_status
+from dynamixel.packet import FAST_BLOCK_EXTRA, cycle_bytes, split_fast_status
 from dynamixel.protocol import (
     ALERT_BIT,
     BITS_PER_BYTE,
@@ -219,9 +220,6 @@ class DynamixelBus(AbstractContextManager):
     def _check_usb_latency(self) -> None:
         """Read the USB adapter's latency timer: warn with the fix when it is long, arm the
         reply timeouts for it, and keep the cycle rate it allows (`usb`, and in stats)."""
-        from controller.bus.bench import cycle_bytes
-        from controller.bus.usb_latency import check
-
         _, span = self._state_span
         b = cycle_bytes(len(self.ids), self.reg(Reg.GOAL_POSITION).size, span)
         wire_ms = b["total"] * BITS_PER_BYTE / self._port.baud * 1e3
