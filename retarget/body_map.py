@@ -1,13 +1,22 @@
 """The human-to-robot body map: which robot frames follow which human joints, and how.
 
-Read from a robot folder's `body_map.json` and checked against the robot's model, so a
-map that names a missing body, site, joint or human joint fails at load with the name.
+Read from a robot folder's `body_map.json` (`read_body_map`) and checked against the
+robot's model (`check_body_map`), so a map that names a missing body, site, joint, geom
+or human joint fails at load with the file, the name and the names the model has.
+
+Besides the mapping, a map may complete a description it does not own (a Menagerie
+file loaded from its installed package, never copied): `sites` to add (hand, head and
+foot frames), `joint_ranges` where the file gives none, `position_actuators` where it
+has torque motors, and `calibration`, the joint angles of the robot's T-pose (the human
+rest pose) when its zero pose is not one. `feet` and `collision_pairs` name geoms or
+bodies (a body stands for its colliding geoms).
 """
 
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+import re
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import mujoco
@@ -49,6 +58,30 @@ class FingerMap:
 
 
 @dataclass(frozen=True)
+class SiteSpec:
+    """A site the map adds to the model: `name` on `body` at `pos` [m] in its frame."""
+
+    name: str
+    body: str
+    pos: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class PositionActuators:
+    """Motor actuators replaced by position servos: kp [N m/rad], kv [N m s/rad] per joint,
+    each from the first regular expression (full match) in the table naming it; the force
+    range is the motor's control range (its torque limit)."""
+
+    kp: tuple[tuple[str, float], ...]
+    kv: tuple[tuple[str, float], ...]
+
+    def gains(self, joint: str) -> tuple[float, float] | None:
+        kp = next((v for pat, v in self.kp if re.fullmatch(pat, joint)), None)
+        kv = next((v for pat, v in self.kv if re.fullmatch(pat, joint)), 0.0)
+        return None if kp is None else (kp, kv)
+
+
+@dataclass(frozen=True)
 class BodyMap:
     mjcf: str
     root: str  # the free-floating body
@@ -64,6 +97,12 @@ class BodyMap:
     fingers: tuple[FingerMap, ...]
     filter: OneEuroConfig  # the robot's default output filter (tuned per robot)
     smoother: SmootherConfig  # its offline (whole-clip) smoother, tuned per robot
+    # Completing the description (see the module doc):
+    sites: tuple[SiteSpec, ...] = ()
+    joint_ranges: dict[str, tuple[float, float]] = field(default_factory=dict)  # [rad]
+    position_actuators: PositionActuators | None = None
+    calibration: dict[str, float] = field(default_factory=dict)  # T-pose joint angles [rad]
+    joint_order: tuple[str, ...] = ()  # the robot's joint order (default: its actuators')
 
 
 def _human(name: str, where: str) -> str:
@@ -73,23 +112,77 @@ def _human(name: str, where: str) -> str:
     return name
 
 
+def names_of(model: mujoco.MjModel, kind: str) -> list[str]:
+    """The named bodies, sites, joints or geoms of `model`."""
+    obj, count = {"body": (mujoco.mjtObj.mjOBJ_BODY, model.nbody),
+                  "site": (mujoco.mjtObj.mjOBJ_SITE, model.nsite),
+                  "joint": (mujoco.mjtObj.mjOBJ_JOINT, model.njnt),
+                  "geom": (mujoco.mjtObj.mjOBJ_GEOM, model.ngeom)}[kind]
+    return [n for n in (mujoco.mj_id2name(model, obj, i) for i in range(count)) if n]
+
+
 def _need(model: mujoco.MjModel, obj: mujoco.mjtObj, name: str, kind: str, where: str) -> None:
     if mujoco.mj_name2id(model, obj, name) < 0:
-        count = {"body": model.nbody, "site": model.nsite, "joint": model.njnt,
-                 "geom": model.ngeom}[kind]
-        known = [mujoco.mj_id2name(model, obj, i) for i in range(count)]
-        known = [k for k in known if k]
+        raise RetargetError(f"{where}: {kind} {name!r} not found in the model; "
+                            f"{kind}s are: {', '.join(names_of(model, kind))}")
+
+
+def _need_frame(model: mujoco.MjModel, name: str, kind: str, where: str) -> None:
+    """A frame task's body or site; the error lists the model's bodies and sites."""
+    obj = mujoco.mjtObj.mjOBJ_BODY if kind == "body" else mujoco.mjtObj.mjOBJ_SITE
+    if mujoco.mj_name2id(model, obj, name) < 0:
         raise RetargetError(
-            f"{where}: {kind} {name!r} not found in the model; {kind}s are: {', '.join(known)}")
+            f"{where}: {kind} {name!r} not found in the model; its frames are bodies: "
+            f"{', '.join(names_of(model, 'body'))}; sites: {', '.join(names_of(model, 'site')) or '(none)'}")
 
 
-def load_body_map(path: Path, model: mujoco.MjModel) -> BodyMap:
-    """Parse `path` and check every name in it against `model`."""
+def colliding_geoms(model: mujoco.MjModel, body: int) -> list[str]:
+    """Names of the colliding geoms of body id `body`."""
+    return [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in range(model.ngeom)
+            if model.geom_bodyid[g] == body and (model.geom_contype[g] or model.geom_conaffinity[g])]
+
+
+def _geoms(model: mujoco.MjModel, names: tuple[str, ...], where: str) -> tuple[str, ...]:
+    """Geom names, a body name standing for its colliding geoms."""
+    out: list[str] = []
+    for n in names:
+        if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n) >= 0:
+            out.append(n)
+            continue
+        b = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n)
+        if b < 0:
+            raise RetargetError(
+                f"{where}: {n!r} is neither a geom nor a body of the model; bodies are: "
+                f"{', '.join(names_of(model, 'body'))}; geoms are: {', '.join(names_of(model, 'geom'))}")
+        geoms = colliding_geoms(model, b)
+        if not geoms:
+            raise RetargetError(f"{where}: body {n!r} has no colliding geom")
+        out.extend(g for g in geoms if g not in out)
+    return tuple(out)
+
+
+def _pairs(table: dict, where: str) -> tuple[tuple[str, float], ...]:
+    if isinstance(table, (int, float)):
+        return ((".*", float(table)),)
+    out = []
+    for pat, v in table.items():
+        try:
+            re.compile(pat)
+        except re.error as e:
+            raise RetargetError(f"{where}: bad joint pattern {pat!r} ({e})") from None
+        out.append((pat, float(v)))
+    return tuple(out)
+
+
+def read_body_map(path: Path) -> BodyMap:
+    """Parse `path` (no model checks: `check_body_map`)."""
     try:
         raw = json.loads(Path(path).read_text())
-    except (OSError, json.JSONDecodeError) as e:
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError) as e:
         raise RetargetError(f"cannot read body map {path}: {e}") from None
     where = str(path)
+    if not isinstance(raw, dict):
+        raise RetargetError(f"{where}: a body map is a JSON object, got {type(raw).__name__}")
     try:
         frames = tuple(
             FrameMap(
@@ -107,8 +200,15 @@ def load_body_map(path: Path, model: mujoco.MjModel) -> BodyMap:
                       scale=float(f.get("scale", 1.0)), offset=float(f.get("offset", 0.0)))
             for f in raw.get("fingers", ())
         )
+        sites = tuple(SiteSpec(name=str(s["name"]), body=str(s["body"]),
+                               pos=tuple(float(x) for x in s.get("pos", (0, 0, 0))))
+                      for s in raw.get("sites", ()))
+        ranges = {str(j): (float(lo), float(hi)) for j, (lo, hi) in raw.get("joint_ranges", {}).items()}
+        pa = raw.get("position_actuators")
+        actuators = (PositionActuators(kp=_pairs(pa["kp"], where), kv=_pairs(pa.get("kv", {}), where))
+                     if pa is not None else None)
         bmap = BodyMap(
-            mjcf=raw["mjcf"], root=raw["root"], height=float(raw["height"]),
+            mjcf=raw.get("mjcf", ""), root=raw["root"], height=float(raw["height"]),
             posture_cost=float(raw.get("posture_cost", 0.02)),
             velocity_limit=float(raw.get("velocity_limit", 6.0)),
             frames=frames, feet=tuple(raw.get("feet", ())),
@@ -119,28 +219,41 @@ def load_body_map(path: Path, model: mujoco.MjModel) -> BodyMap:
             fingers=fingers,
             filter=OneEuroConfig(**raw.get("filter", {})),
             smoother=SmootherConfig(**raw.get("smoother", {})),
+            sites=sites, joint_ranges=ranges, position_actuators=actuators,
+            calibration={str(k): float(v) for k, v in raw.get("calibration", {}).items()},
+            joint_order=tuple(str(j) for j in raw.get("joint_order", ())),
         )
-    except (KeyError, TypeError, ValueError) as e:
+    except (KeyError, TypeError, ValueError, AttributeError) as e:
         raise RetargetError(f"{where}: malformed body map ({type(e).__name__}: {e})") from None
+    for j, (lo, hi) in bmap.joint_ranges.items():
+        if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
+            raise RetargetError(f"{where}: joint_ranges {j!r} [{lo}, {hi}] is not a range")
+    return bmap
 
+
+def load_body_map(path: Path, model: mujoco.MjModel) -> BodyMap:
+    """Parse `path` and check every name in it against `model`."""
+    return check_body_map(read_body_map(path), model, str(path))
+
+
+def check_body_map(bmap: BodyMap, model: mujoco.MjModel, where: str) -> BodyMap:
+    """Check every name of `bmap` against `model`; returns it with `feet` and
+    `collision_pairs` resolved to geom names."""
     _need(model, mujoco.mjtObj.mjOBJ_BODY, bmap.root, "body", f"{where} root")
     for f in bmap.frames:
         if f.type not in FRAME_TYPES:
             raise RetargetError(
                 f"{where}: frame {f.frame!r} has type {f.type!r}; types are: {', '.join(FRAME_TYPES)}")
-        obj = mujoco.mjtObj.mjOBJ_BODY if f.type == "body" else mujoco.mjtObj.mjOBJ_SITE
-        _need(model, obj, f.frame, f.type, f"{where} frame")
+        _need_frame(model, f.frame, f.type, f"{where} frame")
         _human(f.human, f"{where} frame {f.frame!r}")
         _human(f.rotation_from, f"{where} frame {f.frame!r} rotation_from")
         if f.position_weight < 0 or f.rotation_weight < 0:
             raise RetargetError(f"{where}: frame {f.frame!r} has a negative weight")
     if not any(f.human == "pelvis" for f in bmap.frames):
         raise RetargetError(f"{where}: no frame follows the human 'pelvis'")
-    for g in bmap.feet:
-        _need(model, mujoco.mjtObj.mjOBJ_GEOM, g, "geom", f"{where} feet")
-    for a, b in bmap.collision_pairs:
-        for g in a + b:
-            _need(model, mujoco.mjtObj.mjOBJ_GEOM, g, "geom", f"{where} collision_pairs")
+    feet = _geoms(model, bmap.feet, f"{where} feet")
+    pairs = tuple((_geoms(model, a, f"{where} collision_pairs"),
+                   _geoms(model, b, f"{where} collision_pairs")) for a, b in bmap.collision_pairs)
     for j, chain in bmap.direct.items():
         _need(model, mujoco.mjtObj.mjOBJ_JOINT, j, "joint", f"{where} direct")
         for h in chain:
@@ -151,4 +264,6 @@ def load_body_map(path: Path, model: mujoco.MjModel) -> BodyMap:
             _human(h, f"{where} fingers {f.joint!r}")
         if not np.isclose(np.linalg.norm(f.axis), 1.0, atol=1e-3):
             raise RetargetError(f"{where}: finger {f.joint!r} axis {f.axis} is not a unit vector")
-    return bmap
+    for j in bmap.calibration:
+        _need(model, mujoco.mjtObj.mjOBJ_JOINT, j, "joint", f"{where} calibration")
+    return replace(bmap, feet=feet, collision_pairs=pairs)

@@ -1,8 +1,10 @@
 """Non-uniform scaling of the human to the robot's size and proportions.
 
 The human skeleton is rescaled segment by segment, per axis of the segment's parent
-frame, so that the scaled human's T-pose lands on the robot's zero pose (also a T-pose)
-at every mapped frame: a small robot's short upper arm and long forearm, its narrow
+frame, so that the scaled human's T-pose lands on the robot's calibration T-pose (its
+zero pose, or the body map's `calibration` angles where the zero pose has the arms down)
+at every mapped frame; each frame's orientation there is what the human joint's rest
+orientation maps to: a small robot's short upper arm and long forearm, its narrow
 shoulders and its head close above the hips are all honoured. What a per-axis scale
 cannot absorb (an offset across a segment) is kept as a residual in the human joint's
 frame. The pelvis' world position is scaled by the ratio of standing pelvis heights, so
@@ -36,6 +38,9 @@ class ScaledHuman:
     frame_joints: np.ndarray  # (F,) human joint of each body-map frame
     rotation_joints: np.ndarray  # (F,) human joint whose orientation each frame follows
     offsets: np.ndarray  # (F, 3) body-map position offsets [m], robot frame axes
+    # (F, 3, 3) each frame's world orientation in the robot's calibration T-pose: what a
+    # human joint's rest orientation (identity) maps to; None where all are identity.
+    rotation_offsets: np.ndarray | None
     residuals: np.ndarray  # (F, 3) [m] in the human joint's frame (human axes)
     segment_ratio: np.ndarray  # (55,) length ratio of each scaled segment
 
@@ -48,6 +53,8 @@ class ScaledHuman:
         fj = self.frame_joints
         p = pos[..., fj, :] + np.einsum("...fij,fj->...fi", rot[..., fj, :, :], self.residuals)
         r = rotations_to_mujoco(rot[..., self.rotation_joints, :, :])
+        if self.rotation_offsets is not None:
+            r = r @ self.rotation_offsets
         p = positions_to_mujoco(p)
         if self.offsets.any():
             p = p + np.einsum("...fij,fj->...fi", r, self.offsets)
@@ -106,19 +113,24 @@ class ScaledHuman:
         return positions_to_mujoco(out[..., self.frame_joints, :])
 
 
-def _frame_positions_at_zero(robot: Robot) -> np.ndarray:
-    """World positions of each body-map frame with the robot at qpos0, (F, 3)."""
+def frame_poses_at_calibration(robot: Robot) -> tuple[np.ndarray, np.ndarray, mujoco.MjData]:
+    """World positions (F, 3) and orientations (F, 3, 3) of the body-map frames with the
+    robot in its calibration T-pose (`Robot.q_calibration`; qpos0 where the zero pose is
+    one), and the MjData there."""
     m = robot.model
     d = mujoco.MjData(m)
+    d.qpos[:] = robot.q_calibration
     mujoco.mj_kinematics(m, d)
-    out = []
+    pos, rot = [], []
     for f in robot.body_map.frames:
-        out.append(d.body(f.frame).xpos if f.type == "body" else d.site(f.frame).xpos)
-    return np.array(out), d
+        x = d.body(f.frame) if f.type == "body" else d.site(f.frame)
+        pos.append(x.xpos.copy())
+        rot.append(x.xmat.reshape(3, 3).copy())
+    return np.array(pos), np.array(rot), d
 
 
 def _sole_height(robot: Robot, d: mujoco.MjData) -> float:
-    """Lowest point of the foot geoms at qpos0 [m] (feet are boxes or capsules)."""
+    """Lowest point of the foot geoms in the calibration pose [m] (bounding boxes)."""
     m = robot.model
     low = []
     for g in robot.body_map.feet:
@@ -145,7 +157,7 @@ def scale_human(robot: Robot, skeleton: Skeleton | None = None,
     skeleton = skeleton or Skeleton.default()
     frames = robot.body_map.frames
     frame_joints = np.array([JOINT_INDEX[f.human] for f in frames])
-    robot_pos, d = _frame_positions_at_zero(robot)
+    robot_pos, robot_rot, d = frame_poses_at_calibration(robot)
     root_f = next(i for i, f in enumerate(frames) if f.human == "pelvis")
     # Robot frame positions relative to the root frame, in human axes.
     w = positions_to_human(robot_pos - robot_pos[root_f])
@@ -191,4 +203,6 @@ def scale_human(robot: Robot, skeleton: Skeleton | None = None,
     return ScaledHuman(skeleton=scaled, root_scale=float(root_scale), joints=joints,
                        frame_joints=frame_joints, rotation_joints=rotation_joints,
                        offsets=np.array([f.position_offset for f in frames]),
+                       rotation_offsets=(None if np.allclose(robot_rot, np.eye(3), atol=1e-9)
+                                         else robot_rot),
                        residuals=residuals, segment_ratio=seg)

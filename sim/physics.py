@@ -22,7 +22,10 @@ class Physics:
         m = model
         self._qpos = np.array([m.jnt_qposadr[m.joint(n).id] for n in names])
         self._dof = np.array([m.jnt_dofadr[m.joint(n).id] for n in names])
-        self._act = np.array([m.actuator(n).id for n in names])
+        # The actuator driving each joint (a scene adds none before the robot's).
+        drives = {int(m.actuator_trnid[a, 0]): a for a in range(m.nu)
+                  if m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT}
+        self._act = np.array([drives[m.joint(n).id] for n in names])
         root = m.body(robot.body_map.root).id
         jnt = m.body_jntadr[root]
         if jnt < 0 or m.jnt_type[jnt] != mujoco.mjtJoint.mjJNT_FREE:

@@ -80,3 +80,23 @@ def write_video(path: str | os.PathLike, images, fps: float = 30.0) -> str:
             for f in images:
                 w.append_data(f)
     return path
+
+
+def contact_sheet(tiles: list[np.ndarray], labels: list[str], cols: int = 4) -> np.ndarray:
+    """Equal-sized RGB tiles (H, W, 3) in a grid of `cols` columns, each labelled at its
+    top left; returns the sheet (rows * H, cols * W, 3) uint8."""
+    from PIL import Image, ImageDraw
+
+    if not tiles or len(tiles) != len(labels):
+        raise SimError(f"a contact sheet needs one label per tile, got {len(tiles)} tiles "
+                       f"and {len(labels)} labels")
+    h, w = tiles[0].shape[:2]
+    rows = -(-len(tiles) // cols)
+    sheet = Image.new("RGB", (cols * w, rows * h), (255, 255, 255))
+    draw = ImageDraw.Draw(sheet)
+    for i, (tile, label) in enumerate(zip(tiles, labels, strict=True)):
+        x, y = (i % cols) * w, (i // cols) * h
+        sheet.paste(Image.fromarray(np.asarray(tile, dtype=np.uint8)), (x, y))
+        draw.rectangle([x, y, x + 7 * len(label) + 8, y + 16], fill=(255, 255, 255))
+        draw.text((x + 4, y + 3), label, fill=(0, 0, 0))
+    return np.asarray(sheet)

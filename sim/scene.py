@@ -58,10 +58,73 @@ def _quat_z_to(out: np.ndarray, v: np.ndarray) -> None:
     mujoco.mju_quatZ2Vec(out, v / n)
 
 
+RENDER_CELL = 0.006  # [m per m of robot height] vertex clustering of visual meshes
+
+
+def cluster_mesh(vert: np.ndarray, face: np.ndarray, cell: float) -> tuple[np.ndarray, np.ndarray]:
+    """Vertex clustering: vertices (V, 3) snapped to a grid of `cell` [m] merge into their
+    cluster's mean; faces (F, 3) that collapse are dropped. Every vertex moves less than
+    cell * sqrt(3)."""
+    key = np.floor(vert / cell).astype(np.int64)
+    _, first, inv = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    inv = inv.reshape(-1)
+    out_v = np.zeros((len(first), 3))
+    np.add.at(out_v, inv, vert)
+    out_v /= np.bincount(inv, minlength=len(first))[:, None]
+    f = inv[face]
+    keep = (f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])
+    f = np.unique(np.sort(f[keep], axis=1), axis=0, return_index=True)[1]
+    return out_v, inv[face][keep][np.sort(f)]
+
+
+def _simplify_visual_meshes(spec: mujoco.MjSpec, robot: Robot, cell: float) -> None:
+    """Give every non-colliding mesh geom (the Menagerie's detailed visual meshes: the
+    OP3's are 0.93 M triangles, 5-10 s a frame under software GL) a vertex-clustered copy
+    of its mesh. Colliding geoms keep the original meshes, and the bodies' inertias come
+    from the files' <inertial> elements, so the physics is unchanged (tested)."""
+    m = robot.model
+    geoms = [g for g in spec.geoms if g.name]
+    by_name = {g.name: g for g in geoms}
+    made: dict[int, str] = {}
+    for gid in range(m.ngeom):
+        if m.geom_type[gid] != mujoco.mjtGeom.mjGEOM_MESH or m.geom_contype[gid] or m.geom_conaffinity[gid]:
+            continue
+        g = by_name.get(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, gid))
+        if g is None:
+            continue
+        mid = int(m.geom_dataid[gid])
+        if mid not in made:
+            a, n = m.mesh_vertadr[mid], m.mesh_vertnum[mid]
+            fa, fn = m.mesh_faceadr[mid], m.mesh_facenum[mid]
+            vert, face = cluster_mesh(m.mesh_vert[a:a + n].astype(float), m.mesh_face[fa:fa + fn], cell)
+            if len(face) < 4:  # too small to cluster: keep it
+                continue
+            name = f"{mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_MESH, mid)}__render"
+            mesh = spec.add_mesh(name=name)
+            mesh.uservert = vert.reshape(-1).tolist()
+            mesh.userface = face.reshape(-1).tolist()
+            mesh.scale = [1.0, 1.0, 1.0]
+            made[mid] = name
+        # the compiled mesh lives in the compiled geom frame (MuJoCo re-centres meshes)
+        g.meshname = made[mid]
+        g.pos = m.geom_pos[gid].tolist()
+        g.quat = m.geom_quat[gid].tolist()
+    used = {g.meshname for g in spec.geoms if g.type == mujoco.mjtGeom.mjGEOM_MESH}
+    for mesh in list(spec.meshes):
+        if mesh.name not in used:
+            spec.delete(mesh)  # the detailed original no geom shows any more
+
+
 def build_scene(robot: Robot, actor: bool = True, actor_scale: float = 1.0,
-                skeleton: Skeleton | None = None, width: int = 960, height: int = 540) -> Scene:
-    """Compile the robot's MJCF with a floor, lights and (optionally) the actor's bones."""
-    spec = mujoco.MjSpec.from_file(str(robot.mjcf_path))
+                skeleton: Skeleton | None = None, width: int = 960, height: int = 540,
+                render_detail: bool = False) -> Scene:
+    """Compile the robot's MJCF with a floor, lights and (optionally) the actor's bones.
+
+    Visual meshes are vertex-clustered to RENDER_CELL x the robot's height (OP3: 3 mm)
+    for rendering speed unless `render_detail`."""
+    spec = robot.spec()
+    if not render_detail:
+        _simplify_visual_meshes(spec, robot, RENDER_CELL * robot.height)
     spec.visual.global_.offwidth = max(width, 640)
     spec.visual.global_.offheight = max(height, 480)
     spec.visual.headlight.ambient = [0.35, 0.35, 0.35]

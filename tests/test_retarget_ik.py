@@ -18,7 +18,17 @@ from retarget.retargeter import RetargetConfig, Retargeter
 from retarget.robots import load_robot
 from retarget.validate import BadPose
 
-ROBOTS = ("op3", "humanoid")
+ROBOTS = ("op3", "g1", "h1", "t1", "humanoid")
+# Held-pose keypoint error bounds (/ height): the OP3's and T1's 3-DoF arms cannot copy
+# every human arm exactly.
+KEYPOINT_BOUND = {"op3": 0.03, "t1": 0.025, "g1": 0.008, "h1": 0.008, "humanoid": 0.005}
+
+
+def standing_root_height(robot):
+    """The root's height with the soles on the floor, in the calibration pose."""
+    from retarget.scaling import _sole_height, frame_poses_at_calibration
+
+    return robot.q_calibration[2] - _sole_height(robot, frame_poses_at_calibration(robot)[2])
 
 
 @pytest.fixture(scope="module")
@@ -44,11 +54,12 @@ def test_frame_conversion_is_the_cyclic_permutation():
 
 
 @pytest.mark.parametrize("name", ROBOTS)
-def test_tpose_maps_to_the_zero_pose_standing(name, robots):
-    rt = Retargeter(robots[name])
-    out = rt.step(tpose())
-    assert np.abs(out.q).max() < 1e-3
-    assert out.root_pos[2] == pytest.approx(robots[name].model.qpos0[2], abs=0.005)
+def test_tpose_maps_to_the_calibration_pose_standing(name, robots):
+    robot = robots[name]
+    out = Retargeter(robot).step(tpose())
+    # the posture task (towards qpos0) pulls a little where the T-pose is not qpos0
+    assert np.abs(out.q - robot.q_calibration[robot.qpos_index]).max() < 0.03
+    assert out.root_pos[2] == pytest.approx(standing_root_height(robot), abs=0.005)
 
 
 @pytest.mark.parametrize("name", ROBOTS)
@@ -59,7 +70,7 @@ def test_keypoints_follow_the_scaled_human(name, pose, robots):
     quality = evaluate(robot, traj)
     assert quality.limit_violations == 0
     # Held poses converge; the OP3's 3-DoF arms cannot copy every human arm exactly.
-    assert quality.keypoint_error < (0.03 if name == "op3" else 0.005)
+    assert quality.keypoint_error < KEYPOINT_BOUND[name]
 
 
 def test_humanoid_reach_puts_the_hand_at_the_scaled_wrist(robots):
@@ -84,13 +95,19 @@ def test_fingers_curl_with_the_human_fingers(robots):
         assert fist_q[i] > 0.4, j
 
 
-@pytest.mark.parametrize("name", ROBOTS)
+@pytest.mark.parametrize("name", ["op3", "humanoid", "g1", "h1"])
 def test_direct_fallback_lowers_the_arms(name, robots):
+    """1.45 rad down from the T-pose about the shoulder roll axis (+x on op3 and humanoid
+    whose roll turns about -x; the G1 and H1 start from their calibration's +-90 deg)."""
     robot = robots[name]
     out = Retargeter(robot, RetargetConfig(method="direct", filter=None)).step(arms_down())
-    roll = "l_sho_roll" if name == "op3" else "l_shoulder_roll"
-    assert out.q[robot.joint_index(roll)] == pytest.approx(1.45, abs=1e-6)
-    assert out.root_pos[2] == pytest.approx(robot.model.qpos0[2], abs=0.005)
+    roll = {"op3": "l_sho_roll", "humanoid": "l_shoulder_roll", "g1": "left_shoulder_roll_joint",
+            "h1": "left_shoulder_roll"}[name]
+    i = robot.joint_index(roll)
+    cal = robot.q_calibration[robot.qpos_index[i]]
+    sign = 1.0 if name in ("op3", "humanoid") else -1.0
+    assert out.q[i] == pytest.approx(cal + sign * 1.45, abs=1e-6)
+    assert out.root_pos[2] == pytest.approx(standing_root_height(robot), abs=0.005)
 
 
 def test_warm_start_is_deterministic_and_reset_forgets(robots):
@@ -181,8 +198,8 @@ def test_joint_positions_are_accepted_and_bad_bones_rejected(robots):
 def test_standing_human_gives_the_robot_its_standing_height(robots):
     for name, robot in robots.items():
         out = Retargeter(robot).step(tpose())
-        assert out.root_pos[2] == pytest.approx(robot.model.qpos0[2], abs=0.005), name
-        assert STAND > out.root_pos[2] or name == "humanoid"
+        assert out.root_pos[2] == pytest.approx(standing_root_height(robot), abs=0.005), name
+        assert STAND > out.root_pos[2] or robot.height >= 1.7
 
 
 def test_frame_jacobian_matches_finite_differences(robots):
@@ -280,9 +297,9 @@ def test_subject_skeleton_keeps_a_tall_subject_on_the_floor(robots):
     pose[55, 1] = tall.pelvis_standing_height()
     for name, robot in robots.items():
         own = Retargeter(robot, skeleton=tall).step(pose)
-        assert own.root_pos[2] == pytest.approx(robot.model.qpos0[2], abs=0.005), name
+        assert own.root_pos[2] == pytest.approx(standing_root_height(robot), abs=0.005), name
         default = Retargeter(robot).step(pose)
-        assert default.root_pos[2] > robot.model.qpos0[2] + 0.02 * robot.height, name
+        assert default.root_pos[2] > standing_root_height(robot) + 0.02 * robot.height, name
 
 
 @pytest.mark.parametrize("name", ROBOTS)
@@ -295,7 +312,7 @@ def test_first_frame_facing_away_converges_without_contortion(name, yaw, robots)
     pose = reach()
     pose[0] = (0, yaw, 0)
     traj = Retargeter(robot, RetargetConfig(filter=None)).run(pose[None])
-    assert evaluate(robot, traj).keypoint_error < (0.03 if name == "op3" else 0.005)
+    assert evaluate(robot, traj).keypoint_error < KEYPOINT_BOUND[name]
 
 
 def test_second_order_filter_removes_more_noise_than_the_first_order():

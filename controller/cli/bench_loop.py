@@ -19,13 +19,14 @@ import os
 
 from controller import realtime
 from controller.cli import loop_options
+from controller.cli.robot_option import ROBOT_HELP
 
 
 def register(sub) -> None:
     p = sub.add_parser("loop", help="end-to-end latency of the real-time loop on a UDP stream",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--minutes", type=float, default=5.0, help="stream length [min] (default: 5)")
-    p.add_argument("--robot", default="op3", help="robot (default: op3)")
+    p.add_argument("--robot", default="op3", help=f"{ROBOT_HELP} (default: op3)")
     p.add_argument("--sink", default="sim", help="sink(s) as for reactor run (default: sim)")
     p.add_argument("--model", help="checkpoint folder (default: the shipped weights)")
     loop_options.add(p, rt_priority=50)

@@ -24,6 +24,8 @@ import json
 import os
 import time
 
+from controller.cli.robot_option import ROBOT_HELP
+
 
 def register(bench_subparsers) -> None:
     p = bench_subparsers.add_parser(
@@ -31,7 +33,8 @@ def register(bench_subparsers) -> None:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--data", help="ReGenNet HDF5 file whose reactors to use "
                                   "(e.g. the synthetic xsub.test.h5); default: a built-in motion")
-    p.add_argument("--robots", nargs="+", default=["op3", "humanoid"])
+    p.add_argument("--robot", "--robots", dest="robots", nargs="+",
+                   default=["op3", "g1", "h1", "t1", "humanoid"], help=f"one or more: {ROBOT_HELP}")
     p.add_argument("--clips", type=int, default=0, help="use only the first N clips (0: all)")
     p.add_argument("--per-class", type=int, default=4,
                    help="with --data: the first N clips of each class (0: every clip)")

@@ -23,6 +23,7 @@ import time
 from pathlib import Path
 
 from controller.cli import loop_options
+from controller.cli.robot_option import ROBOT_HELP
 
 DEMO_CLIP = Path(__file__).resolve().parents[1] / "data" / "demo_actor.h5"
 DEMO_KEYS = ["S001C001P005R143A023", "S001C001P005R019A058", "S001C001P005R121A050"]
@@ -33,7 +34,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", default="demo.mp4", help="video path; the report and recording go beside "
                    "it (.json, .jsonl) (default: demo.mp4)")
-    p.add_argument("--robot", default=None, help="humanoid (default) or op3; --bus needs op3 (its default)")
+    p.add_argument("--robot", default=None, help=f"{ROBOT_HELP}; default humanoid, and op3 with --bus (a robot with a servo table)")
     p.add_argument("--bus", action="store_true", help="through the real SDK and the virtual servo chain "
                    "backed by the simulation (real time)")
     p.add_argument("--clip", default=str(DEMO_CLIP), help="actor clip (default: the bundled one)")

@@ -15,13 +15,15 @@ import argparse
 import json
 from pathlib import Path
 
+from controller.cli.robot_option import ROBOT_HELP
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "retarget", help="retarget a clip's reactor onto a robot, simulate it, write a video",
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("clip", help="ReGenNet HDF5 file (.h5, with --key) or a .npy [T,56,6|3] array")
-    p.add_argument("--robot", default="op3", help="robot name (op3, humanoid)")
+    p.add_argument("--robot", default="op3", help=f"{ROBOT_HELP} (default: op3)")
     p.add_argument("--key", help="clip key in the HDF5 file (default: the first)")
     p.add_argument("--person", choices=("reactor", "actor"), default="reactor",
                    help="whom to put on the robot; the other one is drawn as the actor")

@@ -19,6 +19,7 @@ import json
 import os
 
 from controller.cli import loop_options
+from controller.cli.robot_option import ROBOT_HELP
 
 
 def register(subparsers) -> None:
@@ -28,7 +29,7 @@ def register(subparsers) -> None:
                    help="udp://HOST:PORT to listen for actor frames (bind 127.0.0.1 unless you name "
                         "another address), or a clip to replay: .h5 (ReGenNet), .npz/.npy [T,56,3|6], "
                         "or a recording .jsonl")
-    p.add_argument("--robot", default="op3", help="robot: op3 or humanoid (default: op3)")
+    p.add_argument("--robot", default="op3", help=f"{ROBOT_HELP} (default: op3)")
     p.add_argument("--sink", default="sim",
                    help="comma-separated sinks: sim (MuJoCo), dynamixel (the servo bus on --port), "
                         "virtual (the real SDK on the virtual servo chain backed by MuJoCo) "
