@@ -83,7 +83,7 @@ def run_session(o: SessionOptions) -> tuple[dict, object]:
 
 
 def _run_with_model(o: SessionOptions, clock, robot, estop: EStop) -> tuple[dict, object]:
-    from controller.reactor import ModelInfo, ReactorStage, load_model
+    from controller.reactor import ModelInfo, ReactorStage, lag_frames, load_model
 
     if o.model_process:
         # started first: it loads the model while this process builds the rest
@@ -102,7 +102,7 @@ def _run_with_model(o: SessionOptions, clock, robot, estop: EStop) -> tuple[dict
 
         torch.set_num_threads(1)  # as load_model: small per-token ops, 2 shared cores
         model = o.model_obj
-        info = ModelInfo("given", o.model_trained, model.r, count_parameters(model))
+        info = ModelInfo("given", o.model_trained, model.r, count_parameters(model), lag_frames(model))
     else:
         model, info = load_model(o.model, seed=o.seed)
     reactor = ReactorStage(model, seed=o.seed, reanchor=info.trained, untrained=not info.trained)
@@ -156,18 +156,16 @@ def _run_loop(o: SessionOptions, clock, robot, reactor, info, estop: EStop, reta
             video_sink = SimSink(scene, control_hz=o.sim_hz, keep_frames=o.video is not None)
             sinks.append(video_sink)
         if "virtual" in o.sinks:
-            from controller.bus.servo_table import ServoTable
             from controller.sinks.bus import VirtualRig
 
-            rig = VirtualRig(scene, ServoTable.from_robot(robot), rate_hz=o.bus_hz, baud=o.baud)
+            rig = VirtualRig(scene, robot.servos, rate_hz=o.bus_hz, baud=o.baud)
             sinks.append(rig)
             video_sink = video_sink or rig
         if "dynamixel" in o.sinks:
             from controller.bus import DynamixelBus
-            from controller.bus.servo_table import ServoTable
             from controller.sinks.bus import BusSink
 
-            bus = DynamixelBus(o.port, o.baud, ServoTable.from_robot(robot), latency_ms=1.0).open()
+            bus = DynamixelBus(o.port, o.baud, robot.servos, latency_ms=1.0).open()
             sinks.append(BusSink(bus, rate_hz=o.bus_hz, takeover=o.takeover))
         if o.keyboard:
             estop.watch_keys()

@@ -77,7 +77,7 @@ def test_through_the_real_sdk_and_the_virtual_servo_chain(model, clip):
     assert rep["stopped_by"] == "end of stream" and s["fault"] is None
     assert s["cycles"] > 100 and s["driver"]["cycles"] == s["cycles"]  # 125 Hz for ~2 s
     assert s["tracking_rms_rad"] < 0.2
-    from sim.dxl.control_table import Reg
+    from dynamixel.control_table import Reg
 
     for servo in rig.chain.servos.values():  # every goal received stayed inside the limits
         lo, hi = servo.get(Reg.MIN_POSITION_LIMIT), servo.get(Reg.MAX_POSITION_LIMIT)
@@ -409,9 +409,9 @@ class SlowSink(ProbeSink):
     def command(self, now, q, root_pos, root_quat, actor=None):
         self.frozen.append(0)
         if len(self.frozen) % 10 == 0:
-            if self.spin:
-                end = time.perf_counter() + 0.05
-                while time.perf_counter() < end:
+            if self.spin:  # 50 ms of this thread's CPU time, however long a busy machine takes
+                end = time.thread_time() + 0.05
+                while time.thread_time() < end:
                     pass
             else:
                 time.sleep(0.05)

@@ -98,7 +98,6 @@ def test_a_retargeted_op3_pose_through_the_bus_reads_back_as_the_same_qpos(robot
     configuration they give is the retargeted one, joint by joint (no gravity, so the
     servos settle on their goals; a wrong ID, sign or offset would be off by far more)."""
     from controller.bus.driver import DynamixelBus
-    from controller.bus.servo_table import ServoTable
     from controller.sinks.bus import PinnedBackend
     from sim.dxl import VirtualBus, VirtualChain
     from sim.dxl.backend import JointMount
@@ -110,7 +109,7 @@ def test_a_retargeted_op3_pose_through_the_bus_reads_back_as_the_same_qpos(robot
     pose[0] = (0, 0.3, 0)
     out = Retargeter(robot, RetargetConfig(filter=None)).step(pose)
     assert np.abs(out.q).max() > 0.3  # a real pose, not the zero one
-    table = ServoTable.from_robot(robot)
+    table = robot.servos
     scene = build_scene(robot, actor=False)
     scene.model.opt.gravity[:] = 0
     physics = Physics(scene.model, robot)

@@ -8,6 +8,10 @@
         while running:
             state = bus.cycle(goals)   # sync write goals, sync read current/velocity/position
 
+The cycle's read is one FAST_SYNC_READ (one status packet for all servos) where the
+servos answer it, found out in configure(); otherwise, and for every retry, a
+SYNC_READ (a status packet per servo, so a missing servo is named).
+
 Every SDK call runs on the port thread (port.py). Goals are checked (NaN ->
 error, nothing sent), clamped to the joint limits, capped per cycle and then
 converted to ticks inside Min/Max Position Limit, which configure() also writes
@@ -38,7 +42,6 @@ from dynamixel_sdk.protocol2_packet_handler import (
     PKT_PARAMETER0,
 )
 
-from controller.bus.control_table import ControlTable, Reg, Register, control_table_for
 from controller.bus.conversion import Converter
 from controller.bus.errors import (
     BusConfigError,
@@ -51,16 +54,22 @@ from controller.bus.errors import (
 )
 from controller.bus.port import SDK_LATENCY_MS, PortThread
 from controller.bus.safety import ErrorBudget, StepLimiter, stop_on_signals
-from controller.bus.servo_table import ServoTable
-from sim.dxl.protocol import (
+from dynamixel.control_table import ControlTable, Reg, Register, load_control_table
+from dynamixel.packet import FAST_BLOCK_EXTRA, split_fast_status
+from dynamixel.protocol import (
     ALERT_BIT,
     BROADCAST_ID,
+    ERROR_NUMBER_MASK,
+    INSTRUCTION_LENGTH_EXTRA,
+    INSTRUCTION_OVERHEAD,
+    STATUS_LENGTH_EXTRA,
     STATUS_OVERHEAD,
     Instruction,
     StatusError,
     describe_hardware_error,
     describe_status_error,
 )
+from dynamixel.servo_table import ServoTable
 
 RETRYABLE_STATUS = {StatusError.CRC}  # a servo saw a garbled packet: sending again can help
 
@@ -81,7 +90,7 @@ class _Reply(NamedTuple):
 
 def _status_params(rx) -> int:
     """Parameter bytes of a status packet (LEN counts INST, ERROR and the CRC too)."""
-    return (rx[PKT_LENGTH_L] | (rx[PKT_LENGTH_H] << 8)) - 4
+    return (rx[PKT_LENGTH_L] | (rx[PKT_LENGTH_H] << 8)) - STATUS_LENGTH_EXTRA
 
 
 def _txrx(p, ph, dxl_id: int, instruction: int, params: bytes, n_reply: int):
@@ -89,8 +98,9 @@ def _txrx(p, ph, dxl_id: int, instruction: int, params: bytes, n_reply: int):
     parameter bytes. A reply of another shape is a stale packet (the late answer to an
     earlier request from this id) that the SDK would accept: report it as corrupt.
     -> (reply params | None, result, error byte)."""
-    tx = [0] * (10 + len(params))
-    tx[PKT_ID], tx[PKT_LENGTH_L], tx[PKT_LENGTH_H] = dxl_id, (len(params) + 3) & 0xFF, (len(params) + 3) >> 8
+    tx = [0] * (INSTRUCTION_OVERHEAD + len(params))
+    length = len(params) + INSTRUCTION_LENGTH_EXTRA
+    tx[PKT_ID], tx[PKT_LENGTH_L], tx[PKT_LENGTH_H] = dxl_id, length & 0xFF, length >> 8
     tx[PKT_INSTRUCTION] = instruction
     tx[PKT_PARAMETER0 : PKT_PARAMETER0 + len(params)] = list(params)
     rx, result, error = ph.txRxPacket(p, tx)
@@ -151,15 +161,16 @@ class DynamixelBus(AbstractContextManager):
         profile_velocity: int = 0,  # Profile Velocity register (0 = unlimited)
         profile_acceleration: int = 0,  # Profile Acceleration register (0 = unlimited)
         latency_ms: float = SDK_LATENCY_MS,  # the adapter's latency timer; arms reply timeouts
+        fast_read: bool | None = None,  # FAST_SYNC_READ: None = where the servos answer it
         log=None,
     ):
         if retries < 1:
             raise BusConfigError(f"retries must be >= 1, got {retries}")
         self.table = table
-        tables = {control_table_for(r.model).model for r in table}
+        tables = {load_control_table(r.model).model for r in table}
         if len(tables) != 1:
             raise BusConfigError(f"one bus drives one control-table layout; the table mixes {sorted(tables)}")
-        self.ct: ControlTable = control_table_for(table[0].model)
+        self.ct: ControlTable = load_control_table(table[0].model)
         self.conv = Converter(table)
         self.retries = retries
         self.budget = ErrorBudget(error_budget_s)
@@ -172,6 +183,7 @@ class DynamixelBus(AbstractContextManager):
         self._port = PortThread(port, baud, latency_ms)
         self.log = log or (lambda msg: print(f"bus: {msg}", file=sys.stderr))
         self.ids = list(table.ids)
+        self.fast_read = fast_read  # None until configure() has asked the servos
         self.stopped: str | None = None  # why the driver stopped, once it has
         self.torque_is_on = False
         self._last: BusState | None = None
@@ -226,9 +238,9 @@ class DynamixelBus(AbstractContextManager):
             data, result, error = self._port.call(op, f"{what} {regname} of {self._label(dxl_id)}")
             if result != COMM_SUCCESS:
                 detail = self._port.packet.getTxRxResult(result)
-            elif error & 0x7F:
+            elif error & ERROR_NUMBER_MASK:
                 detail = describe_status_error(error)
-                if (error & 0x7F) not in RETRYABLE_STATUS:
+                if (error & ERROR_NUMBER_MASK) not in RETRYABLE_STATUS:
                     raise ServoStatusError(what, self._label(dxl_id), regname, attempt, detail, error)
             else:
                 if attempt > 1:
@@ -238,7 +250,7 @@ class DynamixelBus(AbstractContextManager):
 
     def read_register(self, dxl_id: int, name: Reg) -> int:
         reg = self.reg(name)
-        params = bytes((reg.address & 0xFF, reg.address >> 8, reg.size & 0xFF, reg.size >> 8))
+        params = reg.address.to_bytes(2, "little") + reg.size.to_bytes(2, "little")  # READ: address, length
         r = self._unicast("read", dxl_id, reg,
                           lambda p, ph: _txrx(p, ph, dxl_id, Instruction.READ, params, reg.size))
         return reg.decode(bytes(r.data))
@@ -295,11 +307,34 @@ class DynamixelBus(AbstractContextManager):
 
         return self._port.call(op, f"sync read at {address}")
 
+    def _fast_sync_read_raw(self, address: int, length: int, ids: Sequence[int], before=None):
+        """FAST_SYNC_READ: one status packet with every servo's block, error bytes kept
+        (dynamixel.packet.split_fast_status). One failure fails every id. -> {id: _Reply}."""
+
+        def op(p, ph):
+            if before is not None:
+                before(p, ph)
+            result = ph.syncReadTx(p, address, length, list(ids), len(ids), True)
+            if result == COMM_SUCCESS:
+                p.arm_replies(1, STATUS_OVERHEAD - 1 + len(ids) * (length + FAST_BLOCK_EXTRA))
+                rx, result = ph.rxPacket(p, True)
+            if result != COMM_SUCCESS:
+                return {i: _Reply(None, result, 0) for i in ids}
+            blocks = split_fast_status(rx, list(ids), length)
+            if blocks is None:  # another packet, or a chain that stopped part way
+                return {i: _Reply(None, COMM_RX_CORRUPT, 0) for i in ids}
+            return {i: _Reply(bytes(d), COMM_SUCCESS, e) for i, (e, d) in blocks.items()}
+
+        return self._port.call(op, f"fast sync read at {address}")
+
     def _sync_read(self, what: str, address: int, length: int, ids: Sequence[int], regname: str, before=None):
-        """Sync read with retries of the servos that failed; -> ({id: bytes}, alert ids)."""
+        """Sync read with retries of the servos that failed; -> ({id: bytes}, alert ids).
+        The first try is a FAST_SYNC_READ where the servos answer it; retries are plain
+        SYNC_READs of the servos still missing."""
         todo, got, alerts, detail = list(ids), {}, set(), {}
         for attempt in range(1, self.retries + 1):
-            replies = self._sync_read_raw(address, length, todo, before if attempt == 1 else None)
+            read = self._fast_sync_read_raw if attempt == 1 and self.fast_read else self._sync_read_raw
+            replies = read(address, length, todo, before if attempt == 1 else None)
             failed = []
             for i in todo:
                 r = replies[i]
@@ -309,7 +344,7 @@ class DynamixelBus(AbstractContextManager):
                     continue
                 if r.error & ALERT_BIT:
                     alerts.add(i)
-                if r.error & 0x7F:
+                if r.error & ERROR_NUMBER_MASK:
                     raise ServoStatusError(what, self._label(i), regname, attempt, describe_status_error(r.error),
                                            r.error)
                 got[i] = r.data
@@ -361,7 +396,7 @@ class DynamixelBus(AbstractContextManager):
                     raise
                 missing.append(r.label)
                 continue
-            expected = control_table_for(r.model).model_number
+            expected = load_control_table(r.model).model_number
             if model != expected:
                 wrong.append(f"{r.label} is model {model}, the table says {r.model} ({expected})")
         if missing or wrong:
@@ -386,6 +421,22 @@ class DynamixelBus(AbstractContextManager):
             self.write_register(r.id, Reg.MAX_POSITION_LIMIT, int(self.conv.tick_max[k]))
         self._port.port.return_delay_ms = self.return_delay * self.ct.return_delay_unit_s * 1e3
         self._configure_ram(self.ids)
+        self._choose_read()
+
+    def _choose_read(self) -> None:
+        """Ask the servos for a FAST_SYNC_READ of the cycle's registers once: use it when
+        every one answers (XM430 firmware v45+), else SYNC_READ."""
+        if self.fast_read is False:
+            return
+        replies = self._fast_sync_read_raw(*self._state_span, self.ids)
+        ok = all(r.result == COMM_SUCCESS for r in replies.values())
+        if not ok and self.fast_read:
+            raise BusConfigError(f"fast_read was asked for, but the servos on {self._port.path} do not "
+                                 "answer FAST_SYNC_READ (0x8A; XM430 firmware v45 or later does)")
+        if not ok:
+            self.log("the servos do not answer FAST_SYNC_READ (0x8A; XM430 firmware v45+ does): "
+                     "reading with SYNC_READ, one status packet per servo")
+        self.fast_read = ok
 
     def _configure_ram(self, ids: Sequence[int]) -> None:
         for i in ids:

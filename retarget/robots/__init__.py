@@ -12,17 +12,21 @@ ranges, position actuators, names for unnamed geoms: `robot_spec`) into a frozen
 The robot's joint order is the body map's `joint_order` (the OP3's: servo IDs 1..20), else
 the order of its position actuators; every list and array of joint values in retarget/,
 sim/ and the bus uses that order (the servo table maps joints to bus IDs by name).
+
+The servo table (servos.json) is read and validated once here, by dynamixel.servo_table,
+with each servo's joint limits from the MJCF (and the body map's joint ranges); the bus
+driver takes `Robot.servos` as it is.
 """
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
 import mujoco
 import numpy as np
 
+from dynamixel.servo_table import ServoTable, read_servo_table
 from retarget.body_map import BodyMap, check_body_map, names_of, read_body_map
 from retarget.errors import RetargetError
 
@@ -51,17 +55,6 @@ def menagerie_dir() -> Path:
     return Path(str(root)) / "mujoco" / "playground" / "assets" / "mujoco_menagerie"
 
 
-@dataclass(frozen=True)
-class Servo:
-    """One Dynamixel on the bus. joint angle = direction * (servo angle) + zero_offset."""
-
-    joint: str
-    id: int
-    model: str
-    direction: int  # +1 | -1
-    zero_offset: float  # [rad]
-
-
 @dataclass(frozen=True, eq=False)
 class Robot:
     name: str
@@ -76,7 +69,7 @@ class Robot:
     qpos_index: np.ndarray  # (n,) addresses in qpos
     dof_index: np.ndarray  # (n,) addresses in qvel
     actuator_ids: np.ndarray  # (n,) the actuator of each joint, robot joint order
-    servos: tuple[Servo, ...]  # empty when the robot has no servo table
+    servos: ServoTable | None  # None when the robot has no servos.json
     height: float  # [m]
     q_calibration: np.ndarray  # (nq,) the T-pose the human rest pose maps to
 
@@ -95,28 +88,6 @@ class Robot:
         except ValueError:
             raise RetargetError(f"robot {self.name!r} has no joint {name!r}; joints are: "
                                 f"{', '.join(self.joint_names)}") from None
-
-
-def _servos(path: Path, joint_names: tuple[str, ...]) -> tuple[Servo, ...]:
-    if not path.exists():
-        return ()
-    try:
-        raw = json.loads(path.read_text())["servos"]
-        servos = tuple(Servo(joint=s["joint"], id=int(s["id"]), model=str(s["model"]),
-                             direction=int(s["direction"]), zero_offset=float(s["zero_offset"]))
-                       for s in raw)
-    except (OSError, KeyError, TypeError, ValueError, json.JSONDecodeError) as e:
-        raise RetargetError(f"{path}: malformed servo table ({type(e).__name__}: {e})") from None
-    for s in servos:
-        if s.joint not in joint_names:
-            raise RetargetError(f"{path}: servo id {s.id} drives unknown joint {s.joint!r}; "
-                                f"joints are: {', '.join(joint_names)}")
-        if s.direction not in (1, -1):
-            raise RetargetError(f"{path}: servo {s.joint!r} direction {s.direction} is not +1 or -1")
-    ids = [s.id for s in servos]
-    if len(set(ids)) != len(ids):
-        raise RetargetError(f"{path}: duplicate servo ids in {ids}")
-    return servos
 
 
 def _resolve(name: str) -> tuple[str, Path, Path]:
@@ -266,11 +237,23 @@ def load_robot(name: str, folder: Path | str | None = None) -> Robot:
             raise RetargetError(f"{map_path} calibration: {j} = {v} rad is outside its range "
                                 f"[{lo:.3f}, {hi:.3f}]")
         q_cal[model.jnt_qposadr[jid]] = v
+    limits = model.jnt_range[jids].copy()
     return Robot(
         name=name, folder=map_path.parent, mjcf_path=mjcf_path, model=model, body_map=body_map,
         map_path=map_path,
-        joint_names=joint_names, joint_limits=model.jnt_range[jids].copy(), joint_ids=jids,
+        joint_names=joint_names, joint_limits=limits, joint_ids=jids,
         qpos_index=model.jnt_qposadr[jids].copy(), dof_index=model.jnt_dofadr[jids].copy(),
-        actuator_ids=np.array(acts, dtype=int), servos=_servos(servo_path, joint_names),
+        actuator_ids=np.array(acts, dtype=int),
+        servos=read_servo_table(servo_path, joint_names, limits) if servo_path.exists() else None,
         height=body_map.height, q_calibration=q_cal,
     )
+
+
+def load_servo_table(name: str) -> ServoTable:
+    """The servo table of the robot `name`; an error naming the robots that have one."""
+    servos = load_robot(name).servos
+    if servos is None:
+        having = [r for r in known_robots() if (ROBOTS_DIR / r / "servos.json").exists()]
+        raise RetargetError(f"robot {name!r} has no servo table (servos.json); robots with one: "
+                            f"{', '.join(having)}")
+    return servos
