@@ -115,7 +115,10 @@ def test_a_retargeted_op3_pose_through_the_bus_reads_back_as_the_same_qpos(robot
     physics = Physics(scene.model, robot)
     backend = PinnedBackend(physics, {r.id: JointMount(r.joint, r.direction, r.zero_offset)
                                       for r in table})
-    backend.root = (out.root_pos, out.root_quat)
+    # the root held 5 cm up (no floor contacts) and at most 10 ms of physics per packet:
+    # the virtual servos must answer within the SDK's timeout on a loaded machine
+    backend.root = (out.root_pos + [0, 0, 0.05], out.root_quat)
+    backend.max_lag = 0.01
     chain = VirtualChain(table.ids, backend=backend, return_delay=1)
     with VirtualBus(chain, baud=2_000_000) as link, \
             DynamixelBus(link.path, 2_000_000, table, latency_ms=10.0, log=lambda m: None) as bus:
@@ -130,10 +133,10 @@ def test_a_retargeted_op3_pose_through_the_bus_reads_back_as_the_same_qpos(robot
         with backend.lock:
             qpos = physics.data.qpos.copy()
     read = robot.model.qpos0.copy()
-    read[0:3], read[3:7] = out.root_pos, out.root_quat
+    read[0:3], read[3:7] = out.root_pos + [0, 0, 0.05], out.root_quat
     read[robot.qpos_index] = state.position
     want = robot.model.qpos0.copy()
-    want[0:3], want[3:7] = out.root_pos, out.root_quat
+    want[0:3], want[3:7] = out.root_pos + [0, 0, 0.05], out.root_quat
     want[robot.qpos_index] = out.q
     assert np.abs(read - want).max() < 3e-3  # what the bus reads is what was retargeted
     # and it is the simulated robot's own configuration (1 tick + the last step's motion)
