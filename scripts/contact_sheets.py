@@ -7,7 +7,8 @@ Per robot: the first test-split clip of each of the 12 classes, its reactor reta
 a whole clip (`reactor retarget`'s default: per-frame IK + the offline smoother, the
 subject's own skeleton), simulated with the root pinned, one frame at `--at` of the clip
 (the actor in blue) -> OUT/retarget_<robot>_classes.png. With --videos, the handshake
-(A058) clip of each robot as an MP4 there (kept out of the repository: build/).
+(A058) clip of each robot as an MP4 there (kept out of the repository: build/). With
+--hands PNG, the G1's Dex3 hands in the generator's fist, open, point, V and grip shapes.
 """
 
 from __future__ import annotations
@@ -73,6 +74,7 @@ def main() -> int:
                         "self_collision_ticks": sim.metrics.self_collision_ticks}
             t = min(int(args.at * len(traj.q)), len(traj.q) - 1)
             cam = render.camera_for(render.scene_points(scene, sim.qpos, actor))
+            cam.distance *= 1.3  # the near robot whole, feet and head (perspective)
             tiles.append(next(render.frames(scene, sim.qpos[t:t + 1], actor[t:t + 1],
                                             args.width, args.height, camera=cam)))
             labels.append(clip.key)
@@ -126,10 +128,11 @@ def hand_sheet(path: str, width: int, height: int) -> None:
         hand = d.body("right_wrist_yaw_link").xpos
         cam = mujoco.MjvCamera()
         cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-        cam.lookat[:] = hand + d.body("right_wrist_yaw_link").xmat.reshape(3, 3) @ [0.09, 0, 0]
-        cam.azimuth, cam.elevation, cam.distance = -60.0, -25.0, 0.45
+        cam.lookat[:] = hand + d.body("right_wrist_yaw_link").xmat.reshape(3, 3) @ [0.1, 0, 0]
+        cam.azimuth, cam.elevation, cam.distance = -60.0, -25.0, 0.32
         tiles.append(next(render.frames(scene, qpos, None, width, height, camera=cam)))
         labels.append(f"G1 right hand: {shape}")
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
     imageio.imwrite(path, render.contact_sheet(tiles, labels, cols=5))
 
 

@@ -83,3 +83,18 @@ def test_bench_retarget_prints_timing_and_quality(capsys):
         op3["quality"]["modes"]["offline"])
     assert op3["timing"]["offline_smoother"]["cpu_ms_per_frame"] > 0
     assert op3["sim"]["pinned"]["realtime_factor"] > 0
+
+
+def test_retarget_and_bench_take_robot_names_and_refuse_unknown_ones(tmp_path, capsys):
+    """--robot on retarget and bench retarget; an unknown one lists the valid ones (exit 2
+    through the reactor command, no traceback)."""
+    from controller.cli import main
+
+    clip = tmp_path / "m.npy"
+    np.save(clip, motion(4).astype(np.float32))
+    assert parse(["bench", "retarget", "--robot", "g1", "t1"]).robots == ["g1", "t1"]
+    assert main(["retarget", str(clip), "--robot", "nao", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "unknown robot 'nao'" in err
+    for name in ("op3", "g1", "h1", "t1", "humanoid", ".xml with its body map"):
+        assert name in err

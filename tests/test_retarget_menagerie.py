@@ -159,10 +159,11 @@ def _closure(robot, q, side, joint):
     return q[i] / far
 
 
-@pytest.mark.parametrize("shape", ["fist", "open", "flat", "point", "grip"])
+@pytest.mark.parametrize("shape", ["fist", "open", "flat", "point", "v", "grip"])
 def test_g1_dex3_hands_show_the_human_hand_shapes(shape, robots):
     """MARRS's 15 + 15 finger joints on the Dex3 hands: fist, open palm, point (index
-    straight, middle curled) and grip (half closed) are told apart on both hands."""
+    straight, middle curled), V (both straight: finger-guessing's scissors) and grip
+    (half closed) are told apart on both hands."""
     robot = robots["g1"]
     q = Retargeter(robot, RetargetConfig(filter=None)).step(hand_shape(shape)).q
     for side in ("left", "right"):
@@ -176,6 +177,8 @@ def test_g1_dex3_hands_show_the_human_hand_shapes(shape, robots):
             assert max(c.values()) < 0.1, (side, c)
         elif shape == "point":
             assert max(c["index_0"], c["index_1"]) < 0.05 and middle > 0.7, (side, c)
+        elif shape == "v":
+            assert max(c["index_0"], c["index_1"], c["middle_0"], c["middle_1"]) < 0.05, (side, c)
         else:  # grip: every finger part way
             assert 0.25 < index < 0.8 and 0.25 < middle < 0.8, (side, c)
 
