@@ -13,9 +13,12 @@ servos answer it, found out in configure(); otherwise, and for every retry, a
 SYNC_READ (a status packet per servo, so a missing servo is named).
 
 Every SDK call runs on the port thread (port.py). Goals are checked (NaN ->
-error, nothing sent), clamped to the joint limits, capped per cycle and then
-converted to ticks inside Min/Max Position Limit, which configure() also writes
-into each servo. A failed cycle is retried; failures are tolerated within the
+error, nothing sent), clamped to the joint limits, moved toward under the
+velocity and acceleration caps (max_velocity, max_acceleration) over the
+monotonic time since the previous goal write, capped per cycle (max_step) and
+then converted to ticks inside Min/Max Position Limit, which configure() also
+writes into each servo: whatever the caller's timing, the goals on the wire
+never move faster than the caps. A failed cycle is retried; failures are tolerated within the
 error budget, then the driver stops the robot (torque off) and raises
 SafeStopError. Hardware errors (alert bit in a status packet) make the driver
 read Hardware Error Status, stop the robot and raise HardwareFaultError. Torque
@@ -54,10 +57,12 @@ from controller.bus.errors import (
 )
 from controller.bus.port import SDK_LATENCY_MS, PortThread
 from controller.bus.safety import ErrorBudget, StepLimiter, stop_on_signals
+from controller.safety import RateLimiter, SafetyConfig
 from dynamixel.control_table import ControlTable, Reg, Register, load_control_table
 from dynamixel.packet import FAST_BLOCK_EXTRA, split_fast_status
 from dynamixel.protocol import (
     ALERT_BIT,
+    BITS_PER_BYTE,
     BROADCAST_ID,
     ERROR_NUMBER_MASK,
     INSTRUCTION_LENGTH_EXTRA,
@@ -156,6 +161,9 @@ class DynamixelBus(AbstractContextManager):
         retries: int = 3,
         error_budget_s: float = 0.5,
         max_step: float = 0.1,  # [rad] per cycle
+        max_velocity: float | None = SafetyConfig.max_velocity,  # [rad/s] of the goals sent; None: off
+        max_acceleration: float = SafetyConfig.max_acceleration,  # [rad/s^2]
+        max_dt: float = 0.02,  # [s] the longest time step one write may use (after a pause: from rest)
         watchdog_s: float = 0.1,  # servo-side Bus Watchdog; 0 disables
         return_delay: int = 1,  # Return Delay Time register [2 us]
         profile_velocity: int = 0,  # Profile Velocity register (0 = unlimited)
@@ -175,6 +183,11 @@ class DynamixelBus(AbstractContextManager):
         self.retries = retries
         self.budget = ErrorBudget(error_budget_s)
         self.limiter = StepLimiter(max_step)
+        self.rate = None if max_velocity is None else RateLimiter(self.conv.lower, self.conv.upper, max_velocity,
+                                                                  max_acceleration, max_dt)
+        self.max_dt = max_dt
+        self._rate_t: float | None = None  # time.monotonic() of the last goal write
+        self._pending: tuple | None = None  # (goals [rad], velocity [rad/s], time) of the job not yet sent
         self.watchdog_units = round(watchdog_s / self.ct.watchdog_unit_s)
         if not 0 <= self.watchdog_units <= self.reg(Reg.BUS_WATCHDOG).max:
             raise BusConfigError(f"watchdog_s {watchdog_s} s is outside 0..{self.reg(Reg.BUS_WATCHDOG).max * self.ct.watchdog_unit_s} s")
@@ -188,7 +201,8 @@ class DynamixelBus(AbstractContextManager):
         self.torque_is_on = False
         self._last: BusState | None = None
         self._last_cycle_end: float | None = None
-        self.stats = {"cycles": 0, "retries": 0, "failed_cycles": 0, "clamped": 0, "capped": 0}
+        self.stats = {"cycles": 0, "retries": 0, "failed_cycles": 0, "clamped": 0, "capped": 0,
+                      "rate_limited": 0}
         first, last = Reg.PRESENT_CURRENT, Reg.PRESENT_POSITION
         self._state_span = self.ct.span(first, last)
 
@@ -199,7 +213,26 @@ class DynamixelBus(AbstractContextManager):
     def open(self) -> DynamixelBus:
         self._port.open()
         atexit.register(self.close)  # torque off even if the program forgets to close
+        self._check_usb_latency()
         return self
+
+    def _check_usb_latency(self) -> None:
+        """Read the USB adapter's latency timer: warn with the fix when it is long, arm the
+        reply timeouts for it, and keep the cycle rate it allows (`usb`, and in stats)."""
+        from controller.bus.bench import cycle_bytes
+        from controller.bus.usb_latency import check
+
+        _, span = self._state_span
+        b = cycle_bytes(len(self.ids), self.reg(Reg.GOAL_POSITION).size, span)
+        wire_ms = b["total"] * BITS_PER_BYTE / self._port.baud * 1e3
+        self.usb = check(self._port.path, wire_ms)
+        if self.usb.timer_ms is not None:
+            self.stats["usb_latency_timer_ms"] = self.usb.timer_ms
+            self.stats["usb_reachable_hz"] = self.usb.reachable_hz
+            # replies wait up to the timer in the adapter: time them out no sooner
+            self._port.port.latency_ms = max(self._port.port.latency_ms, float(self.usb.timer_ms))
+        if self.usb.warning:
+            self.log(self.usb.warning)
 
     def __enter__(self) -> DynamixelBus:
         return self.open()
@@ -411,7 +444,8 @@ class DynamixelBus(AbstractContextManager):
         live = [self._label(i) for i, v in torque.items() if v]
         if live and not takeover:
             raise BusConfigError(f"torque is already on at start-up for {', '.join(live)}; refusing to "
-                                 "reconfigure a live robot (turn it off, or pass takeover=True)")
+                                 "reconfigure a live robot (turn its torque off first, or take it over as it stands: "
+                                 "reactor run --takeover; DynamixelBus.configure(takeover=True) in code)")
         if live:
             self._sync_write(Reg.TORQUE_ENABLE, {i: 0 for i in self.ids})
         for k, r in enumerate(self.table):
@@ -453,6 +487,9 @@ class DynamixelBus(AbstractContextManager):
         ticks = self.conv.to_ticks(state.position)
         self._sync_write(Reg.GOAL_POSITION, dict(zip(self.ids, ticks.tolist(), strict=True)))
         self.limiter.reset(self.conv.to_radians(ticks))
+        if self.rate is not None:
+            self.rate.reset(self.conv.to_radians(ticks))
+        self._rate_t = time.monotonic()
         self.torque_is_on = True
         try:
             for i in self.ids:
@@ -550,22 +587,44 @@ class DynamixelBus(AbstractContextManager):
         """Check, clamp, cap and sync-write goals [rad]; returns the ticks sent."""
         job, ticks = self._goal_job(q)
         self._port.call(job, "sync write goal_position")
-        self.limiter.commit(self.conv.to_radians(ticks))
+        self._commit()
         return ticks
 
     def _goal_job(self, q):
-        """(port job writing the goals, their ticks): checked, clamped, step-capped."""
+        """(port job writing the goals, their ticks): checked, clamped, rate-limited,
+        step-capped. `_commit()` once the job was sent."""
         self._check_running()
         q = self.conv.check(q)  # NaN / shape -> BusConfigError, nothing sent
         if not self.torque_is_on:
             raise BusError("goals before torque_on(): nothing would hold the robot safely")
         clamped = self.conv.clamp(q)
         self.stats["clamped"] += int(np.count_nonzero(clamped != q))
-        capped = self.limiter.limit(clamped)
-        self.stats["capped"] += int(np.count_nonzero(capped != clamped))
+        now = time.monotonic()
+        goal, dt = clamped, 0.0
+        if self.rate is not None:
+            elapsed = now - self._rate_t
+            dt = min(elapsed, self.max_dt)
+            # after a pause longer than max_dt the goals stood still: start again from rest
+            v_prev = self.rate.v if elapsed <= self.max_dt else np.zeros_like(self.rate.v)
+            goal, _, limited = self.rate.propose(clamped, dt, v_prev)
+            self.stats["rate_limited"] += limited
+        capped = self.limiter.limit(goal)
+        self.stats["capped"] += int(np.count_nonzero(capped != goal))
         ticks = self.conv.to_ticks(capped)
+        # the caps go on from the unrounded goal: rounding to ticks adds half a tick of
+        # noise to each write, never a drift of the velocity
+        v = None if self.rate is None else (capped - self.rate.q) / dt if dt > 1e-6 else self.rate.v
+        self._pending = (self.conv.to_radians(ticks), capped, v, now)
         self._rearm_watchdog_if_stale()
         return self._sync_write_job(Reg.GOAL_POSITION, dict(zip(self.ids, ticks.tolist(), strict=True))), ticks
+
+    def _commit(self) -> None:
+        """The goals of the last job reached the wire: they are where the caps start from."""
+        sent, goal, v, t = self._pending
+        self.limiter.commit(sent)
+        if self.rate is not None:
+            self.rate.accept(goal, v)
+        self._rate_t = t
 
     def _rearm_watchdog_if_stale(self) -> None:
         """After a pause longer than the servo watchdog, its goals would be refused
@@ -588,7 +647,7 @@ class DynamixelBus(AbstractContextManager):
                 state = self.read_state(before=job)  # one port job: sync write, then sync read
             finally:
                 if job.sent:
-                    self.limiter.commit(self.conv.to_radians(ticks))
+                    self._commit()
         except PortLostError as e:
             self.safe_stop(f"serial port {self._port.path} lost")
             raise SafeStopError(f"serial port {self._port.path} lost mid-run; robot stopped ({e})") from e
@@ -633,11 +692,15 @@ class DynamixelBus(AbstractContextManager):
         self.safe_stop(str(err))
         raise err
 
-    def reboot_faulted(self, settle_s: float = 1.0) -> list[int]:
-        """Reboot only the servos whose Hardware Error Status is set, wait for them to
-        answer again, restore their RAM settings. Torque stays off. -> rebooted ids."""
-        errors = self.read_hardware_errors()
-        faulted = [i for i, b in errors.items() if b]
+    def reboot_faulted(self, settle_s: float = 1.0, ids: Iterable[int] | None = None) -> list[int]:
+        """Reboot only the servos whose Hardware Error Status is set (or those of `ids`),
+        wait for them to answer again, restore their RAM settings. Torque stays off.
+        -> rebooted ids. (`reactor bus reboot` on the command line.)"""
+        if ids is not None:
+            faulted = [self.table.by_id(i).id for i in ids]  # unknown id -> error naming the table's
+        else:
+            errors = self.read_hardware_errors()
+            faulted = [i for i, b in errors.items() if b]
         for i in faulted:
             self._unicast("reboot", i, None, lambda p, ph, i=i: (None, *ph.reboot(p, i)))
         deadline = time.monotonic() + settle_s
