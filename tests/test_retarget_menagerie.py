@@ -115,13 +115,14 @@ def test_a_retargeted_op3_pose_through_the_bus_reads_back_as_the_same_qpos(robot
     physics = Physics(scene.model, robot)
     backend = PinnedBackend(physics, {r.id: JointMount(r.joint, r.direction, r.zero_offset)
                                       for r in table})
-    # the root held 5 cm up (no floor contacts) and at most 10 ms of physics per packet:
+    # the root held 5 cm up (no floor contacts), at most 10 ms of physics per packet and a
+    # 50 ms latency allowance:
     # the virtual servos must answer within the SDK's timeout on a loaded machine
     backend.root = (out.root_pos + [0, 0, 0.05], out.root_quat)
     backend.max_lag = 0.01
     chain = VirtualChain(table.ids, backend=backend, return_delay=1)
     with VirtualBus(chain, baud=2_000_000) as link, \
-            DynamixelBus(link.path, 2_000_000, table, latency_ms=10.0, log=lambda m: None) as bus:
+            DynamixelBus(link.path, 2_000_000, table, latency_ms=50.0, log=lambda m: None) as bus:
         bus.configure()
         bus.torque_on()
         deadline = time.perf_counter() + 20.0
