@@ -98,6 +98,7 @@ def test_a_retargeted_op3_pose_through_the_bus_reads_back_as_the_same_qpos(robot
     configuration they give is the retargeted one, joint by joint (no gravity, so the
     servos settle on their goals; a wrong ID, sign or offset would be off by far more)."""
     from controller.bus.driver import DynamixelBus
+    from controller.bus.errors import CommunicationError
     from controller.sinks.bus import PinnedBackend
     from sim.dxl import VirtualBus, VirtualChain
     from sim.dxl.backend import JointMount
@@ -115,15 +116,21 @@ def test_a_retargeted_op3_pose_through_the_bus_reads_back_as_the_same_qpos(robot
     physics = Physics(scene.model, robot)
     backend = PinnedBackend(physics, {r.id: JointMount(r.joint, r.direction, r.zero_offset)
                                       for r in table})
-    # the root held 5 cm up (no floor contacts), at most 10 ms of physics per packet and a
+    # the root held 5 cm up (no floor contacts), at most 4 ms of physics per packet and a
     # 50 ms latency allowance:
     # the virtual servos must answer within the SDK's timeout on a loaded machine
     backend.root = (out.root_pos + [0, 0, 0.05], out.root_quat)
-    backend.max_lag = 0.01
+    backend.max_lag = 0.004
     chain = VirtualChain(table.ids, backend=backend, return_delay=1)
     with VirtualBus(chain, baud=2_000_000) as link, \
             DynamixelBus(link.path, 2_000_000, table, latency_ms=50.0, log=lambda m: None) as bus:
-        bus.configure()
+        for attempt in range(3):  # this is about conventions, not a starved pty thread
+            try:
+                bus.configure()
+                break
+            except CommunicationError:
+                if attempt == 2:
+                    raise
         bus.torque_on()
         deadline = time.perf_counter() + 20.0
         while time.perf_counter() < deadline:
