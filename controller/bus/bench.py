@@ -24,25 +24,12 @@ import numpy as np
 from controller.bus.driver import DynamixelBus
 from controller.bus.errors import BusError
 from controller.bus.testing import demo_table
+from controller.bus.wire import cycle_bytes
 from dynamixel.control_table import Reg
-from dynamixel.packet import FAST_BLOCK_EXTRA
-from dynamixel.protocol import BITS_PER_BYTE, INSTRUCTION_OVERHEAD, STATUS_OVERHEAD
+from dynamixel.protocol import BITS_PER_BYTE
 from marrs.hardware import describe
 
-SYNC_HEADER = 4  # start address (2) + data length (2) in SYNC_READ / SYNC_WRITE
-
-
 READS = ("sync", "fast")  # SYNC_READ, FAST_SYNC_READ
-
-
-def cycle_bytes(n: int, write_len: int, read_len: int, read: str = "sync") -> dict[str, int]:
-    """Bytes on the wire for one cycle of n servos (no stuffing assumed)."""
-    sync_write = INSTRUCTION_OVERHEAD + SYNC_HEADER + n * (1 + write_len)
-    sync_read = INSTRUCTION_OVERHEAD + SYNC_HEADER + n  # FAST_SYNC_READ's is the same size
-    status = (n * (STATUS_OVERHEAD + read_len) if read == "sync"
-              else STATUS_OVERHEAD - 1 + n * (read_len + FAST_BLOCK_EXTRA))
-    return {"sync_write": sync_write, "sync_read": sync_read, "status_packets": status,
-            "total": sync_write + sync_read + status}
 
 
 def _proc_cpu_s(pid: int) -> float | None:

@@ -213,14 +213,18 @@ class DynamixelBus(AbstractContextManager):
     def open(self) -> DynamixelBus:
         self._port.open()
         atexit.register(self.close)  # torque off even if the program forgets to close
-        self._check_usb_latency()
+        try:
+            self._check_usb_latency()
+        except BaseException:
+            self.close()
+            raise
         return self
 
     def _check_usb_latency(self) -> None:
         """Read the USB adapter's latency timer: warn with the fix when it is long, arm the
         reply timeouts for it, and keep the cycle rate it allows (`usb`, and in stats)."""
-        from controller.bus.bench import cycle_bytes
         from controller.bus.usb_latency import check
+        from controller.bus.wire import cycle_bytes
 
         _, span = self._state_span
         b = cycle_bytes(len(self.ids), self.reg(Reg.GOAL_POSITION).size, span)
