@@ -25,6 +25,7 @@ import os
 import sys
 
 from controller.cli import loop_options
+from controller.cli.robot_option import ROBOT_HELP
 
 
 def register(subparsers) -> None:
@@ -40,7 +41,7 @@ def register(subparsers) -> None:
                         "process; needs `make capture`), or a clip to replay: .h5 (ReGenNet), .npz/.npy [T,56,3|6], "
                         "a recording .jsonl, or a mocap file: .bvh (CMU, Mixamo, Noitom, Xsens; options as "
                         "FILE.bvh?names=cmu&unit=cm&up=z&forward=-y&ground=false) or AMASS .npz")
-    p.add_argument("--robot", default="op3", help="robot: op3 or humanoid (default: op3)")
+    p.add_argument("--robot", default="op3", help=f"{ROBOT_HELP} (default: op3)")
     p.add_argument("--sink", default="sim",
                    help="comma-separated sinks: sim (MuJoCo), dynamixel (the servo bus on --port), "
                         "virtual (the real SDK on the virtual servo chain backed by MuJoCo) "
