@@ -25,8 +25,8 @@ import numpy as np
 from controller.bus.driver import DynamixelBus
 from controller.bus.errors import BusError
 from controller.bus.testing import demo_table
+from controller.bus.wire import cycle_bytes
 from dynamixel.control_table import Reg
-from dynamixel.packet import cycle_bytes
 from dynamixel.protocol import BITS_PER_BYTE
 from marrs.hardware import describe
 

@@ -60,7 +60,7 @@ from controller.bus.safety import ErrorBudget, StepLimiter, stop_on_signals
 from controller.bus.usb_latency import check
 from controller.safety import RateLimiter, SafetyConfig
 from dynamixel.control_table import ControlTable, Reg, Register, load_control_table
-from dynamixel.packet import FAST_BLOCK_EXTRA, cycle_bytes, split_fast_status
+from dynamixel.packet import FAST_BLOCK_EXTRA, split_fast_status
 from dynamixel.protocol import (
     ALERT_BIT,
     BITS_PER_BYTE,
@@ -214,12 +214,18 @@ class DynamixelBus(AbstractContextManager):
     def open(self) -> DynamixelBus:
         self._port.open()
         atexit.register(self.close)  # torque off even if the program forgets to close
-        self._check_usb_latency()
+        try:
+            self._check_usb_latency()
+        except BaseException:
+            self.close()
+            raise
         return self
 
     def _check_usb_latency(self) -> None:
         """Read the USB adapter's latency timer: warn with the fix when it is long, arm the
         reply timeouts for it, and keep the cycle rate it allows (`usb`, and in stats)."""
+        from controller.bus.wire import cycle_bytes
+
         _, span = self._state_span
         b = cycle_bytes(len(self.ids), self.reg(Reg.GOAL_POSITION).size, span)
         wire_ms = b["total"] * BITS_PER_BYTE / self._port.baud * 1e3
