@@ -23,7 +23,7 @@ lint: $(STAMP)
 
 setup: $(STAMP)
 
-# Headless OpenGL for MuJoCo's offscreen renderer (EGL via Mesa).
+# Headless OpenGL for MuJoCo's offscreen renderer (EGL via Mesa), and Chromium.
 sysdeps:
 	@if ! ldconfig -p | grep -q libEGL_mesa; then \
 	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
@@ -32,6 +32,16 @@ sysdeps:
 	    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libegl1 libegl-mesa0 libgl1-mesa-dri >/dev/null; \
 	  else \
 	    echo "warning: Mesa EGL not found; install libegl1 libegl-mesa0 libgl1-mesa-dri for video output" >&2; \
+	  fi; \
+	fi
+	@# Headless Chromium: the live view's browser test (tests/test_view.py) and its screenshots.
+	@if ! command -v chromium >/dev/null; then \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	    echo "installing chromium for the live view's browser test"; \
+	    DEBIAN_FRONTEND=noninteractive apt-get update -qq && \
+	    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null; \
+	  else \
+	    echo "warning: chromium not found; the live view's browser test will be skipped" >&2; \
 	  fi; \
 	fi
 

@@ -37,7 +37,7 @@ from controller.estop import EStop
 from controller.safety import SafetyFilter
 from controller.watchdog import Watchdog
 
-STAGES = ("receive", "model", "retarget", "safety", "sinks", "sinks_idle", "record", "tick")
+STAGES = ("receive", "model", "retarget", "safety", "sinks", "sinks_idle", "record", "observe", "tick")
 
 
 @dataclass(frozen=True)
@@ -51,12 +51,15 @@ class LoopConfig:
 class ReactionLoop:
     def __init__(self, source, reactor, retarget, sinks, safety: SafetyFilter,
                  watchdog: Watchdog, clock, rest, estop: EStop | None = None, recorder=None,
-                 placer=None, config: LoopConfig | None = None):
+                 placer=None, config: LoopConfig | None = None, observers=()):
         self.source, self.reactor, self.retarget = source, reactor, retarget
         self.sinks, self.safety, self.watchdog, self.clock = list(sinks), safety, watchdog, clock
         self.rest = rest  # RobotFrame
         self.estop = estop or EStop()
         self.recorder, self.placer = recorder, placer
+        # the live view, the ROS 2 publisher: told of every command (controller/telemetry.py)
+        self.observers = list(observers) + [s for s in self.sinks if hasattr(s, "observe")]
+        self._actor_pose = None
         self.config = config or LoopConfig()
         self.period = 1.0 / self.config.fps
         self.delay = reactor.r - 1  # frames between an actor frame and its answer
@@ -91,6 +94,9 @@ class ReactionLoop:
         self.events.append({"t": round(t - self.t0, 4), "what": what, **info})
         if self.recorder is not None:
             self.recorder.event(t - self.t0, what, **info)
+        for o in self.observers:
+            if hasattr(o, "event"):
+                o.event(t - self.t0, what, info)
 
     def _stop_all(self, reason: str) -> None:
         now = self.clock.now()
@@ -187,7 +193,7 @@ class ReactionLoop:
     def _tick(self, frames) -> None:
         clock, tm = self.clock, {}
         t_start, c_start = clock.now(), time.thread_time()
-        cmd_index, frame = None, None
+        cmd_index, frame, pose = None, None, None
         if frames:
             self.ticks += 1
             tm["receive"] = t_start - frames[-1].arrival
@@ -210,6 +216,7 @@ class ReactionLoop:
             self.reactor.submit(frames[0].index, np.stack([f.pose for f in frames]))
             tm["model"] = clock.now() - t
             self._last_index = frames[-1].index
+            self._actor_pose = frames[-1].pose
             if self.placer is not None:
                 self._actor_pos = self.placer(frames[-1].pose)
         t = clock.now()
@@ -272,7 +279,24 @@ class ReactionLoop:
                                   None if latency is None else round(latency, 6),
                                   {k: round(v * 1e3, 3) for k, v in tm.items()}, self.watchdog.state)
             tm["record"] = clock.now() - t
+        if self.observers:
+            t = clock.now()
+            self._observe(t_cmd, cmd_index, q, latency, tm, pose if cmd_index is not None else None)
+            tm["observe"] = clock.now() - t
         self._account(tm, t_start, c_start, work)
+
+    def _observe(self, t_cmd: float, index, q, latency, tm: dict, reactor_pose) -> None:
+        from controller.telemetry import Telemetry, mode_of
+
+        measured = next((s.measured_q() for s in self.sinks if hasattr(s, "measured_q")), None)
+        rec = Telemetry(t=t_cmd - self.t0, index=index, q=q, measured=measured,
+                        root=np.concatenate([self._root[0], self._root[1]]), actor=self._actor_pos,
+                        actor_pose=self._actor_pose, reactor_pose=reactor_pose, latency=latency,
+                        stages=dict(tm), clamps=dict(self.safety.counts), watchdog=self.watchdog.state,
+                        mode=mode_of(self.watchdog.state, self.estop.active), commands=self.commands,
+                        deadline_misses=self.deadline_misses)
+        for o in self.observers:
+            o.observe(rec)
 
     def _account(self, tm: dict, t_start: float, c_start: float, work: bool) -> None:
         if not work and not tm:

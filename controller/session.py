@@ -20,7 +20,7 @@ from controller.realtime import realtime
 from controller.safety import SafetyConfig, SafetyFilter
 from controller.watchdog import Watchdog, WatchdogConfig
 
-SINKS = ("sim", "dynamixel", "virtual")
+SINKS = ("sim", "dynamixel", "virtual", "ros2")
 
 
 @dataclass
@@ -54,6 +54,9 @@ class SessionOptions:
     model_process: bool = True  # the model in a worker process (False: inside the loop's process)
     freeze_gc: bool = True  # keep the session's objects out of the collector while the loop runs
     rt_priority: int = 0  # SCHED_FIFO priority of the loop's threads (the worker's is one less); 0 = off
+    ros2: object = None  # controller.ros2.Ros2Options for --sink ros2 and a ros2: source (None: defaults)
+    view: str | None = None  # [HOST:]PORT of the live web view (controller/sinks/view.py)
+    rrd: str | None = None  # write a rerun recording here after the loop (controller/sinks/rerun.py)
 
 
 def run_session(o: SessionOptions) -> tuple[dict, object]:
@@ -147,8 +150,8 @@ def _run_loop(o: SessionOptions, clock, robot, reactor, info, estop: EStop, reta
     from controller.sinks.recorder import Recorder
     from controller.sources import open_source
 
-    source = open_source(o.source, clock, keys=o.keys, loop=o.loop_clip)
-    sinks, video_sink = [], None
+    source = open_source(o.source, clock, keys=o.keys, loop=o.loop_clip, ros2=o.ros2)
+    sinks, video_sink, observers = [], None, []
     try:
         if "sim" in o.sinks:
             from controller.sinks.sim import SimSink
@@ -169,6 +172,10 @@ def _run_loop(o: SessionOptions, clock, robot, reactor, info, estop: EStop, reta
 
             bus = DynamixelBus(o.port, o.baud, ServoTable.from_robot(robot), latency_ms=1.0).open()
             sinks.append(BusSink(bus, rate_hz=o.bus_hz, takeover=o.takeover))
+        if "ros2" in o.sinks:
+            from controller.sinks.ros2 import Ros2Sink
+
+            sinks.append(Ros2Sink(robot.joint_names, o.ros2, skeleton=o.actor_skeleton))
         if o.keyboard:
             estop.watch_keys()
         recorder = None
@@ -181,7 +188,7 @@ def _run_loop(o: SessionOptions, clock, robot, reactor, info, estop: EStop, reta
         loop = ReactionLoop(source, reactor, retarget, sinks,
                             SafetyFilter(robot.joint_limits, 1.0 / 30.0, o.safety),
                             Watchdog(rest.q, o.watchdog), clock, rest, estop=estop,
-                            recorder=recorder, placer=placer,
+                            recorder=recorder, placer=placer, observers=observers,
                             config=LoopConfig(max_seconds=o.max_seconds, freeze_gc=o.freeze_gc))
         try:
             report = loop.run()
@@ -190,10 +197,14 @@ def _run_loop(o: SessionOptions, clock, robot, reactor, info, estop: EStop, reta
                 recorder.close({"stopped_by": loop.stopped_by, "commands": loop.commands})
     finally:
         source.close()
+        # the live view: its own metrics (what it showed, what it dropped)
+        observed = [ob.close() for ob in observers if hasattr(ob, "close")]
         for s in sinks:
             bus = getattr(s, "bus", None)
             if bus is not None and not hasattr(s, "link"):
                 bus.close()
+    if observed:
+        report["observers"] = observed
     return report, video_sink
 
 

@@ -1,4 +1,4 @@
-"""Options every command that runs the loop shares (run, demo, bench loop)."""
+"""Options the commands that run the loop share (run, demo, bench loop; ROS 2: run, bench loop)."""
 
 from __future__ import annotations
 
@@ -26,3 +26,68 @@ def add(p: argparse.ArgumentParser, rt_priority: int) -> None:
                         f"N - 1), so other busy processes cannot delay a tick; needs root or "
                         f"CAP_SYS_NICE, else the loop runs at normal priority and says so; "
                         f"0 = off (default: {rt_priority})")
+
+
+def _domain(text: str) -> int:
+    from controller.ros2 import MAX_DOMAIN
+
+    try:
+        v = int(text)
+    except ValueError:
+        v = -1
+    if not 0 <= v <= MAX_DOMAIN:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a ROS 2 domain id 0..{MAX_DOMAIN} "
+                                         "(ROS 2 advises 0..101)")
+    return v
+
+
+def _depth(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        v = 0
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a history depth (a whole number >= 1)")
+    return v
+
+
+def _topic(text: str) -> tuple[str, str]:
+    from controller.errors import ControllerError
+    from controller.ros2 import TOPICS, dds_topic
+
+    kind, eq, name = text.partition("=")
+    if not eq or kind not in TOPICS:
+        raise argparse.ArgumentTypeError(f"{text!r}: use KIND=/NAME with KIND one of {', '.join(TOPICS)}")
+    try:
+        dds_topic(name)
+    except ControllerError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+    return kind, name
+
+
+def add_ros2(p: argparse.ArgumentParser) -> None:
+    """ROS 2 (--sink ros2, --source ros2:/TOPIC): domain, QoS and topic names."""
+    from controller.ros2 import DURABILITY, RELIABILITY, TOPICS
+
+    g = p.add_argument_group("ROS 2 (Cyclone DDS, no rclpy)")
+    g.add_argument("--ros2-domain", type=_domain, default=0, metavar="ID",
+                   help="ROS_DOMAIN_ID to join, 0..232 (default: 0)")
+    g.add_argument("--ros2-reliability", choices=RELIABILITY, default="reliable",
+                   help="QoS reliability of the topics (default: reliable)")
+    g.add_argument("--ros2-durability", choices=DURABILITY, default="volatile",
+                   help="QoS durability (default: volatile)")
+    g.add_argument("--ros2-depth", type=_depth, default=10, metavar="N",
+                   help="QoS history: keep the last N samples (default: 10)")
+    g.add_argument("--ros2-topic", type=_topic, action="append", default=[], metavar="KIND=/NAME",
+                   help="rename a topic --sink ros2 publishes (repeatable); defaults: "
+                        + ", ".join(f"{k}={v}" for k, v in TOPICS.items()))
+    g.add_argument("--ros2-frame", default="world", metavar="FRAME",
+                   help="world frame of the persons' TF and the joint states (default: world)")
+
+
+def ros2_options(args):
+    from controller.ros2 import Ros2Options
+
+    return Ros2Options(domain=args.ros2_domain, reliability=args.ros2_reliability,
+                       depth=args.ros2_depth, durability=args.ros2_durability,
+                       topics=dict(args.ros2_topic), frame_id=args.ros2_frame)

@@ -26,13 +26,14 @@ def register(subparsers) -> None:
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--source", required=True,
                    help="udp://HOST:PORT to listen for actor frames (bind 127.0.0.1 unless you name "
-                        "another address), or a clip to replay: .h5 (ReGenNet), .npz/.npy [T,56,3|6], "
+                        "another address), ros2:/TOPIC[?prefix=actor/&fps=30] for the actor as ROS 2 "
+                        "TF, or a clip to replay: .h5 (ReGenNet), .npz/.npy [T,56,3|6], "
                         "or a recording .jsonl")
     p.add_argument("--robot", default="op3", help="robot: op3 or humanoid (default: op3)")
     p.add_argument("--sink", default="sim",
                    help="comma-separated sinks: sim (MuJoCo), dynamixel (the servo bus on --port), "
-                        "virtual (the real SDK on the virtual servo chain backed by MuJoCo) "
-                        "(default: sim)")
+                        "virtual (the real SDK on the virtual servo chain backed by MuJoCo), "
+                        "ros2 (JointState and TF topics over DDS) (default: sim)")
     p.add_argument("--port", help="serial port of the servo bus for --sink dynamixel, e.g. /dev/ttyUSB0")
     p.add_argument("--baud", type=int, default=2_000_000, help="bus baud rate (default: 2000000)")
     p.add_argument("--bus-hz", type=float, default=125.0, help="servo bus cycle rate [Hz] (default: 125)")
@@ -57,6 +58,7 @@ def register(subparsers) -> None:
     p.add_argument("--watchdog-ms", type=float, default=200.0,
                    help="stream silence before holding [ms] (default: 200); then blend to rest in 1 s")
     p.add_argument("--report", help="also write the JSON report to this file")
+    loop_options.add_ros2(p)
     p.set_defaults(func=run)
 
 
@@ -69,7 +71,7 @@ def run(args) -> int:
     opts = SessionOptions(
         source=args.source, robot=args.robot, sinks=tuple(s.strip() for s in args.sink.split(",") if s.strip()),
         port=args.port, baud=args.baud, bus_hz=args.bus_hz, takeover=args.takeover, model=args.model,
-        seed=args.seed, model_process=args.model_process, rt_priority=args.rt_priority, fast=args.fast,
+        seed=args.seed, model_process=args.model_process, ros2=loop_options.ros2_options(args), rt_priority=args.rt_priority, fast=args.fast,
         keys=args.keys, loop_clip=args.loop, max_seconds=args.seconds,
         record=args.record, video=args.video, keyboard=args.keyboard,
         safety=SafetyConfig(max_velocity=args.max_velocity, max_acceleration=args.max_acceleration),

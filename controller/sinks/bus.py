@@ -39,6 +39,7 @@ class BusSink:
         self._thread: threading.Thread | None = None
         self._prev_goal: np.ndarray | None = None
         self.cycle_ms: list[float] = []
+        self._measured: np.ndarray | None = None  # the servos' positions at the last fresh read
 
     def start(self, q_rest, root_pos, root_quat, now: float) -> np.ndarray:
         self.bus.check_models()
@@ -73,6 +74,8 @@ class BusSink:
                 self._err_max = max(self._err_max, float(np.abs(err).max()))
                 self._n += 1
             self._prev_goal = goal
+            if state.fresh:
+                self._measured = np.asarray(state.position, float)
             self.cycles += 1
             if self.on_cycle is not None:
                 self.on_cycle(self)
@@ -81,6 +84,10 @@ class BusSink:
                 self.late_cycles += 1
                 next_t = t1 + self.period
             self._stop.wait(max(0.0, next_t - time.perf_counter()))
+
+    def measured_q(self) -> np.ndarray | None:
+        """The servos' positions at the last fresh read [rad] (None before one)."""
+        return self._measured
 
     def torque_off(self, now: float) -> None:
         self._stop.set()
@@ -169,6 +176,9 @@ class VirtualRig:
             self.frames_qpos.append(self.physics.qpos())
         self.frames_actor.append(None if actor is None else np.asarray(actor))
         self.fault = self.sink.fault
+
+    def measured_q(self):
+        return self.sink.measured_q()
 
     def torque_off(self, now):
         self.sink.torque_off(now)

@@ -81,6 +81,10 @@ class SimSink:
                 self.metrics.update(q, self.n_sub * p.timestep)
             self.ticks += 1
 
+    def measured_q(self) -> np.ndarray:
+        """The simulated joints' positions now [rad]."""
+        return self.physics.joint_positions()
+
     def torque_off(self, now: float) -> None:
         self._advance(now)
         self.limp = True  # actuators follow the joints: no torque, only damping
