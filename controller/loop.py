@@ -173,6 +173,9 @@ class ReactionLoop:
             raise
         finally:
             metrics = [s.close() for s in self.sinks]
+            for o in self.observers:  # (the recorder has it in its end record)
+                if hasattr(o, "event"):
+                    o.event(clock.now() - self.t0, "stopped", {"reason": self.stopped_by or "error"})
         return self.report(metrics)
 
     def _wait(self, next_wake: float) -> list:
@@ -277,7 +280,8 @@ class ReactionLoop:
             self.recorder.command(t_cmd - self.t0, cmd_index, q,
                                   np.concatenate([self._root[0], self._root[1]]),
                                   None if latency is None else round(latency, 6),
-                                  {k: round(v * 1e3, 3) for k, v in tm.items()}, self.watchdog.state)
+                                  {k: round(v * 1e3, 3) for k, v in tm.items()}, self.watchdog.state,
+                                  dict(self.safety.counts))
             tm["record"] = clock.now() - t
         if self.observers:
             t = clock.now()

@@ -5,6 +5,7 @@ and `bench loop` are thin layers over `run_session`."""
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
 from dataclasses import dataclass, field
@@ -56,6 +57,7 @@ class SessionOptions:
     rt_priority: int = 0  # SCHED_FIFO priority of the loop's threads (the worker's is one less); 0 = off
     ros2: object = None  # controller.ros2.Ros2Options for --sink ros2 and a ros2: source (None: defaults)
     view: str | None = None  # [HOST:]PORT of the live web view (controller/sinks/view.py)
+    view_linger: float = 0.0  # keep serving the final state this long after the loop [s]
     rrd: str | None = None  # write a rerun recording here after the loop (controller/sinks/rerun.py)
 
 
@@ -125,11 +127,47 @@ def _run_session(o: SessionOptions, clock, robot, reactor, info, estop: EStop) -
     placer = ActorPlacer(scale, o.actor_skeleton)
     if info is None:  # the worker's model: ready once loaded
         info = ModelInfo(**reactor.wait_ready())
-    with realtime(o.rt_priority) as rt:  # before the source's and sinks' threads start
-        if rt.get("error"):
-            print(f"reactor: real-time priority {o.rt_priority} refused ({rt['error']}); "
-                  "running at normal priority", file=sys.stderr)
-        report, video_sink = _run_loop(o, clock, robot, reactor, info, estop, retarget, rest, scene, placer)
+    tmp_record = None
+    if o.rrd and not o.record:  # the rerun recording is made from the session's recording
+        import dataclasses
+        import tempfile
+
+        fd, tmp_record = tempfile.mkstemp(suffix=".jsonl", prefix="reactor-session-")
+        os.close(fd)
+        o = dataclasses.replace(o, record=tmp_record)
+    try:
+        report, video_sink = _run_and_write(o, clock, robot, reactor, info, estop, retarget, rest, scene,
+                                            placer)
+    finally:
+        if tmp_record is not None:
+            Path(tmp_record).unlink(missing_ok=True)
+    if tmp_record is not None:
+        report.pop("recording", None)
+    return report, video_sink
+
+
+def _run_and_write(o: SessionOptions, clock, robot, reactor, info, estop: EStop, retarget, rest, scene,
+                   placer) -> tuple[dict, object]:
+    observers = []
+    if o.view:  # its process and feeder thread start here, at normal priority
+        from controller.sinks.view import LiveView
+
+        view = LiveView(o.view, robot.name, retarget.root_scale,
+                        None if o.actor_skeleton is None else o.actor_skeleton.offsets, linger=o.view_linger)
+        observers.append(view)
+        print(f"reactor: live view at {view.url}", file=sys.stderr, flush=True)
+    try:
+        with realtime(o.rt_priority) as rt:  # before the source's and sinks' threads start
+            if rt.get("error"):
+                print(f"reactor: real-time priority {o.rt_priority} refused ({rt['error']}); "
+                      "running at normal priority", file=sys.stderr)
+            report, video_sink = _run_loop(o, clock, robot, reactor, info, estop, retarget, rest, scene,
+                                           placer, observers)
+    finally:
+        # the live view: what it was sent and what it dropped
+        observed = [ob.close() for ob in observers]
+    if observed:
+        report["observers"] = observed
     report["realtime"] = rt
     report["model_stage"] = reactor.close()
     report = {"robot": robot.name, "model": info._asdict(), "sinks_used": list(o.sinks), **report}
@@ -141,17 +179,24 @@ def _run_session(o: SessionOptions, clock, robot, reactor, info, estop: EStop) -
                             o.width, o.height, every=o.video_every, fast=o.video_fast)
         report["video_render_s"] = round(time.perf_counter() - t, 2)
         report["video"] = o.video
+    if o.rrd:
+        from controller.sinks.recorder import read_recording
+        from controller.sinks.rerun import write_rrd
+
+        t = time.perf_counter()
+        report["rrd"] = write_rrd(read_recording(o.record), o.rrd)
+        report["rrd"]["write_s"] = round(time.perf_counter() - t, 2)
     return report, video_sink
 
 
 def _run_loop(o: SessionOptions, clock, robot, reactor, info, estop: EStop, retarget, rest, scene,
-              placer) -> tuple[dict, object]:
+              placer, observers=()) -> tuple[dict, object]:
     """Source, sinks, recorder and the loop, opened and closed around one run."""
     from controller.sinks.recorder import Recorder
     from controller.sources import open_source
 
     source = open_source(o.source, clock, keys=o.keys, loop=o.loop_clip, ros2=o.ros2)
-    sinks, video_sink, observers = [], None, []
+    sinks, video_sink = [], None
     try:
         if "sim" in o.sinks:
             from controller.sinks.sim import SimSink
@@ -197,14 +242,10 @@ def _run_loop(o: SessionOptions, clock, robot, reactor, info, estop: EStop, reta
                 recorder.close({"stopped_by": loop.stopped_by, "commands": loop.commands})
     finally:
         source.close()
-        # the live view: its own metrics (what it showed, what it dropped)
-        observed = [ob.close() for ob in observers if hasattr(ob, "close")]
         for s in sinks:
             bus = getattr(s, "bus", None)
             if bus is not None and not hasattr(s, "link"):
                 bus.close()
-    if observed:
-        report["observers"] = observed
     return report, video_sink
 
 

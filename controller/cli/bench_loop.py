@@ -30,6 +30,7 @@ def register(sub) -> None:
     p.add_argument("--model", help="checkpoint folder (default: the shipped weights)")
     loop_options.add(p, rt_priority=50)
     p.add_argument("--out", help="also write the JSON here")
+    loop_options.add_view(p, linger=False)
     loop_options.add_ros2(p)
     p.set_defaults(func=run)
 
@@ -78,7 +79,7 @@ def run(args) -> int:
     opts = SessionOptions(source=f"udp://127.0.0.1:{port}", robot=args.robot,
                           sinks=tuple(args.sink.split(",")), model=args.model,
                           model_process=args.model_process, rt_priority=args.rt_priority,
-                          max_seconds=seconds + 20.0, ros2=loop_options.ros2_options(args))
+                          max_seconds=seconds + 20.0, ros2=loop_options.ros2_options(args), view=args.view)
     sender = None
 
     import controller.sources.udp as udp_mod
@@ -131,6 +132,8 @@ def run(args) -> int:
                              "(os_max adds native ones); the model worker process (default): its main "
                              "thread and torch's, intra-op threads 1"},
         "hardware": {**hw_before, "load_average_1min_after": round(os.getloadavg()[0], 2)},
+        "sink_reports": report["sinks"],
+        "view": next(iter(report.get("observers", [])), None),
         "stopped_by": report["stopped_by"],
     }
     print(json.dumps(out, indent=1, default=float))

@@ -47,6 +47,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--height", type=int, default=360, help="video height (default: 360)")
     p.add_argument("--every", type=int, default=2, help="render every n-th 30 Hz frame (default: 2, "
                    "a 15 fps video: software rendering dominates the demo's time)")
+    loop_options.add_view(p)
+    loop_options.add_rrd(p)
     p.set_defaults(func=run)
 
 
@@ -82,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
                           fast=not (args.realtime or args.bus),
                           record=str(out.with_suffix(".jsonl")), video=str(out),
                           width=args.width, height=args.height, video_every=args.every,
-                          video_fast=True,
+                          video_fast=True, view=args.view, view_linger=args.view_linger, rrd=args.rrd,
                           actor_skeleton=actor_skeleton(args.clip, keys[0]))
     report, _ = run_session(opts)
     report = {"demo": "reactor demo" + (" --bus" if args.bus else ""), "clip": args.clip, "keys": keys,
@@ -99,5 +101,6 @@ def run(args: argparse.Namespace) -> int:
     print("  stages p50/p99 [ms]: " + ", ".join(f"{k} {v['p50']}/{v['p99']}" for k, v in st.items()))
     print(f"  tracking error RMS {sink['tracking_rms_rad']:.4f} rad, max {sink['tracking_max_rad']:.3f} rad; "
           f"safety {report['safety']}; retarget failures {report['retarget_failures']}")
-    print(f"  wrote {out}, {out.with_suffix('.json')}, {out.with_suffix('.jsonl')} in {report['wall_s']} s")
+    rrd = f", {args.rrd}" if args.rrd else ""
+    print(f"  wrote {out}, {out.with_suffix('.json')}, {out.with_suffix('.jsonl')}{rrd} in {report['wall_s']} s")
     return 0 if report["stopped_by"] == "end of stream" else 1

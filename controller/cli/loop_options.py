@@ -91,3 +91,33 @@ def ros2_options(args):
     return Ros2Options(domain=args.ros2_domain, reliability=args.ros2_reliability,
                        depth=args.ros2_depth, durability=args.ros2_durability,
                        topics=dict(args.ros2_topic), frame_id=args.ros2_frame)
+
+
+def _view_address(text: str) -> str:
+    from controller.errors import ControllerError
+    from controller.sinks.view import parse_address
+
+    try:
+        parse_address(text)
+    except ControllerError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+    return text
+
+
+def add_view(p: argparse.ArgumentParser, linger: bool = True) -> None:
+    """--view [HOST:]PORT (and --view-linger): the live web view."""
+    p.add_argument("--view", type=_view_address, metavar="[HOST:]PORT",
+                   help="serve a live web view on this port (127.0.0.1 unless a HOST is named; "
+                        "0.0.0.0 for every interface): the robot's MuJoCo scene, the actor's and "
+                        "the reactor's skeletons, latency, stage times, safety clamps and the state; "
+                        "it never holds up the loop (a slow browser drops view updates)")
+    if linger:
+        p.add_argument("--view-linger", type=float, default=0.0, metavar="S",
+                       help="keep the view serving the session's final state S seconds after it "
+                            "ends (default: 0)")
+
+
+def add_rrd(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--rrd", metavar="OUT.rrd",
+                   help="also write a rerun recording of the session (open with: rerun OUT.rrd), "
+                        "made from the session recording after the loop")

@@ -58,6 +58,8 @@ def register(subparsers) -> None:
     p.add_argument("--watchdog-ms", type=float, default=200.0,
                    help="stream silence before holding [ms] (default: 200); then blend to rest in 1 s")
     p.add_argument("--report", help="also write the JSON report to this file")
+    loop_options.add_view(p)
+    loop_options.add_rrd(p)
     loop_options.add_ros2(p)
     p.set_defaults(func=run)
 
@@ -73,7 +75,8 @@ def run(args) -> int:
         port=args.port, baud=args.baud, bus_hz=args.bus_hz, takeover=args.takeover, model=args.model,
         seed=args.seed, model_process=args.model_process, ros2=loop_options.ros2_options(args), rt_priority=args.rt_priority, fast=args.fast,
         keys=args.keys, loop_clip=args.loop, max_seconds=args.seconds,
-        record=args.record, video=args.video, keyboard=args.keyboard,
+        record=args.record, video=args.video, keyboard=args.keyboard, view=args.view,
+        view_linger=args.view_linger, rrd=args.rrd,
         safety=SafetyConfig(max_velocity=args.max_velocity, max_acceleration=args.max_acceleration),
         watchdog=WatchdogConfig(timeout=args.watchdog_ms / 1e3))
     report, _ = run_session(opts)

@@ -63,10 +63,13 @@ class Recorder:
         self.write({"kind": "reactor", "t": round(t, 6), "i": index, "pose": _b64(pose)})
 
     def command(self, t: float, index: int | None, q: np.ndarray, root: np.ndarray,
-                latency: float | None, stages: dict[str, float], state: str) -> None:
-        self.write({"kind": "command", "t": round(t, 6), "i": index, "q": _b64(q),
-                    "root": np.round(root, 6).tolist(), "latency": latency, "stages": stages,
-                    "state": state})
+                latency: float | None, stages: dict[str, float], state: str,
+                clamps: dict[str, int] | None = None) -> None:
+        rec = {"kind": "command", "t": round(t, 6), "i": index, "q": _b64(q),
+               "root": np.round(root, 6).tolist(), "latency": latency, "stages": stages, "state": state}
+        if clamps is not None:
+            rec["clamps"] = clamps
+        self.write(rec)
 
     def event(self, t: float, what: str, **info) -> None:
         self.write({"kind": "event", "t": round(t, 6), "what": what, **info})
@@ -113,6 +116,11 @@ class Recording(NamedTuple):
     events: list[dict]
     end: dict | None  # None: the session did not end cleanly
     torn: bool  # the last line was cut short (a crash mid-write)
+    reactor_index: np.ndarray  # (R,) the actor frame each reactor frame answers
+    q_index: np.ndarray  # (N,) the reactor frame each command carries (-1: the watchdog's)
+    stages: list  # (N,) per-command stage times [ms]
+    state: list  # (N,) the watchdog's state at each command
+    clamps: list  # (N,) the safety filter's counters so far ({} in older recordings)
 
 
 def read_recording(path: str | Path) -> Recording:
@@ -123,6 +131,7 @@ def read_recording(path: str | Path) -> Recording:
         raise ControllerError(f"{path}: cannot read the recording ({e})") from None
     header, end, torn = None, None, False
     actor, actor_t, reactor, q, q_t, root, lat, events = [], [], [], [], [], [], [], []
+    reactor_i, q_i, stages, state, clamps = [], [], [], [], []
     for n, raw in enumerate(lines):
         if not raw.strip():
             continue
@@ -141,11 +150,16 @@ def read_recording(path: str | Path) -> Recording:
             actor_t.append(r["t"])
         elif kind == "reactor":
             reactor.append(_unb64(r["pose"], (56, 3)))
+            reactor_i.append(r.get("i", -1))
         elif kind == "command":
             q.append(_unb64(r["q"], (-1,)))
             q_t.append(r["t"])
             root.append(r["root"])
             lat.append(r.get("latency"))
+            q_i.append(-1 if r.get("i") is None else r["i"])
+            stages.append(r.get("stages", {}))
+            state.append(r.get("state", ""))
+            clamps.append(r.get("clamps", {}))
         elif kind == "event":
             events.append(r)
         elif kind == "end":
@@ -156,4 +170,5 @@ def read_recording(path: str | Path) -> Recording:
     return Recording(header, np.array(actor, np.float32).reshape(-1, 56, 3), np.array(actor_t),
                      np.array(reactor, np.float32).reshape(-1, 56, 3),
                      np.array(q, np.float32).reshape(-1, n), np.array(q_t),
-                     np.array(root, float).reshape(-1, 7), lat, events, end, torn)
+                     np.array(root, float).reshape(-1, 7), lat, events, end, torn,
+                     np.array(reactor_i, int), np.array(q_i, int), stages, state, clamps)
