@@ -18,6 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+# the safety filter's counters that are clamps (controller/safety.py)
+CLAMPS = ("limit_clamped", "rate_limited", "nonfinite")
 # watchdog state -> what the operator is shown
 MODES = {"streaming": "running", "resume": "running", "hold": "holding", "rest": "holding"}
 

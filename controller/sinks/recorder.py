@@ -169,6 +169,6 @@ def read_recording(path: str | Path) -> Recording:
     n = len(header.get("joint_names", [])) or (len(q[0]) if q else 0)
     return Recording(header, np.array(actor, np.float32).reshape(-1, 56, 3), np.array(actor_t),
                      np.array(reactor, np.float32).reshape(-1, 56, 3),
-                     np.array(q, np.float32).reshape(-1, n), np.array(q_t),
+                     np.array(q, np.float32).reshape(len(q), n), np.array(q_t),
                      np.array(root, float).reshape(-1, 7), lat, events, end, torn,
                      np.array(reactor_i, int), np.array(q_i, int), stages, state, clamps)

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from controller.errors import ControllerError
-from controller.telemetry import mode_of
+from controller.telemetry import CLAMPS, mode_of
 
 ACTOR_RGB = (60, 110, 230)
 REACTOR_RGB = (220, 60, 50)
@@ -111,9 +111,8 @@ def write_rrd(recording, out: str | Path, every: int = 1) -> dict:
             stream.log("latency/ms", rr.Scalars(float(rec.latency[n]) * 1e3))
         for k, v in rec.stages[n].items():
             stream.log(f"stages/{k}", rr.Scalars(float(v)))
-        for k, v in rec.clamps[n].items():
-            if k != "commands":
-                stream.log(f"safety/{k}", rr.Scalars(float(v)))
+        for k in CLAMPS:
+            stream.log(f"safety/{k}", rr.Scalars(float(rec.clamps[n].get(k, 0))))
         mode = mode_of(rec.state[n], estop_t is not None and t >= estop_t)
         if mode != last_mode:
             stream.log("state", rr.TextLog(f"{mode} (watchdog: {rec.state[n]})",

@@ -23,7 +23,7 @@ from collections import deque
 import numpy as np
 
 from controller.errors import ControllerError
-from controller.telemetry import Telemetry
+from controller.telemetry import CLAMPS, Telemetry
 
 DEFAULT_HOST = "127.0.0.1"
 QUEUE_SIZE = 16  # records waiting for the view process; more are dropped
@@ -31,7 +31,6 @@ SCENE_HZ = 30.0
 PLOT_HZ = 4.0
 HISTORY = 600  # plotted records (20 s at 30 Hz)
 STAGES = ("receive", "model", "retarget", "safety", "sinks", "observe", "tick")
-CLAMPS = ("limit_clamped", "rate_limited", "nonfinite")
 _TIME_X = {"x": {"time": False}}  # session seconds, not dates
 
 
