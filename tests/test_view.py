@@ -103,6 +103,9 @@ CHECKBOX = ("document.getElementById([...document.querySelectorAll('label')]"
             ".find(l => l.innerText.trim() == 'show robot').htmlFor)")
 
 
+COMMANDS = "Number((document.body.innerText.match(/commands (\\d+)/) || [0, 0])[1])"
+
+
 def wait_for(c, js: str, p, timeout: float = 180.0) -> None:
     end = time.monotonic() + timeout
     while not c.evaluate(js):
@@ -128,7 +131,7 @@ def test_the_page_shows_the_running_session_in_headless_chromium(tmp_path):
     url = f"http://127.0.0.1:{port}"
     try:
         wait_http(url, timeout=180)
-        with Chromium(960, 600, timeout=120) as c:
+        with Chromium(800, 500, timeout=120) as c:
             c.open(url)
             wait_for(c, "document.body.innerText.includes('commands')", p)
             assert c.evaluate("document.body.innerText.includes('RUNNING') || "
@@ -144,7 +147,11 @@ def test_the_page_shows_the_running_session_in_headless_chromium(tmp_path):
             hidden = c.screenshot()
             c.evaluate(f"{CHECKBOX}.click()")
             wait_for(c, f"{CHECKBOX}.checked", p)
-            time.sleep(4.0)
+            # then let the session run on: more commands (the actor moves with every frame; a
+            # loaded machine may give few a second)
+            shown = int(c.evaluate(COMMANDS))
+            wait_for(c, f"{COMMANDS} >= {shown + 5}", p, timeout=300)
+            time.sleep(2.0)
             b = c.screenshot()
             b.save(tmp_path / "view_b.png")
     finally:

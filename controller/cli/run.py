@@ -10,6 +10,10 @@ exits with an error (status 2). E-stop: SIGUSR1, the key 'e' or space (with --ke
 e-stop packet on the stream: the loop holds, turns torque off and exits (status 3).
 Ctrl-C and SIGTERM (a service manager's stop) stop cleanly: hold, torque off, status 0.
 Prints the session report as JSON at the end.
+
+Watch it live with --view [HOST:]PORT (a web page; 127.0.0.1 unless a host is named),
+keep a rerun recording with --rrd, and speak ROS 2 with --sink ros2 (JointState and TF
+out) or --source ros2:/TOPIC (the actor from TF), without rclpy.
 """
 
 from __future__ import annotations

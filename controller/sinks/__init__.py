@@ -8,6 +8,11 @@ A sink takes loop-rate commands and runs at its own rate:
     sink.torque_off(now)                                # e-stop
     metrics = sink.close()
     sink.fault                                          # None, or why the sink stopped
+    sink.observe(rec)                                   # optional: each command's Telemetry
+                                                        # (controller/telemetry.py; ROS 2)
+
+Beside the sinks, observers get the same records without commanding anything: the live
+view (view.py). rerun.py writes a recording for rerun from a session recording.
 """
 
 from controller.sinks.recorder import Recorder, Recording, read_recording

@@ -2,7 +2,8 @@
 
 Kinds: "header" (robot, joint names, fps, source, model), "actor" (a frame in, with its
 arrival time), "reactor" (a generated frame), "command" (the safe joint command sent, root
-pose, latency and per-stage timings), "event" (watchdog, e-stop, errors, source problems)
+pose, latency, per-stage timings, the watchdog's state and the safety filter's counters
+so far), "event" (watchdog, e-stop, errors, source problems)
 and "end" (final counters). Arrays are base64 float32. Every record is one write() to the
 file (unbuffered), so a killed process loses nothing written; os.fsync runs at least once
 a second, so a power cut loses at most the last second. A torn last line is skipped when
