@@ -81,7 +81,7 @@ def test_a_session_with_rrd_writes_what_it_recorded(session):
     lat = [c["Scalars:scalars"][0] for _, c in sorted(rrd["/latency/ms"])]
     np.testing.assert_allclose(lat, [v * 1e3 for v in rec.latency if v is not None], rtol=1e-6)
     assert len(rrd["/stages/safety"]) == n and len(rrd["/safety/rate_limited"]) == n
-    assert sorted(rrd["/safety/rate_limited"])[-1][1]["Scalars:scalars"][0] == rep["safety"]["rate_limited"]
+    assert sorted(rrd["/safety/rate_limited"])[-1][1]["Scalars:scalars"][0] == rep["safety"].get("rate_limited", 0)
     # skeletons: the actor at every command, the reactor where a command carried one
     assert len(rrd["/world/actor"]) == n
     assert len(rrd["/world/reactor"]) == int((rec.q_index >= 0).sum())
