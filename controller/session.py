@@ -19,6 +19,7 @@ from controller.estop import EStop
 from controller.loop import LoopConfig, ReactionLoop, wall_clock_stamp
 from controller.realtime import realtime
 from controller.safety import SafetyConfig, SafetyFilter
+from controller.stops import exit_status
 from controller.watchdog import Watchdog, WatchdogConfig
 
 SINKS = ("sim", "dynamixel", "virtual", "ros2")
@@ -59,6 +60,7 @@ class SessionOptions:
     view: str | None = None  # [HOST:]PORT of the live web view (controller/sinks/view.py)
     view_linger: float = 0.0  # keep serving the final state this long after the loop [s]
     rrd: str | None = None  # write a rerun recording here after the loop (controller/sinks/rerun.py)
+    on_loop: object = None  # called with the ReactionLoop just before it runs (the soak injects faults)
 
 
 def run_session(o: SessionOptions) -> tuple[dict, object]:
@@ -196,6 +198,12 @@ def _run_loop(o: SessionOptions, clock, robot, reactor, info, estop: EStop, reta
     from controller.sources import open_source
 
     source = open_source(o.source, clock, keys=o.keys, loop=o.loop_clip, ros2=o.ros2)
+    frames = len(getattr(source, "actor", ()))
+    if hasattr(source, "actor") and not o.loop_clip and frames <= info.lag:
+        source.close()
+        raise ControllerError(f"{o.source}: {frames} frame(s); the model answers actor frame k once frame "
+                              f"k + {info.lag} has arrived, so no frame of this clip would be answered: a "
+                              f"clip needs at least {info.lag + 1} frames (or --loop)")
     sinks, video_sink = [], None
     try:
         if "sim" in o.sinks:
@@ -206,14 +214,19 @@ def _run_loop(o: SessionOptions, clock, robot, reactor, info, estop: EStop, reta
         if "virtual" in o.sinks:
             from controller.sinks.bus import VirtualRig
 
-            rig = VirtualRig(scene, robot.servos, rate_hz=o.bus_hz, baud=o.baud)
+            rig = VirtualRig(scene, robot.servos, rate_hz=o.bus_hz, baud=o.baud, safety=o.safety)
             sinks.append(rig)
             video_sink = video_sink or rig
         if "dynamixel" in o.sinks:
-            from controller.bus import DynamixelBus
-            from controller.sinks.bus import BusSink
+            from controller.bus import DynamixelBus, calibration
+            from controller.sinks.bus import BusSink, bus_caps
 
-            bus = DynamixelBus(o.port, o.baud, robot.servos, latency_ms=1.0).open()
+            table = robot.servos
+            offsets = calibration.load(robot.name)  # measured by `reactor bus calibrate`, if it was
+            if offsets is not None:
+                table = calibration.apply(table, offsets, str(calibration.calibration_path(robot.name)))
+                print(f"reactor: zero offsets from {calibration.calibration_path(robot.name)}", file=sys.stderr)
+            bus = DynamixelBus(o.port, o.baud, table, latency_ms=1.0, **bus_caps(o.safety, o.bus_hz)).open()
             sinks.append(BusSink(bus, rate_hz=o.bus_hz, takeover=o.takeover))
         if "ros2" in o.sinks:
             from controller.sinks.ros2 import Ros2Sink
@@ -233,11 +246,14 @@ def _run_loop(o: SessionOptions, clock, robot, reactor, info, estop: EStop, reta
                             Watchdog(rest.q, o.watchdog), clock, rest, estop=estop,
                             recorder=recorder, placer=placer, observers=observers,
                             config=LoopConfig(max_seconds=o.max_seconds, freeze_gc=o.freeze_gc))
+        if o.on_loop is not None:
+            o.on_loop(loop)
         try:
             report = loop.run()
         finally:
             if recorder is not None:
-                recorder.close({"stopped_by": loop.stopped_by, "commands": loop.commands})
+                recorder.close({"stopped_by": loop.stopped_by, "exit_status": exit_status(loop.stopped_by),
+                                "commands": loop.commands})
     finally:
         source.close()
         for s in sinks:

@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from marrs.skeleton import JOINT_NAMES, N_JOINTS, N_ROWS, PARENTS, Skeleton
+from marrs.skeleton import JOINT_NAMES, MAX_ROTATION, N_JOINTS, N_ROWS, PARENTS, Skeleton
+from marrs.skeleton import MAX_ROOT_DISTANCE as MAX_DISTANCE  # the limits every command checks
 from retarget.errors import RetargetError
 
-MAX_ROTATION = 2.0 * np.pi + 1e-3  # [rad] an axis-angle vector longer than a full turn
-MAX_DISTANCE = 100.0  # [m] of the pelvis from the world origin
 MIN_PELVIS_HEIGHT = -1.0  # [m] below the ground (y up)
 BONE_TOLERANCE = 0.25  # relative bone-length mismatch allowed for joint positions
 

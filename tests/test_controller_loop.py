@@ -228,14 +228,14 @@ def test_rest_is_reached_during_a_stall(model):
     rest = rest_frame(robot)
     with tempfile.TemporaryDirectory() as d:
         rec = Recorder(f"{d}/r.jsonl", {"robot": "op3", "joint_names": list(robot.joint_names)})
-        loop = ReactionLoop(StallingSource(actor[:80], clock, t0=1.0, t1=9.0), ReactorStage(model, untrained=True),
+        loop = ReactionLoop(StallingSource(actor[:100], clock, t0=1.0, t1=9.0), ReactorStage(model, untrained=True),
                             RetargetStage(robot), [], SafetyFilter(robot.joint_limits, 1 / 30),
                             Watchdog(rest.q), clock, rest, recorder=rec)
         loop.run()
         rec.close()
         r = read_recording(f"{d}/r.jsonl")
     t = r.q_t
-    stall = (t > 1.0 + 0.2 + 1.0 + 0.3)  # after the timeout, the 1 s blend and the filter's catch-up
+    stall = (t > 1.0 + 0.2 + 0.3 + 1.0 + 0.3)  # after the timeout, the hold, the 1 s blend, the filter's catch-up
     assert stall.any()
     assert np.allclose(r.q[stall], np.clip(rest.q, *robot.joint_limits.T), atol=0.03)
 
@@ -276,7 +276,8 @@ def test_estop_by_stream_command_holds_and_turns_torque_off(model):
     th.join()
     assert rep["stopped_by"] == "estop: stream command"
     assert sink.limp  # torque off: the actuators follow the joints
-    assert any(e["what"] == "estop" for e in rep["events"]) and rep["frames_in"] >= 25
+    assert [(e["kind"], e["reason"]) for e in rep["events"] if e["what"] == "stop"] == [("estop", "stream command")]
+    assert rep["frames_in"] >= 25 and rep["exit_status"] == 3
 
 
 def test_estop_by_signal(model, clip):
@@ -286,7 +287,7 @@ def test_estop_by_signal(model, clip):
     timer.start()
     rep, sink = run_session(options(clip, model, max_seconds=20))
     timer.cancel()
-    assert rep["stopped_by"] == "estop: signal SIGUSR1" and sink.limp
+    assert rep["stopped_by"] == "estop: signal SIGUSR1" and sink.limp and rep["exit_status"] == 3
 
 
 def test_sigterm_stops_reactor_run_cleanly_with_torque_off(tmp_path, clip):
@@ -306,9 +307,9 @@ def test_sigterm_stops_reactor_run_cleanly_with_torque_off(tmp_path, clip):
     out, err = p.communicate(timeout=60)
     assert p.returncode == 0, err[-2000:]
     rep = json.loads(report.read_text())
-    assert rep["stopped_by"] == "estop: signal SIGTERM"
-    # the e-stop event is logged after every sink's torque_off
-    assert [e["reason"] for e in rep["events"] if e["what"] == "estop"] == ["signal SIGTERM"]
+    assert rep["stopped_by"] == "signal SIGTERM" and rep["exit_status"] == 0
+    # the stop event is logged after every sink's torque_off
+    assert [e["reason"] for e in rep["events"] if e["what"] == "stop"] == ["signal SIGTERM"]
 
 
 class ProbeSink:
