@@ -76,7 +76,8 @@ def rerun_viewer(out: Path, rec: Path, tmp: Path, seconds: float) -> None:
     rerun = Path(sys.executable).with_name("rerun")
     p = subprocess.Popen([str(rerun), "--web-viewer", "--bind", "127.0.0.1", "--web-viewer-port", str(web),
                           "--port", str(grpc), "--renderer", "webgl", str(rrd)],
-                         env={**os.environ, "BROWSER": "true"}, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                         env={**os.environ, "BROWSER": "true"}, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                         start_new_session=True)  # `rerun` runs the viewer binary as a child: stop both
     try:
         wait_http(f"http://127.0.0.1:{web}", timeout=120)
         with Chromium(1400, 800, timeout=120) as c:
@@ -84,7 +85,7 @@ def rerun_viewer(out: Path, rec: Path, tmp: Path, seconds: float) -> None:
             time.sleep(seconds)
             c.screenshot().save(out)
     finally:
-        p.terminate()
+        os.killpg(p.pid, signal.SIGTERM)
         p.wait(30)
     print(f"wrote {out}")
 
