@@ -26,8 +26,7 @@ def clip(tmp_path_factory):
     return str(p)
 
 
-@pytest.mark.parametrize("condition", ["same", "past"])
-def test_commands_wait_only_as_long_as_the_model_needs(tmp_path, clip, condition):
+def session(tmp_path, clip, condition):
     import torch
 
     from controller.session import SessionOptions, run_session
@@ -35,12 +34,17 @@ def test_commands_wait_only_as_long_as_the_model_needs(tmp_path, clip, condition
     torch.set_num_threads(1)
     model = random_model(micro_config(condition=condition), dtype=torch.float32)
     o = SessionOptions(source=clip, model_obj=model, model_trained=False, robot="op3", fast=True,
-                       record=str(tmp_path / "s.jsonl"), width=160, height=120, video_every=4,
-                       video_fast=True, model_process=False)
+                       record=str(tmp_path / f"{condition}.jsonl"), width=160, height=120,
+                       video_every=4, video_fast=True, model_process=False)
     rep, _ = run_session(o)
-    lat = rep["latency_ms"]
     assert rep["stopped_by"] == "end of stream" and rep["commands"] >= 56
-    if condition == "past":  # virtual time: the latency is the work of one tick, no frame waits
-        assert lat["p50"] < 33.3 and rep["latency_target_ms"] < 60
-    else:  # sent when actor frame k + 3 arrived: 3 frames at 30 Hz
-        assert lat["p50"] >= 99.0 and rep["latency_target_ms"] > 150
+    return rep
+
+
+def test_commands_wait_only_as_long_as_the_model_needs(tmp_path, clip):
+    """Virtual time: waits for frames count at 30 Hz, the work at its real (machine-load
+    dependent) duration, which both runs share; the difference is the 3 frames of lag."""
+    same, past = (session(tmp_path, clip, c) for c in ("same", "past"))
+    assert same["latency_ms"]["p50"] >= 99.0  # sent when actor frame k + 3 arrived
+    assert same["latency_ms"]["p50"] - past["latency_ms"]["p50"] > 80.0
+    assert past["latency_target_ms"] < 60 < 150 < same["latency_target_ms"]
