@@ -113,5 +113,7 @@ def run_loop_bench(options: SessionOptions, minutes: float) -> dict:
                     "torch_threads": stage.get("torch_threads", 1),
                     "names": THREAD_NAMES},
         "hardware": {**hw_before, "load_average_1min_after": round(os.getloadavg()[0], 2)},
+        "sink_reports": report["sinks"],
+        "view": next(iter(report.get("observers", [])), None),
         "stopped_by": report["stopped_by"],
     }

@@ -15,7 +15,7 @@ from collections import defaultdict
 
 import numpy as np
 
-STAGES = ("receive", "model", "retarget", "safety", "sinks", "sinks_idle", "record", "tick")
+STAGES = ("receive", "model", "retarget", "safety", "sinks", "sinks_idle", "record", "observe", "tick")
 MAX_LISTED_MISSES = 50
 
 

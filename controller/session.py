@@ -7,10 +7,12 @@ process does without it; controller.model_stage imports it only where a model ru
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -35,7 +37,7 @@ from retarget.robots import load_robot
 from sim import render
 from sim.scene import build_scene
 
-SINKS = ("sim", "dynamixel", "virtual")
+SINKS = ("sim", "dynamixel", "virtual", "ros2")
 
 
 @dataclass
@@ -66,6 +68,10 @@ class SessionOptions:
     watchdog: WatchdogConfig = field(default_factory=WatchdogConfig)
     model_process: bool = True  # the model in a worker process (False: inside the loop's process)
     rt_priority: int = 0  # SCHED_FIFO priority of the loop's threads (the worker's is one less); 0 = off
+    ros2: object = None  # controller.ros2.Ros2Options for --sink ros2 and a ros2: source (None: defaults)
+    view: str | None = None  # [HOST:]PORT of the live web view (controller/sinks/view.py)
+    view_linger: float = 0.0  # keep serving the final state this long after the loop [s]
+    rrd: str | None = None  # write a rerun recording here after the loop (controller/sinks/rerun.py)
     on_loop: object = None  # called with the ReactionLoop just before it runs (the soak injects faults)
 
 
@@ -121,12 +127,47 @@ def _run_session(o: SessionOptions, source, clock, robot, reactor: ModelStage, i
     placer = ActorPlacer(scale, o.actor_skeleton)
     if info is None:  # the worker's model: ready once loaded
         info = ModelInfo(**reactor.wait_ready())
-    with realtime(o.rt_priority) as rt:  # before the source's and sinks' threads start
-        if rt.get("error"):
-            print(f"reactor: real-time priority {o.rt_priority} refused ({rt['error']}); "
-                  "running at normal priority", file=sys.stderr)
-        report, video_sink = _run_loop(o, source, clock, robot, reactor, info, estop, retarget, rest, scene,
-                                       placer)
+    tmp_record = None
+    if o.rrd and not o.record:  # the rerun recording is made from the session's recording
+        import dataclasses
+        import tempfile
+
+        fd, tmp_record = tempfile.mkstemp(suffix=".jsonl", prefix="reactor-session-")
+        os.close(fd)
+        o = dataclasses.replace(o, record=tmp_record)
+    try:
+        report, video_sink = _run_and_write(o, source, clock, robot, reactor, info, estop, retarget, rest, scene,
+                                            placer)
+    finally:
+        if tmp_record is not None:
+            Path(tmp_record).unlink(missing_ok=True)
+    if tmp_record is not None:
+        report.pop("recording", None)
+    return report, video_sink
+
+
+def _run_and_write(o: SessionOptions, source, clock, robot, reactor, info, estop: EStop, retarget, rest, scene,
+                   placer) -> tuple[dict, object]:
+    observers = []
+    if o.view:  # its process and feeder thread start here, at normal priority
+        from controller.sinks.view import LiveView
+
+        view = LiveView(o.view, robot.name, retarget.root_scale,
+                        None if o.actor_skeleton is None else o.actor_skeleton.offsets, linger=o.view_linger)
+        observers.append(view)
+        print(f"reactor: live view at {view.url}", file=sys.stderr, flush=True)
+    try:
+        with realtime(o.rt_priority) as rt:  # before the source's and sinks' threads start
+            if rt.get("error"):
+                print(f"reactor: real-time priority {o.rt_priority} refused ({rt['error']}); "
+                      "running at normal priority", file=sys.stderr)
+            report, video_sink = _run_loop(o, source, clock, robot, reactor, info, estop, retarget, rest,
+                                           scene, placer, observers)
+    finally:
+        # the live view: what it was sent and what it dropped
+        observed = [ob.close() for ob in observers]
+    if observed:
+        report["observers"] = observed
     report["realtime"] = rt
     report["model_stage"] = reactor.close()
     report = {"robot": robot.name, "model": info._asdict(), "sinks_used": list(o.sinks), **report}
@@ -138,13 +179,21 @@ def _run_session(o: SessionOptions, source, clock, robot, reactor: ModelStage, i
                             o.width, o.height, every=o.video_every, fast=o.video_fast)
         report["video_render_s"] = round(time.perf_counter() - t, 2)
         report["video"] = o.video
+    if o.rrd:
+        from controller.sinks.recorder import read_recording
+        from controller.sinks.rerun import write_rrd
+
+        t = time.perf_counter()
+        report["rrd"] = write_rrd(read_recording(o.record), o.rrd)
+        report["rrd"]["write_s"] = round(time.perf_counter() - t, 2)
     return report, video_sink
 
 
 def _run_loop(o: SessionOptions, open_given, clock, robot, reactor, info, estop: EStop, retarget, rest, scene,
-              placer) -> tuple[dict, object]:
+              placer, observers=()) -> tuple[dict, object]:
     """Source, sinks, recorder and the loop, opened and closed around one run."""
-    source = open_given(clock) if open_given else open_source(o.source, clock, keys=o.keys, loop=o.loop_clip)
+    source = (open_given(clock) if open_given
+              else open_source(o.source, clock, keys=o.keys, loop=o.loop_clip, ros2=o.ros2))
     if isinstance(source, FileSource) and not o.loop_clip and len(source.actor) <= info.lag:
         source.close()
         raise ControllerError(f"{o.source}: {len(source.actor)} frame(s); the model answers actor frame k once "
@@ -168,6 +217,10 @@ def _run_loop(o: SessionOptions, open_given, clock, robot, reactor, info, estop:
                 print(f"reactor: zero offsets from {calibration.calibration_path(robot.name)}", file=sys.stderr)
             bus = DynamixelBus(o.port, o.baud, table, latency_ms=1.0, **bus_caps(o.safety, o.bus_hz)).open()
             sinks.append(BusSink(bus, rate_hz=o.bus_hz, takeover=o.takeover))
+        if "ros2" in o.sinks:
+            from controller.sinks.ros2 import Ros2Sink
+
+            sinks.append(Ros2Sink(robot.joint_names, o.ros2, skeleton=o.actor_skeleton))
         if o.keyboard:
             estop.watch_keys()
         recorder = None
@@ -180,7 +233,7 @@ def _run_loop(o: SessionOptions, open_given, clock, robot, reactor, info, estop:
         loop = ReactionLoop(source, reactor, retarget, sinks,
                             SafetyFilter(robot.joint_limits, 1.0 / 30.0, o.safety),
                             Watchdog(rest.q, o.watchdog), clock, rest, estop=estop,
-                            recorder=recorder, placer=placer,
+                            recorder=recorder, placer=placer, observers=observers,
                             config=LoopConfig(max_seconds=o.max_seconds))
         if o.on_loop is not None:
             o.on_loop(loop)

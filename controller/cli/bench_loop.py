@@ -28,6 +28,8 @@ def register(sub) -> None:
     p.add_argument("--model", help="checkpoint folder (default: the shipped weights)")
     loop_options.add(p, rt_priority=50)
     p.add_argument("--out", help="also write the JSON here")
+    loop_options.add_view(p, linger=False)
+    loop_options.add_ros2(p)
     p.set_defaults(func=run)
 
 
@@ -37,6 +39,7 @@ def run(args) -> int:
     from controller.session import SessionOptions
 
     opts = SessionOptions(source="udp://", robot=args.robot, sinks=tuple(args.sink.split(",")),
-                          model=args.model, model_process=args.model_process, rt_priority=args.rt_priority)
+                          model=args.model, model_process=args.model_process, rt_priority=args.rt_priority,
+                          ros2=loop_options.ros2_options(args), view=args.view)
     print_json(run_loop_bench(opts, args.minutes), args.out)
     return 0

@@ -46,6 +46,7 @@ class BusSink:
         self._prev_goal: np.ndarray | None = None
         self._target: np.ndarray | None = None  # the latest safe command [rad]
         self.cycle_ms: list[float] = []
+        self._measured: np.ndarray | None = None  # the servos' positions at the last fresh read
 
     def start(self, q_rest, root_pos, root_quat, now: float) -> np.ndarray:
         self.bus.check_models()
@@ -86,6 +87,8 @@ class BusSink:
                 self._n += 1
             limiter = getattr(self.bus, "limiter", None)  # the goal the driver actually sent
             self._prev_goal = goal if limiter is None else limiter.last
+            if state.fresh:
+                self._measured = np.asarray(state.position, float)
             self.cycles += 1
             if self.on_cycle is not None:
                 self.on_cycle(self)
@@ -97,6 +100,10 @@ class BusSink:
 
     def idle(self, now: float) -> None:
         pass  # the bus thread keeps its own time
+
+    def measured_q(self) -> np.ndarray | None:
+        """The servos' positions at the last fresh read [rad] (None before one)."""
+        return self._measured
 
     def torque_off(self, now: float) -> None:
         self._stop.set()
@@ -199,6 +206,9 @@ class VirtualRig:
 
     def idle(self, now):
         pass  # the bus thread steps the physics
+
+    def measured_q(self):
+        return self.sink.measured_q()
 
     def torque_off(self, now):
         self.sink.torque_off(now)
