@@ -135,11 +135,13 @@ def test_sim_and_mocked_bus_together(monkeypatch, model, clip):
     bus = made[0]
     assert rep["stopped_by"] == "end of stream" and len(bus.goals) > 100
     g, t = np.array(bus.goals), np.array(bus.times)
-    # The goals never move faster than the safety cap (4 rad/s): per bus cycle at most 4 rad/s
-    # times the time since the cycle before (or the one before that, should the thread have
-    # stalled between sampling and sending), and never less than one 30 Hz command's step.
+    # (should the thread have stalled between sampling and sending: the interval before)
+    # The sink hands the driver the latest safe command (the driver's own wall-clock caps are
+    # tested at the wire: tests/test_bus_rate.py); the commands that arrived between two
+    # cycles move at most 4 rad/s over the time they span: the interval plus the one frame
+    # the first of them may carry from before it.
     dt = np.diff(t)
-    allowed = 4.0 * np.maximum(np.maximum(dt, np.concatenate([[0.0], dt[:-1]])), 1.0 / 30)
+    allowed = 4.0 * (np.maximum(dt, np.concatenate([[0.0], dt[:-1]])) + 1.0 / 30)
     assert (np.abs(np.diff(g, axis=0)).max(1) <= allowed + 1e-6).all()
     assert rep["sinks"][1]["cycles"] == len(bus.goals)
 
