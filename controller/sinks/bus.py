@@ -42,6 +42,7 @@ class BusSink:
         self._prev_goal: np.ndarray | None = None
         self._target: np.ndarray | None = None  # the latest safe command [rad]
         self.cycle_ms: list[float] = []
+        self._measured: np.ndarray | None = None  # the servos' positions at the last fresh read
 
     def start(self, q_rest, root_pos, root_quat, now: float) -> np.ndarray:
         self.bus.check_models()
@@ -82,6 +83,8 @@ class BusSink:
                 self._n += 1
             limiter = getattr(self.bus, "limiter", None)  # the goal the driver actually sent
             self._prev_goal = goal if limiter is None else limiter.last
+            if state.fresh:
+                self._measured = np.asarray(state.position, float)
             self.cycles += 1
             if self.on_cycle is not None:
                 self.on_cycle(self)
@@ -90,6 +93,10 @@ class BusSink:
                 self.late_cycles += 1
                 next_t = t1 + self.period
             self._stop.wait(max(0.0, next_t - time.perf_counter()))
+
+    def measured_q(self) -> np.ndarray | None:
+        """The servos' positions at the last fresh read [rad] (None before one)."""
+        return self._measured
 
     def torque_off(self, now: float) -> None:
         self._stop.set()
@@ -191,6 +198,9 @@ class VirtualRig:
                 self.physics.set_mocap(*self.scene.actor_mocap(actor))
             self.frames_qpos.append(self.physics.qpos())
         self.frames_actor.append(None if actor is None else np.asarray(actor))
+
+    def measured_q(self):
+        return self.sink.measured_q()
 
     def torque_off(self, now):
         self.sink.torque_off(now)
