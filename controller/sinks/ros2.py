@@ -24,6 +24,7 @@ from controller.telemetry import Telemetry
 
 class Ros2Sink:
     name = "ros2"
+    measured = False  # a controller.stages.Sink that publishes; it measures nothing
 
     def __init__(self, joint_names, options: Ros2Options | None = None, skeleton=None):
         from cyclonedds.pub import DataWriter
@@ -65,6 +66,9 @@ class Ros2Sink:
                 self.dropped += 1
             self._slot = rec
             self._cond.notify()
+
+    def idle(self, now: float) -> None:
+        pass  # its thread publishes what the observers hand it
 
     def torque_off(self, now: float) -> None:
         pass
