@@ -28,6 +28,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--subjects", type=int, default=40,
                    help="performers, split half train / half test (default: 40)")
     s.add_argument("--workers", type=int, default=None, help="processes (default: one per core)")
+    s.add_argument("--sessions", type=int, default=0, metavar="N",
+                   help="also write N sessions per split: 1-5 min actor/reactor streams of idling, "
+                        "approaches and retreats, all 12 interactions in random order and aborted "
+                        "starts, to OUT/sessions.train.h5 and OUT/sessions.test.h5 (segment "
+                        "annotations as dataset attributes and in OUT/sessions.json; default: 0)")
+    s.add_argument("--session-splits", default="train,test",
+                   help="the splits to write sessions for (default: train,test)")
+    s.add_argument("--no-clips", action="store_true",
+                   help="write only the sessions (beside clips already in OUT)")
     s.set_defaults(func=_synth)
 
     i = ds.add_parser("info", help="clips per class and split, lengths and sanity figures",
@@ -58,12 +67,27 @@ def _synth(args: argparse.Namespace) -> int:
     for name in ("train", "test", "subjects"):
         if getattr(args, name) < (2 if name == "subjects" else 1):
             raise SystemExit(f"reactor dataset synth: --{name} must be positive")
-    t0 = time.perf_counter()
-    m = synthesize(args.out, train=args.train, test=args.test, seed=args.seed,
-                   subjects=args.subjects, workers=args.workers)
-    wall = time.perf_counter() - t0
-    print(f"wrote {args.train} train + {args.test} test clips of {len(m['classes'])} classes "
-          f"to {args.out} in {wall:.1f} s")
+    if args.sessions < 0 or (args.no_clips and args.sessions < 1):
+        raise SystemExit("reactor dataset synth: --sessions must be positive (and given with --no-clips)")
+    if not args.no_clips:
+        t0 = time.perf_counter()
+        m = synthesize(args.out, train=args.train, test=args.test, seed=args.seed,
+                       subjects=args.subjects, workers=args.workers)
+        print(f"wrote {args.train} train + {args.test} test clips of {len(m['classes'])} classes "
+              f"to {args.out} in {time.perf_counter() - t0:.1f} s")
+    if args.sessions:
+        from marrs.synth.sessions import synthesize_sessions
+
+        t0 = time.perf_counter()
+        splits = tuple(x.strip() for x in args.session_splits.split(",") if x.strip())
+        if not splits or not set(splits) <= {"train", "test"}:
+            raise SystemExit(f"reactor dataset synth: --session-splits {args.session_splits!r}: "
+                             f"give train, test or both")
+        m = synthesize_sessions(args.out, args.sessions, seed=args.seed, subjects=args.subjects,
+                                workers=args.workers, splits=splits)
+        minutes = ", ".join(f"{s} {f['minutes']:.1f} min" for s, f in m["files"].items())
+        print(f"wrote {args.sessions} sessions per split ({minutes}) to {args.out} "
+              f"in {time.perf_counter() - t0:.1f} s")
     return 0
 
 

@@ -15,6 +15,7 @@ import json
 from pathlib import Path
 
 DEFAULT_DATA = "build/synth/xsub.train.h5"
+DEFAULT_SESSIONS = "build/synth/sessions.test.h5"
 REFERENCE_ROWS = ("real", "nn", "mirror")
 
 
@@ -57,6 +58,21 @@ def register(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--limit", type=int, default=None, help="only the first LIMIT clips per split")
     t.add_argument("--threads", type=int, default=None, help="torch threads")
     t.set_defaults(func=run_train)
+    se = st.add_parser("sessions", help="stream the model through whole test sessions and judge it",
+                       description="The session benchmark: the model streams through every session of "
+                                   "FILE frame by frame as the controller feeds it (re-anchoring on) and is "
+                                   "judged per interaction (class check), on false reactions while the actor "
+                                   "idles, reaction onset, root drift, token-boundary steps and jerk, and "
+                                   "re-anchorings (docs/results.md). Writes OUT.json.")
+    se.add_argument("--data", default=DEFAULT_SESSIONS,
+                    help=f"sessions file (default: {DEFAULT_SESSIONS}; `reactor dataset synth --sessions N`)")
+    se.add_argument("--model", default=None, help="causal MARRS checkpoint folder (default: marrs/weights/nano)")
+    se.add_argument("--limit", type=int, default=None, help="only the first LIMIT sessions")
+    se.add_argument("--seed", type=int, default=0, help="sampling seed (session k uses seed + k)")
+    se.add_argument("--threads", type=int, default=None, help="torch threads")
+    se.add_argument("--save", default=None, help="also write the streamed sessions to this .h5 (to look at)")
+    se.add_argument("--out", default="build/eval/sessions", help="output stem: OUT.json (default: build/eval/sessions)")
+    se.set_defaults(func=run_sessions)
     mg = st.add_parser("merge", help="one table from several `reactor eval` JSON files (same protocol)",
                        description="Rows evaluated in separate runs see the same draws when protocol, data "
                                    "and evaluator match (draws depend on the seed, split and repeat only); "
@@ -99,6 +115,32 @@ def _write(results: dict, out: Path, plots: str | None) -> None:
         for f in result_plots(results, plots):
             print(f"wrote {f}")
     print(f"wrote {out.with_suffix('.md')} and {out.with_suffix('.json')}")
+
+
+def run_sessions(args: argparse.Namespace) -> int:
+    _threads(args.threads)
+    from marrs.eval import sessions
+    from marrs.eval.errors import EvalError
+    from marrs.model import checkpoint
+    from marrs.synth.sessions import session_keys
+
+    if args.limit is not None and args.limit < 1:
+        raise EvalError(f"--limit {args.limit}: must be at least 1")
+    session_keys(args.data)  # a file without sessions fails here, before the model loads
+    from controller.reactor import SHIPPED
+
+    path = args.model or str(SHIPPED)
+    model, _ = checkpoint.load(path)
+    if not model.cfg.generator.causal:
+        raise EvalError(f"--model {path}: an offline model cannot stream; give a causal one")
+    res = sessions.run(model, args.data, args.limit, args.seed, save=args.save)
+    res["model"] = path
+    out = Path(args.out).with_suffix(".json")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(res, indent=1) + "\n")
+    print(json.dumps(res["summary"], indent=1))
+    print(f"wrote {out}" + (f" and {args.save}" if args.save else ""))
+    return 0
 
 
 def run_merge(args: argparse.Namespace) -> int:

@@ -102,8 +102,10 @@ def read_clips(path: str | Path) -> list[Clip]:
 
 
 def write_clips(path: str | Path, clips: Mapping[str, np.ndarray] | list[Clip],
-                attrs: Mapping[str, str] | None = None) -> Path:
-    """Write clips in the ReGenNet layout; atomically (a temp file renamed into place)."""
+                attrs: Mapping[str, str] | None = None,
+                key_attrs: Mapping[str, Mapping[str, str]] | None = None) -> Path:
+    """Write clips in the ReGenNet layout; atomically (a temp file renamed into place).
+    `attrs` go on the file, `key_attrs[key]` on that clip's dataset."""
     path = Path(path)
     items = ((c.key, c.stacked()) for c in clips) if isinstance(clips, list) else clips.items()
     tmp = path.with_name(path.name + ".partial")
@@ -111,7 +113,9 @@ def write_clips(path: str | Path, clips: Mapping[str, np.ndarray] | list[Clip],
     with h5py.File(tmp, "w") as f:
         for key, arr in items:
             arr = validate_clip(np.asarray(arr), str(path), key)
-            f.create_dataset(key, data=arr.astype(np.float32))
+            d = f.create_dataset(key, data=arr.astype(np.float32))
+            for k, v in (key_attrs or {}).get(key, {}).items():
+                d.attrs[k] = v
         for k, v in (attrs or {}).items():
             f.attrs[k] = v
     tmp.replace(path)

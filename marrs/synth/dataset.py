@@ -77,7 +77,7 @@ def synthesize(out: str | Path, train: int = 6000, test: int = 2000, seed: int =
     for split, count, name in (("train", train, TRAIN_NAME), ("test", test, TEST_NAME)):
         jobs = [(seed, split, i, people, split_ids[split]) for i in range(count)]
         clips: dict[str, np.ndarray] = {}
-        with ProcessPoolExecutor(workers) if workers > 1 else _Serial() as pool:
+        with ProcessPoolExecutor(workers) if workers > 1 else Serial() as pool:
             it = pool.map(_one, jobs, chunksize=16)
             for key, arr, meta in tqdm(it, total=count, desc=f"synth {split}", unit="clip",
                                        disable=not progress):
@@ -94,7 +94,7 @@ def synthesize(out: str | Path, train: int = 6000, test: int = 2000, seed: int =
     return manifest
 
 
-class _Serial:
+class Serial:
     def __enter__(self):
         return self
 

@@ -55,11 +55,14 @@ def palm_point(positions: np.ndarray, side: str) -> np.ndarray:
 
 class Person:
     def __init__(self, subject: Subject, frames: int, position, yaw: float,
-                 rng: np.random.Generator):
+                 rng: np.random.Generator, t: np.ndarray | None = None):
+        """`t` [s] replaces the frame times 0, 1/fps, ... (len(t) frames): a session plays
+        a script forward and back by handing it warped times."""
         self.subject = subject
         self.skeleton = subject.skeleton()
         self.rig = Rig(self.skeleton)
-        self.t = times(frames)
+        self.t = times(frames) if t is None else np.asarray(t, dtype=np.float64)
+        frames = len(self.t)
         self.origin = np.array([position[0], 0.0, position[1]], dtype=np.float64)
         self.yaw0 = float(yaw)
         self.c = self.rig.neutral(frames, np.asarray(position, dtype=np.float64), yaw)
@@ -89,7 +92,8 @@ class Person:
         c.spine += sway(t, rng, sub.sway, 3) * np.array([1.0, 1.0, 0.6])
         c.spine[:, 0] += sub.posture
         c.neck += sway(t, rng, sub.sway * 1.5, 3)
-        c.pelvis[:, [0, 2]] += sway(t, rng, 0.01 * self.scale, 2)
+        self.sway_xz = sway(t, rng, 0.01 * self.scale, 2)  # the pelvis's idle drift [m]
+        c.pelvis[:, [0, 2]] += self.sway_xz
         for side in SIDES:
             c.wrist_local[side] += sway(t, rng, 0.02 * self.scale, 3)
 
@@ -195,9 +199,21 @@ class Stage:
         self.A = Person(actor, self.MAX_FRAMES, (0.0, 0.0), yaw_a, rng)
         d = np.array([np.sin(yaw_a + angle), np.cos(yaw_a + angle)]) * distance
         self.R = Person(reactor, self.MAX_FRAMES, (d[0], d[1]), yaw_a + angle + np.pi + facing, rng)
+        self._cast(delay)
+        self.distance = float(distance)
+
+    @classmethod
+    def of(cls, rng: np.random.Generator, A: Person, R: Person, delay: float) -> Stage:
+        """A stage for two people already placed (a session's): same times, any spot."""
+        st = cls.__new__(cls)
+        st.rng, st.A, st.R = rng, A, R
+        st._cast(delay)
+        return st
+
+    def _cast(self, delay: float) -> None:
         self.t = self.A.t
         self.delay = float(delay)  # the reactor's reaction time [s]
-        self.distance = float(distance)
+        self.distance = float(np.linalg.norm(self.R.origin - self.A.origin))
         self._actor: tuple[np.ndarray, np.ndarray] | None = None
 
     def actor(self) -> tuple[np.ndarray, np.ndarray]:
