@@ -118,17 +118,19 @@ def test_interactions_happen_at_varied_distances_and_angles(rec):
     assert np.ptp(bearing) > 30
 
 
+def _moved(p):
+    """How far the right palm or the head is from where it started [m], (T,)."""
+    pts = np.stack([palm_point(p, "right"), p[:, J["head"]]], 1)
+    return np.linalg.norm(pts - pts[:1], axis=-1).max(1)
+
+
 def test_an_aborted_start_is_answered_then_settles(rec):
     a, r = rec.actor_subject.skeleton(), rec.reactor_subject.skeleton()
     pa, pr = forward_kinematics(rec.actor, a).positions, forward_kinematics(rec.reactor, r).positions
     for n in (n for n in rec.segments if n["kind"] == "aborted"):
         s, e = n["start"], n["end"]
 
-        def moved(p):
-            pts = np.stack([palm_point(p[s:e], "right"), p[s:e, J["head"]]], 1)
-            return np.linalg.norm(pts - pts[:1], axis=-1).max(1)
-
-        ma, mr = moved(pa), moved(pr)
+        ma, mr = _moved(pa[s:e]), _moved(pr[s:e])
         assert ma.max() > 0.2, f"{n['action']}: the actor barely starts ({ma.max():.2f} m)"
         assert mr.max() > 0.1, f"{n['action']}: the reactor does not begin to answer ({mr.max():.2f} m)"
         assert int(np.argmax(mr)) > int(np.argmax(ma)), "the reactor turns back before the actor"

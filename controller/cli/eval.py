@@ -71,6 +71,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     se.add_argument("--seed", type=int, default=0, help="sampling seed (session k uses seed + k)")
     se.add_argument("--threads", type=int, default=None, help="torch threads")
     se.add_argument("--save", default=None, help="also write the streamed sessions to this .h5 (to look at)")
+    se.add_argument("--sheet", default=None, metavar="PNG",
+                    help="also render a contact sheet of the first session: one frame per interaction "
+                         "and aborted start and one idle frame; actor blue, generated reactor red, real grey")
     se.add_argument("--out", default="build/eval/sessions", help="output stem: OUT.json (default: build/eval/sessions)")
     se.set_defaults(func=run_sessions)
     mg = st.add_parser("merge", help="one table from several `reactor eval` JSON files (same protocol)",
@@ -133,13 +136,24 @@ def run_sessions(args: argparse.Namespace) -> int:
     model, _ = checkpoint.load(path)
     if not model.cfg.generator.causal:
         raise EvalError(f"--model {path}: an offline model cannot stream; give a causal one")
-    res = sessions.run(model, args.data, args.limit, args.seed, save=args.save)
-    res["model"] = path
     out = Path(args.out).with_suffix(".json")
+    save = args.save or (str(out.with_suffix(".streamed.h5")) if args.sheet else None)
+    res = sessions.run(model, args.data, args.limit, args.seed, save=save)
+    res["model"] = path
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(res, indent=1) + "\n")
     print(json.dumps(res["summary"], indent=1))
-    print(f"wrote {out}" + (f" and {args.save}" if args.save else ""))
+    print(f"wrote {out}" + (f" and {save}" if save else ""))
+    if args.sheet:
+        import imageio.v2 as imageio
+
+        from controller.cli.view import session_sheet
+        from marrs.synth.sessions import iter_sessions
+
+        real = next(iter_sessions(args.data))
+        gen = next(iter_sessions(save))
+        imageio.imwrite(args.sheet, session_sheet(real, gen.reactor))
+        print(f"wrote {args.sheet}")
     return 0
 
 

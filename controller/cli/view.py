@@ -140,3 +140,46 @@ def contact_sheet(path: Path, at: float = 0.55, width: int = 400, height: int = 
     rows = -(-len(cells) // cols)
     cells += [np.zeros_like(cells[0])] * (rows * cols - len(cells))
     return np.concatenate([np.concatenate(cells[r * cols:(r + 1) * cols], 1) for r in range(rows)], 0)
+
+
+REAL_RGBA = (0.55, 0.55, 0.55, 0.45)
+
+
+def session_sheet(rec, generated, width: int = 400, height: int = 300, cols: int = 4):
+    """One frame per interaction and aborted start of a session (the real reactor's
+    furthest move from where the segment began), plus the middle of the longest idle span:
+    actor blue, the generated reactor red, the real reactor grey; (H, W, 3)."""
+    import numpy as np
+    from PIL import Image, ImageDraw
+
+    from marrs.kinematics import forward_kinematics
+    from marrs.synth.session import idle_spans
+    from retarget.frames import positions_to_mujoco
+    from sim.people import ACTOR_RGBA, REACTOR_RGBA, render_people, view_angles
+
+    skr = rec.reactor_subject.skeleton()
+    pa = forward_kinematics(rec.actor, rec.actor_subject.skeleton()).positions
+    pr = forward_kinematics(rec.reactor, skr).positions
+    pg = forward_kinematics(generated, skr).positions
+    moments = []
+    for n in rec.segments:
+        if n["kind"] in ("interaction", "aborted"):
+            s, e = n["start"], n["end"]
+            far = np.linalg.norm(pr[s:e, :22] - pr[s, :22], axis=-1).max(1)
+            moments.append((s + int(np.argmax(far)), f"{n['action']}{' (aborted)' if n['kind'] == 'aborted' else ''}"))
+    spans = idle_spans(rec.segments)
+    if spans:
+        s, e = max(spans, key=lambda x: x[1] - x[0])
+        moments.append(((s + e) // 2, "idle"))
+    cells = []
+    for t, name in moments:
+        people = [(positions_to_mujoco(p[t:t + 1]), rgba) for p, rgba in
+                  ((pa, ACTOR_RGBA), (pr, REAL_RGBA), (pg, REACTOR_RGBA))]
+        az, el = view_angles(people[0][0], people[1][0], "side")
+        img = Image.fromarray(next(render_people(people, width, height, azimuth=az, elevation=el)))
+        ImageDraw.Draw(img).text((8, 6), f"{name}  t={t / 30:.1f} s", fill=(255, 255, 255))
+        cells.append(np.asarray(img))
+    cols = min(cols, len(cells))
+    rows = -(-len(cells) // cols)
+    cells += [np.zeros_like(cells[0])] * (rows * cols - len(cells))
+    return np.concatenate([np.concatenate(cells[r * cols:(r + 1) * cols], 1) for r in range(rows)], 0)
