@@ -193,3 +193,10 @@ def test_the_session_benchmark_streams_the_shipped_model(tmp_path, capsys):
     assert np.array_equal(streamed.actor, real.actor) and streamed.segments == real.segments
     assert not np.array_equal(streamed.reactor, real.reactor)
     assert "wrote" in capsys.readouterr().out
+    # Judged again from the saved stream (no model), the figures are the same.
+    assert main(["eval", "sessions", "--data", str(path), "--judge", str(tmp_path / "streamed.h5"),
+                 "--out", str(tmp_path / "again")]) == 0
+    again = json.loads((tmp_path / "again.json").read_text())
+    assert again["summary"] == s
+    assert main(["eval", "sessions", "--data", str(path), "--skip", "1"]) == 2
+    assert "--skip 1" in capsys.readouterr().err

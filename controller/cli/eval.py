@@ -67,7 +67,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     se.add_argument("--data", default=DEFAULT_SESSIONS,
                     help=f"sessions file (default: {DEFAULT_SESSIONS}; `reactor dataset synth --sessions N`)")
     se.add_argument("--model", default=None, help="causal MARRS checkpoint folder (default: marrs/weights/nano)")
-    se.add_argument("--limit", type=int, default=None, help="only the first LIMIT sessions")
+    se.add_argument("--limit", type=int, default=None, help="only LIMIT sessions (after --skip)")
+    se.add_argument("--skip", type=int, default=0, help="leave out the first SKIP sessions (to stream in parts)")
+    se.add_argument("--judge", nargs="+", default=None, metavar="STREAMED",
+                    help="stream nothing: judge sessions streamed earlier with --save (parts judged together, "
+                         "one idle threshold over all)")
     se.add_argument("--seed", type=int, default=0, help="sampling seed (session k uses seed + k)")
     se.add_argument("--threads", type=int, default=None, help="torch threads")
     se.add_argument("--save", default=None, help="also write the streamed sessions to this .h5 (to look at)")
@@ -122,36 +126,40 @@ def _write(results: dict, out: Path, plots: str | None) -> None:
 
 def run_sessions(args: argparse.Namespace) -> int:
     _threads(args.threads)
+    from controller.reactor import SHIPPED
     from marrs.eval import sessions
     from marrs.eval.errors import EvalError
     from marrs.model import checkpoint
-    from marrs.synth.sessions import session_keys
+    from marrs.synth.sessions import iter_sessions, session_keys
 
     if args.limit is not None and args.limit < 1:
         raise EvalError(f"--limit {args.limit}: must be at least 1")
-    session_keys(args.data)  # a file without sessions fails here, before the model loads
-    from controller.reactor import SHIPPED
-
-    path = args.model or str(SHIPPED)
-    model, _ = checkpoint.load(path)
-    if not model.cfg.generator.causal:
-        raise EvalError(f"--model {path}: an offline model cannot stream; give a causal one")
+    keys = session_keys(args.data)  # a file without sessions fails here, before the model loads
+    if not 0 <= args.skip < len(keys):
+        raise EvalError(f"--skip {args.skip}: {args.data} has {len(keys)} sessions; give 0..{len(keys) - 1}")
     out = Path(args.out).with_suffix(".json")
     save = args.save or (str(out.with_suffix(".streamed.h5")) if args.sheet else None)
-    res = sessions.run(model, args.data, args.limit, args.seed, save=save)
-    res["model"] = path
+    if args.judge:
+        res = sessions.judge(args.data, args.judge)
+        save = args.judge[0]
+    else:
+        path = args.model or str(SHIPPED)
+        model, _ = checkpoint.load(path)
+        if not model.cfg.generator.causal:
+            raise EvalError(f"--model {path}: an offline model cannot stream; give a causal one")
+        res = sessions.run(model, args.data, args.limit, args.seed, save=save, skip=args.skip)
+        res["model"] = path
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(res, indent=1) + "\n")
     print(json.dumps(res["summary"], indent=1))
-    print(f"wrote {out}" + (f" and {save}" if save else ""))
+    print(f"wrote {out}" + (f" and {save}" if save and not args.judge else ""))
     if args.sheet:
         import imageio.v2 as imageio
 
         from controller.cli.view import session_sheet
-        from marrs.synth.sessions import iter_sessions
 
-        real = next(iter_sessions(args.data))
         gen = next(iter_sessions(save))
+        real = next(iter_sessions(args.data, [gen.key]))
         imageio.imwrite(args.sheet, session_sheet(real, gen.reactor))
         print(f"wrote {args.sheet}")
     return 0

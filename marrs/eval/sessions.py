@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from marrs.errors import DataError
 from marrs.kinematics import forward_kinematics
 from marrs.skeleton import JOINT_INDEX as J
 from marrs.synth.checks import check
@@ -191,26 +192,58 @@ def summarise(per: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def run(model, path: str | Path, limit: int | None = None, seed: int = 0, progress: bool = True,
-        save: str | Path | None = None) -> dict[str, Any]:
-    """Stream the model through the sessions of `path` (the first `limit`); the report.
-    With `save`, the streamed sessions are written there too (ReGenNet layout, the real
-    actor beside the generated reactor, the segments kept), to look at or re-judge."""
+        save: str | Path | None = None, skip: int = 0) -> dict[str, Any]:
+    """Stream the model through the sessions of `path` (`limit` of them after the first
+    `skip`; session k of the file samples with seed + k); the report. With `save`, each
+    streamed session is written there as soon as it is done (the real actor beside the
+    generated reactor, with segments, subjects, re-anchorings and token size), to look at
+    or to `judge`: a run cut short keeps what it finished."""
+    import h5py
     from tqdm import tqdm
 
-    keys = session_keys(path)[:limit]
-    per, streamed = [], {}
-    bar = tqdm(total=len(keys), desc="sessions", unit="session", disable=not progress)
-    for k, rec in enumerate(iter_sessions(path, keys)):
-        gen, reanchors = stream(model, rec.actor, seed=seed + k)
-        per.append(evaluate_one(rec, gen, reanchors, model.r))
-        if save:
-            streamed[rec.key] = (np.concatenate([rec.actor, gen], -1), rec)
-        bar.update()
-    bar.close()
-    if save:
-        from marrs.data.regennet import write_clips
-
-        write_clips(save, {k: v[0] for k, v in streamed.items()},
-                    attrs={"source": "reactor eval sessions (generated reactor)", "content": "sessions"},
-                    key_attrs={k: attributes(rec.segments, rec.actor_subject, rec.reactor_subject) for k, (_, rec) in streamed.items()})
+    keys = session_keys(path)
+    chosen = keys[skip:][:limit]
+    per = []
+    out = h5py.File(save, "w") if save else None
+    if out is not None:
+        out.attrs.update({"source": "reactor eval sessions (generated reactor)", "real": str(path)})
+    try:
+        for rec in tqdm(iter_sessions(path, chosen), total=len(chosen), desc="sessions", unit="session",
+                        disable=not progress):
+            gen, reanchors = stream(model, rec.actor, seed=seed + keys.index(rec.key))
+            per.append(evaluate_one(rec, gen, reanchors, model.r))
+            if out is not None:
+                d = out.create_dataset(rec.key, data=np.concatenate([rec.actor, gen], -1).astype(np.float32))
+                d.attrs.update(attributes(rec.segments, rec.actor_subject, rec.reactor_subject)
+                               | {"reanchors": str(reanchors), "token_frames": str(model.r)})
+                out.flush()
+    finally:
+        if out is not None:
+            out.close()
     return {"data": str(path), "seed": seed, "summary": summarise(per), "sessions": per}
+
+
+def judge(path: str | Path, streamed: list[str | Path]) -> dict[str, Any]:
+    """The report for sessions streamed earlier (`run(..., save=...)`, maybe in parts),
+    judged together against the real sessions of `path`: one idle threshold over all."""
+    import h5py
+
+    real = {r.key: r for r in iter_sessions(path)}
+    per = []
+    for f in streamed:
+        for gen in iter_sessions(f):
+            if gen.key not in real:
+                raise DataError(f"{f}: session {gen.key!r} is not in {path}")
+            with h5py.File(f, "r") as h:
+                at = h[gen.key].attrs
+                reanchors, r = int(at.get("reanchors", -1)), int(at.get("token_frames", 0))
+            if r < 1 or reanchors < 0:
+                raise DataError(f"{f}: session {gen.key!r} has no re-anchoring count or token size; "
+                                f"write it with `reactor eval sessions --save`")
+            if not np.array_equal(gen.actor, real[gen.key].actor):
+                raise DataError(f"{f}: session {gen.key!r}'s actor differs from {path}'s")
+            per.append(evaluate_one(real[gen.key], gen.reactor, reanchors, r))
+    if not per:
+        raise DataError(f"no streamed sessions in {', '.join(map(str, streamed))}")
+    return {"data": str(path), "streamed": [str(f) for f in streamed], "summary": summarise(per),
+            "sessions": per}
