@@ -70,7 +70,6 @@ def render_clip_with(clips, out: Path, view: str = "side", azimuth=None, elevati
                      width: int = 640, height: int = 480, sheet: Path | None = None) -> Path:
     """Render clips [(clip, actor skeleton or None, reactor skeleton or None), ...] one
     after another into one video; `sheet` also saves a PNG with the middle frame of each."""
-    import numpy as np
 
     from marrs.kinematics import forward_kinematics
     from retarget.frames import positions_to_mujoco
@@ -95,12 +94,7 @@ def render_clip_with(clips, out: Path, view: str = "side", azimuth=None, elevati
     if sheet is not None and middles:
         import imageio.v2 as imageio
 
-        cols = min(4, len(middles))
-        rows = -(-len(middles) // cols)
-        blank = np.zeros_like(middles[0])
-        cells = middles + [blank] * (rows * cols - len(middles))
-        grid = np.concatenate([np.concatenate(cells[r * cols:(r + 1) * cols], 1) for r in range(rows)], 0)
-        imageio.imwrite(sheet, grid)
+        imageio.imwrite(sheet, tile(middles))
     return out
 
 
@@ -136,9 +130,16 @@ def contact_sheet(path: Path, at: float = 0.55, width: int = 400, height: int = 
         pil = Image.fromarray(img)
         ImageDraw.Draw(pil).text((8, 6), f"{name} ({key[-4:]})", fill=(255, 255, 255))
         cells.append(np.asarray(pil))
+    return tile(cells, cols)
+
+
+def tile(cells: list, cols: int = 4):
+    """Images (H, W, 3) of one size in a grid `cols` wide, blanks filling the last row."""
+    import numpy as np
+
     cols = min(cols, len(cells))
     rows = -(-len(cells) // cols)
-    cells += [np.zeros_like(cells[0])] * (rows * cols - len(cells))
+    cells = list(cells) + [np.zeros_like(cells[0])] * (rows * cols - len(cells))
     return np.concatenate([np.concatenate(cells[r * cols:(r + 1) * cols], 1) for r in range(rows)], 0)
 
 
@@ -179,7 +180,4 @@ def session_sheet(rec, generated, width: int = 400, height: int = 300, cols: int
         img = Image.fromarray(next(render_people(people, width, height, azimuth=az, elevation=el)))
         ImageDraw.Draw(img).text((8, 6), f"{name}  t={t / 30:.1f} s", fill=(255, 255, 255))
         cells.append(np.asarray(img))
-    cols = min(cols, len(cells))
-    rows = -(-len(cells) // cols)
-    cells += [np.zeros_like(cells[0])] * (rows * cols - len(cells))
-    return np.concatenate([np.concatenate(cells[r * cols:(r + 1) * cols], 1) for r in range(rows)], 0)
+    return tile(cells, cols)
