@@ -15,13 +15,15 @@ import argparse
 import json
 from pathlib import Path
 
+from controller.cli.robot_option import ROBOT_HELP
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "retarget", help="retarget a clip's reactor onto a robot, simulate it, write a video",
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("clip", help="ReGenNet HDF5 file (.h5, with --key) or a .npy [T,56,6|3] array")
-    p.add_argument("--robot", default="op3", help="robot name (op3, humanoid)")
+    p.add_argument("--robot", default="op3", help=f"{ROBOT_HELP} (default: op3)")
     p.add_argument("--key", help="clip key in the HDF5 file (default: the first)")
     p.add_argument("--person", choices=("reactor", "actor"), default="reactor",
                    help="whom to put on the robot; the other one is drawn as the actor")
@@ -59,12 +61,12 @@ def load_people(path: str, key: str | None):
         clip = read_clip(p, key)
         return key, clip.actor, clip.reactor
     if p.suffix == ".npy":
-        a = np.load(p)
-        if a.ndim == 3 and a.shape[1:] == (56, 6):
+        from marrs.data.regennet import check_motion
+
+        a = check_motion(np.load(p), str(p))  # shape, values, ranges: the check every command shares
+        if a.shape[2] == 6:
             return p.stem, a[..., 0:3], a[..., 3:6]
-        if a.ndim == 3 and a.shape[1:] == (56, 3):
-            return p.stem, None, a
-        raise ControllerError(f"{p}: array of shape {a.shape}; expected [T, 56, 6] or [T, 56, 3]")
+        return p.stem, None, a
     raise ControllerError(f"{p}: unknown clip format {p.suffix!r}; use .h5 or .npy")
 
 
