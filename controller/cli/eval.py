@@ -6,6 +6,7 @@ dataset in the ReGenNet layout, and `reactor eval train-evaluator` for the evalu
     reactor eval --rows real --model runs/nano/generator/best --model offline=runs/off/generator/best@offline
     reactor eval train-evaluator --data build/synth/xsub.train.h5 --out marrs/weights/evaluator
     reactor eval merge build/eval/references.json build/eval/nano.json --out docs/results_table
+    reactor eval sessions --data build/synth/sessions.test.h5     # the shipped model streamed through sessions
 """
 
 from __future__ import annotations
