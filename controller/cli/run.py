@@ -7,6 +7,10 @@ file) -> online MARRS -> retargeting -> watchdog -> safety filter -> sinks. The 
 in a worker process by default (frames in, reactor frames out over a pipe; the loop never
 waits on it).
 
+Watch it live with --view [HOST:]PORT (a web page; 127.0.0.1 unless a host is named),
+keep a rerun recording with --rrd, and speak ROS 2 with --sink ros2 (JointState and TF
+out) or --source ros2:/TOPIC (the actor from TF), without rclpy.
+
 Stopping. E-stop: SIGUSR1, the key 'e' or space (with --keys), or an e-stop packet on the
 stream. Ctrl-C (SIGINT) and SIGTERM (a service manager's stop) stop too. A fault stops the
 session by itself: the bus fails past its error budget or a servo reports a hardware
@@ -35,7 +39,8 @@ def register(subparsers) -> None:
                               description=__doc__ + "\n" + help_text() + "\n", formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--source", required=True,
                    help="udp://HOST:PORT to listen for actor frames (bind 127.0.0.1 unless you name "
-                        "another address), vmc://HOST:PORT (VMC over OSC, default port 39539), "
+                        "another address), ros2:/TOPIC[?prefix=actor/&fps=30] (the actor as ROS 2 TF), "
+                        "vmc://HOST:PORT (VMC over OSC, default port 39539), "
                         "bvh://HOST:PORT?skeleton=FILE.bvh (BVH broadcast: connects over TCP, "
                         "&transport=udp listens), camera:N or video:FILE (through the capture "
                         "process; needs `make capture`), or a clip to replay: .h5 (ReGenNet), .npz/.npy [T,56,3|6], "
@@ -44,8 +49,8 @@ def register(subparsers) -> None:
     p.add_argument("--robot", default="op3", help=f"{ROBOT_HELP} (default: op3)")
     p.add_argument("--sink", default="sim",
                    help="comma-separated sinks: sim (MuJoCo), dynamixel (the servo bus on --port), "
-                        "virtual (the real SDK on the virtual servo chain backed by MuJoCo) "
-                        "(default: sim)")
+                        "virtual (the real SDK on the virtual servo chain backed by MuJoCo), "
+                        "ros2 (JointState and TF topics over DDS) (default: sim)")
     p.add_argument("--port", help="serial port of the servo bus for --sink dynamixel, e.g. /dev/ttyUSB0")
     p.add_argument("--baud", type=int, default=2_000_000, help="bus baud rate (default: 2000000)")
     p.add_argument("--bus-hz", type=float, default=125.0, help="servo bus cycle rate [Hz] (default: 125)")
@@ -70,6 +75,9 @@ def register(subparsers) -> None:
     p.add_argument("--watchdog-ms", type=float, default=200.0,
                    help="stream silence before holding [ms] (default: 200); the last pose is then held 0.3 s and blended to rest over 1 s")
     p.add_argument("--report", help="also write the JSON report to this file")
+    loop_options.add_view(p)
+    loop_options.add_rrd(p)
+    loop_options.add_ros2(p)
     p.set_defaults(func=run)
 
 
@@ -83,9 +91,10 @@ def run(args) -> int:
     opts = SessionOptions(
         source=args.source, robot=args.robot, sinks=tuple(s.strip() for s in args.sink.split(",") if s.strip()),
         port=args.port, baud=args.baud, bus_hz=args.bus_hz, takeover=args.takeover, model=args.model,
-        seed=args.seed, model_process=args.model_process, rt_priority=args.rt_priority, fast=args.fast,
+        seed=args.seed, model_process=args.model_process, ros2=loop_options.ros2_options(args), rt_priority=args.rt_priority, fast=args.fast,
         keys=args.keys, loop_clip=args.loop, max_seconds=args.seconds,
-        record=args.record, video=args.video, keyboard=args.keyboard,
+        record=args.record, video=args.video, keyboard=args.keyboard, view=args.view,
+        view_linger=args.view_linger, rrd=args.rrd,
         safety=SafetyConfig(max_velocity=args.max_velocity, max_acceleration=args.max_acceleration),
         watchdog=WatchdogConfig(timeout=args.watchdog_ms / 1e3))
     report, _ = run_session(opts)

@@ -1,5 +1,5 @@
-"""Actor sources: file replay, the UDP stream, mocap streams (VMC, BVH broadcast);
-`open_source(spec)` picks one."""
+"""Actor sources: file replay, the UDP stream, mocap streams (VMC, BVH broadcast), ROS 2
+TF; `open_source(spec)` picks one."""
 
 from __future__ import annotations
 
@@ -12,10 +12,18 @@ __all__ = ["ActorFrame", "FileSource", "Sequencer", "UdpSource", "load_actor", "
 
 
 def open_source(spec: str, clock, keys: list[str] | None = None, fps: float = 30.0,
-                loop: bool = False):
+                loop: bool = False, ros2=None):
     """'udp://HOST:PORT', 'vmc://HOST:PORT', 'bvh://HOST:PORT?skeleton=FILE.bvh',
+    'ros2:/TOPIC[?prefix=actor/&fps=30]' (TF; `ros2`: Ros2Options for the domain and QoS),
     'camera:N', 'video:FILE' (through the capture process) or a clip path (.h5 / .npz /
     .npy / recording .jsonl / .bvh / AMASS .npz)."""
+    if spec.startswith("ros2:"):
+        from controller.sources.ros2 import Ros2Source, parse_spec
+
+        if clock.virtual:
+            raise ControllerError("a ROS 2 stream runs in real time; drop --fast")
+        topic, prefix, rate = parse_spec(spec)
+        return Ros2Source(topic, prefix, rate, options=ros2, clock=clock)
     for kind in ("camera", "video"):
         if spec.startswith(kind + ":"):
             if clock.virtual:
@@ -36,7 +44,7 @@ def open_source(spec: str, clock, keys: list[str] | None = None, fps: float = 30
         return UdpSource(host, port, clock=clock)
     if "://" in spec:
         raise ControllerError(f"source {spec!r}: unknown scheme; use udp://HOST:PORT, vmc://HOST:PORT, "
-                              "bvh://HOST:PORT?skeleton=FILE.bvh or a file path")
+                              "bvh://HOST:PORT?skeleton=FILE.bvh, ros2:/TOPIC or a file path")
     actor, _ = load_actor(spec, keys)
     return FileSource(actor, clock, fps=fps, loop=loop, name=spec)
 
