@@ -7,8 +7,6 @@ STAMP := $(VENV)/.installed
 # The camera's capture process has its own environment: mediapipe 0.10.21 needs numpy < 2.
 CAPTURE_VENV ?= .venv-capture
 CAPTURE_STAMP := $(CAPTURE_VENV)/.installed
-export MUJOCO_GL ?= egl
-export PYOPENGL_PLATFORM ?= egl
 
 .PHONY: demo test test-slow lint setup capture sysdeps clean
 

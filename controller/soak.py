@@ -180,7 +180,7 @@ def soak(minutes: float, session_s: float = 90.0, seed: int = 0, fuzz_hz: float 
     """Run sessions back to back for `minutes`; the figures summed, and each session's."""
     import tempfile
 
-    from controller.cli.bench_loop import free_port
+    from controller.loop_bench import free_port
     from controller.session import SessionOptions, run_session
     from controller.sources.replay import load_actor
     from marrs.errors import ReactorError

@@ -27,7 +27,7 @@ def main() -> int:
     import imageio.v2 as imageio
     from tqdm import tqdm
 
-    from controller.cli.retarget import subject_skeletons
+    from marrs.data.clips import ClipSkeletons
     from marrs.data.regennet import iter_clips
     from retarget.quality import evaluate
     from retarget.retargeter import Retargeter
@@ -60,7 +60,7 @@ def main() -> int:
         tiles, labels, per = [], [], {}
         for cls in tqdm(classes, desc=name):
             clip = first[cls]
-            skel_a, skel_r = subject_skeletons(args.data, clip.key)
+            skel_a, skel_r = ClipSkeletons(args.data)(clip.key)
             rt = Retargeter(robot, skeleton=skel_r)
             traj = rt.run(clip.reactor, offline=True)
             scale = rt.scaled.root_scale

@@ -1,6 +1,7 @@
-"""Offscreen rendering of a simulated scene to MP4 (or GIF / PNG), headless by EGL.
+"""Offscreen rendering of a simulated scene to MP4 (or GIF / PNG).
 
-Set MUJOCO_GL=osmesa before the first mujoco import to use OSMesa instead.
+Headless rendering needs MUJOCO_GL=egl (or osmesa) before mujoco is first imported: the
+`reactor` command sets it (controller/cli/__init__.py), a script of yours sets it itself.
 """
 
 from __future__ import annotations
@@ -8,28 +9,37 @@ from __future__ import annotations
 import os
 from collections.abc import Iterator
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+import imageio.v2 as imageio
+import mujoco
+import numpy as np
 
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-
-from sim.errors import SimError  # noqa: E402
-from sim.physics import Physics  # noqa: E402
-from sim.scene import Scene  # noqa: E402
+from sim.errors import SimError
+from sim.physics import Physics
+from sim.scene import Scene
 
 
-def camera_for(points: np.ndarray, azimuth: float = 125.0, elevation: float = -12.0
+def camera_for(points: np.ndarray, azimuth: float = 125.0, elevation: float = -12.0,
+               distance: float | None = None, per_extent: float = 1.35, least: float = 0.2,
                ) -> mujoco.MjvCamera:
-    """A free camera framing every point of `points (..., 3)` [m], MuJoCo world."""
+    """A free camera looking at the centre of `points (..., 3)` [m, MuJoCo world] from the
+    given angles [deg], at `distance` or `per_extent` times their largest extent (at least
+    `least` [m]). Proportional to the extent: a fixed margin left the 0.5 m OP3 small."""
     pts = np.asarray(points).reshape(-1, 3)
     lo, hi = pts.min(0), pts.max(0)
     cam = mujoco.MjvCamera()
     cam.type = mujoco.mjtCamera.mjCAMERA_FREE
     cam.lookat[:] = (lo + hi) / 2
     cam.azimuth, cam.elevation = azimuth, elevation
-    # Proportional to the extent only: a fixed margin left the 0.5 m OP3 small in frame.
-    cam.distance = max(1.35 * float(np.max(hi - lo)), 0.2)
+    cam.distance = distance or max(per_extent * float(np.max(hi - lo)), least)
     return cam
+
+
+def tile(images: list[np.ndarray], cols: int = 4) -> np.ndarray:
+    """Images (H, W, 3) of one size tiled row by row, `cols` across, blanks after the last."""
+    cols = min(cols, len(images))
+    rows = -(-len(images) // cols)
+    cells = list(images) + [np.zeros_like(images[0])] * (rows * cols - len(images))
+    return np.concatenate([np.concatenate(cells[r * cols:(r + 1) * cols], 1) for r in range(rows)], 0)
 
 
 def scene_points(scene: Scene, qpos: np.ndarray, actor: np.ndarray | None) -> np.ndarray:
@@ -52,8 +62,8 @@ def frames(scene: Scene, qpos: np.ndarray, actor: np.ndarray | None = None,
     try:
         renderer = mujoco.Renderer(scene.model, height, width)
     except Exception as e:  # no GL context: name the fix
-        raise SimError(f"offscreen rendering failed ({e}); install Mesa EGL (make sysdeps) "
-                       "or set MUJOCO_GL=osmesa") from None
+        raise SimError(f"offscreen rendering failed ({e}); headless, set MUJOCO_GL=egl (Mesa EGL: "
+                       "make sysdeps) or MUJOCO_GL=osmesa before mujoco is first imported") from None
     with renderer:
         for t in range(len(qpos)):
             physics.data.qpos[:] = qpos[t]
@@ -66,7 +76,6 @@ def frames(scene: Scene, qpos: np.ndarray, actor: np.ndarray | None = None,
 
 def write_video(path: str | os.PathLike, images, fps: float = 30.0) -> str:
     """MP4 (H.264), GIF or a single PNG by the suffix; returns the path."""
-    import imageio.v2 as imageio
 
     path = str(path)
     low = path.lower()

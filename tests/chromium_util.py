@@ -8,7 +8,6 @@ import base64
 import io
 import itertools
 import json
-import os
 import re
 import shutil
 import subprocess
@@ -120,4 +119,3 @@ def wait_http(url: str, timeout: float = 60.0) -> None:
             time.sleep(0.2)
 
 
-os.environ.setdefault("MUJOCO_GL", "egl")

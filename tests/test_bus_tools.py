@@ -7,15 +7,19 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from controller import cli
 from controller.bus import calibration
 from controller.bus.conversion import Converter
 from controller.bus.errors import BusConfigError, HardwareFaultError
 from controller.bus.testing import demo_table, virtual_robot
 from controller.bus.usb_latency import check
-from controller.cli.bus import main
 from dynamixel.control_table import Reg
 from dynamixel.protocol import HardwareError
 from sim.dxl import VirtualBus, VirtualChain
+
+
+def main(argv):
+    return cli.main(["bus", *argv])
 
 
 @pytest.fixture

@@ -3,16 +3,11 @@ commanded at the tick actor frame k arrives, a same-time model's r - 1 frames la
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 import pytest
+from model_util import micro_config, random_model
 
-os.environ.setdefault("MUJOCO_GL", "egl")
-
-from model_util import micro_config, random_model  # noqa: E402
-
-from controller.sources.replay import load_actor  # noqa: E402
+from controller.sources.replay import load_actor
 
 CLIP = "controller/data/demo_actor.h5"
 KEY = "S001C001P005R019A058"
@@ -33,10 +28,9 @@ def session(tmp_path, clip, condition):
 
     torch.set_num_threads(1)
     model = random_model(micro_config(condition=condition), dtype=torch.float32)
-    o = SessionOptions(source=clip, model_obj=model, model_trained=False, robot="op3", fast=True,
-                       record=str(tmp_path / f"{condition}.jsonl"), width=160, height=120,
-                       video_every=4, video_fast=True, model_process=False)
-    rep, _ = run_session(o)
+    o = SessionOptions(source=clip, robot="op3", fast=True, record=str(tmp_path / f"{condition}.jsonl"),
+                       width=160, height=120, video_every=4, video_fast=True, model_process=False)
+    rep, _ = run_session(o, given=(model, False))
     assert rep["stopped_by"] == "end of stream" and rep["commands"] >= 56
     return rep
 

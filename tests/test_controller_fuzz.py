@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import itertools
 import json
-import os
 import socket
 import time
 
@@ -15,8 +14,6 @@ import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
-
-os.environ.setdefault("MUJOCO_GL", "egl")
 
 from controller.sources import frame as wire  # noqa: E402
 from controller.sources import fuzz  # noqa: E402
@@ -124,16 +121,15 @@ def model():
     return random_model(micro_config(), dtype=torch.float32)
 
 
-def _options(source, model, **kw):
+def _options(source, **kw):
     from controller.session import SessionOptions
 
     kw.setdefault("robot", "op3")
-    return SessionOptions(source=source, model_obj=model, model_trained=False, width=160, height=120,
-                          model_process=False, **kw)
+    return SessionOptions(source=source, width=160, height=120, model_process=False, **kw)
 
 
 def test_a_dead_receiver_thread_stops_the_session_with_a_fault(monkeypatch, model):
-    from controller.cli.bench_loop import free_port
+    from controller.loop_bench import free_port
     from controller.session import run_session
 
     def die(self, data, arrival):
@@ -151,7 +147,7 @@ def test_a_dead_receiver_thread_stops_the_session_with_a_fault(monkeypatch, mode
     import threading
 
     threading.Thread(target=poke, daemon=True).start()
-    rep, sink = run_session(_options(f"udp://127.0.0.1:{port}", model, max_seconds=20))
+    rep, sink = run_session(_options(f"udp://127.0.0.1:{port}", max_seconds=20), given=(model, False))
     assert rep["stopped_by"].startswith("fault: udp://127.0.0.1") and "receiver broke" in rep["stopped_by"]
     assert rep["exit_status"] == 4 and sink.limp and rep["seconds"] < 15
 
@@ -159,7 +155,7 @@ def test_a_dead_receiver_thread_stops_the_session_with_a_fault(monkeypatch, mode
 def test_a_dead_bus_thread_stops_the_session_with_a_fault(monkeypatch, model, tmp_path):
     from test_controller_loop import CLIP, KEY, FakeBus
 
-    import controller.bus
+    import controller.session
     from controller.session import run_session
     from controller.sinks.recorder import read_recording
     from controller.sources.replay import load_actor
@@ -171,12 +167,12 @@ def test_a_dead_bus_thread_stops_the_session_with_a_fault(monkeypatch, model, tm
             return super().cycle(q)
 
     made = []
-    monkeypatch.setattr(controller.bus, "DynamixelBus", lambda *a, **k: made.append(Breaking(*a, **k)) or made[-1])
+    monkeypatch.setattr(controller.session, "DynamixelBus", lambda *a, **k: made.append(Breaking(*a, **k)) or made[-1])
     actor, _ = load_actor(CLIP, [KEY])
     np.savez(tmp_path / "a.npz", actor=actor[:200])
     rec = tmp_path / "r.jsonl"
-    rep, _ = run_session(_options(str(tmp_path / "a.npz"), model, sinks=("dynamixel",), port="/dev/fake",
-                                  record=str(rec)))
+    rep, _ = run_session(_options(str(tmp_path / "a.npz"), sinks=("dynamixel",), port="/dev/fake",
+                                  record=str(rec)), given=(model, False))
     assert rep["stopped_by"] == "fault: dynamixel: bus thread died: TypeError: a bug in the bus thread"
     assert rep["exit_status"] == 4 and made[0].torque is False
     end = read_recording(rec).end
@@ -191,6 +187,6 @@ def test_an_unwritable_recording_stops_the_session_with_a_fault(model, tmp_path)
 
     actor, _ = load_actor(CLIP, [KEY])
     np.savez(tmp_path / "a.npz", actor=actor[:60])
-    rep, sink = run_session(_options(str(tmp_path / "a.npz"), model, fast=True, record="/dev/full"))
+    rep, sink = run_session(_options(str(tmp_path / "a.npz"), fast=True, record="/dev/full"), given=(model, False))
     assert rep["stopped_by"].startswith("fault: recorder /dev/full: cannot write /dev/full")
     assert rep["exit_status"] == 4 and sink.limp

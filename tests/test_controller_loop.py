@@ -12,9 +12,6 @@ import time
 
 import numpy as np
 import pytest
-
-os.environ.setdefault("MUJOCO_GL", "egl")
-
 from model_util import micro_config, random_model  # noqa: E402
 
 from controller.sources import frame as wire  # noqa: E402
@@ -40,20 +37,19 @@ def clip(tmp_path_factory):
     return str(p)
 
 
-def options(source, model, **kw):
+def options(source, **kw):
     from controller.session import SessionOptions
 
     kw.setdefault("robot", "op3")
-    return SessionOptions(source=source, model_obj=model, model_trained=False, width=160, height=120,
-                          video_every=4, video_fast=True, **kw)
+    return SessionOptions(source=source, width=160, height=120, video_every=4, video_fast=True, **kw)
 
 
 def test_end_to_end_in_simulation_writes_video_report_and_recording(tmp_path, model, clip):
     from controller.session import run_session
     from controller.sinks.recorder import read_recording
 
-    o = options(clip, model, fast=True, video=str(tmp_path / "s.mp4"), record=str(tmp_path / "s.jsonl"))
-    rep, _ = run_session(o)
+    o = options(clip, fast=True, video=str(tmp_path / "s.mp4"), record=str(tmp_path / "s.jsonl"))
+    rep, _ = run_session(o, given=(model, False))
     assert rep["stopped_by"] == "end of stream" and rep["frames_in"] == 60
     assert rep["commands"] >= 55 and rep["latency_ms"]["n"] >= 50
     # reactor frame k answers actor frame k, sent when actor frame k + 3 arrived
@@ -72,7 +68,7 @@ def test_end_to_end_in_simulation_writes_video_report_and_recording(tmp_path, mo
 def test_through_the_real_sdk_and_the_virtual_servo_chain(model, clip):
     from controller.session import run_session
 
-    rep, rig = run_session(options(clip, model, sinks=("virtual",), max_seconds=10))
+    rep, rig = run_session(options(clip, sinks=("virtual",), max_seconds=10), given=(model, False))
     s = rep["sinks"][0]
     assert rep["stopped_by"] == "end of stream" and s["fault"] is None
     assert s["cycles"] > 100 and s["driver"]["cycles"] == s["cycles"]  # 125 Hz for ~2 s
@@ -126,12 +122,12 @@ class FakeBus:
 
 
 def test_sim_and_mocked_bus_together(monkeypatch, model, clip):
-    import controller.bus
+    import controller.session
     from controller.session import run_session
 
     made = []
-    monkeypatch.setattr(controller.bus, "DynamixelBus", lambda *a, **k: made.append(FakeBus(*a, **k)) or made[-1])
-    rep, _ = run_session(options(clip, model, sinks=("sim", "dynamixel"), port="/dev/fake"))
+    monkeypatch.setattr(controller.session, "DynamixelBus", lambda *a, **k: made.append(FakeBus(*a, **k)) or made[-1])
+    rep, _ = run_session(options(clip, sinks=("sim", "dynamixel"), port="/dev/fake"), given=(model, False))
     bus = made[0]
     assert rep["stopped_by"] == "end of stream" and len(bus.goals) > 100
     g, t = np.array(bus.goals), np.array(bus.times)
@@ -154,6 +150,7 @@ class StallingSource:
 
         self.actor, self.clock, self.t0, self.t1 = actor, clock, t0, t1
         self.seq, self.i, self.start = Sequencer(), 0, None
+        self.name = "stalling"
         self.ended = self.estop_requested = False
 
     def poll(self, timeout):
@@ -185,8 +182,8 @@ class StallingSource:
 def test_stream_stall_holds_blends_to_rest_and_resumes(model):
     from controller.clock import VirtualClock
     from controller.loop import ReactionLoop
-    from controller.reactor import ReactorStage
-    from controller.robot import RetargetStage, rest_frame
+    from controller.model_stage import InProcessModel
+    from controller.retarget_stage import RetargetStage, rest_frame
     from controller.safety import SafetyFilter
     from controller.sinks.sim import SimSink
     from controller.watchdog import Watchdog
@@ -198,7 +195,7 @@ def test_stream_stall_holds_blends_to_rest_and_resumes(model):
     clock = VirtualClock()
     rest = rest_frame(robot)
     sink = SimSink(build_scene(robot, actor=False), keep_frames=False)
-    loop = ReactionLoop(StallingSource(actor[:110], clock), ReactorStage(model, untrained=True),
+    loop = ReactionLoop(StallingSource(actor[:110], clock), InProcessModel(model, untrained=True),
                         RetargetStage(robot), [sink], SafetyFilter(robot.joint_limits, 1 / 30),
                         Watchdog(rest.q), clock, rest)
     rep = loop.run()
@@ -217,8 +214,8 @@ def test_rest_is_reached_during_a_stall(model):
 
     from controller.clock import VirtualClock
     from controller.loop import ReactionLoop
-    from controller.reactor import ReactorStage
-    from controller.robot import RetargetStage, rest_frame
+    from controller.model_stage import InProcessModel
+    from controller.retarget_stage import RetargetStage, rest_frame
     from controller.safety import SafetyFilter
     from controller.sinks.recorder import Recorder, read_recording
     from controller.watchdog import Watchdog
@@ -230,7 +227,7 @@ def test_rest_is_reached_during_a_stall(model):
     rest = rest_frame(robot)
     with tempfile.TemporaryDirectory() as d:
         rec = Recorder(f"{d}/r.jsonl", {"robot": "op3", "joint_names": list(robot.joint_names)})
-        loop = ReactionLoop(StallingSource(actor[:100], clock, t0=1.0, t1=9.0), ReactorStage(model, untrained=True),
+        loop = ReactionLoop(StallingSource(actor[:100], clock, t0=1.0, t1=9.0), InProcessModel(model, untrained=True),
                             RetargetStage(robot), [], SafetyFilter(robot.joint_limits, 1 / 30),
                             Watchdog(rest.q), clock, rest, recorder=rec)
         loop.run()
@@ -267,14 +264,14 @@ def send_then_estop(address, actor, n):
 
 
 def test_estop_by_stream_command_holds_and_turns_torque_off(model):
-    from controller.cli.bench_loop import free_port
+    from controller.loop_bench import free_port
     from controller.session import run_session
 
     port = free_port()
     actor, _ = load_actor(CLIP, [KEY])
     th = threading.Thread(target=send_then_estop, args=(("127.0.0.1", port), actor, 30), daemon=True)
     th.start()
-    rep, sink = run_session(options(f"udp://127.0.0.1:{port}", model, max_seconds=20))
+    rep, sink = run_session(options(f"udp://127.0.0.1:{port}", max_seconds=20), given=(model, False))
     th.join()
     assert rep["stopped_by"] == "estop: stream command"
     assert sink.limp  # torque off: the actuators follow the joints
@@ -287,7 +284,7 @@ def test_estop_by_signal(model, clip):
 
     timer = threading.Timer(1.0, os.kill, (os.getpid(), signal.SIGUSR1))
     timer.start()
-    rep, sink = run_session(options(clip, model, max_seconds=20))
+    rep, sink = run_session(options(clip, max_seconds=20), given=(model, False))
     timer.cancel()
     assert rep["stopped_by"] == "estop: signal SIGUSR1" and sink.limp and rep["exit_status"] == 3
 
@@ -300,11 +297,16 @@ def test_sigterm_stops_reactor_run_cleanly_with_torque_off(tmp_path, clip):
     import sys
     import time
 
-    report = tmp_path / "run.json"
+    report, recording = tmp_path / "run.json", tmp_path / "run.jsonl"
     p = subprocess.Popen([sys.executable, "-m", "controller.cli", "run", "--source", clip, "--robot", "op3",
-                          "--sink", "sim", "--loop", "--seconds", "60", "--report", str(report)],
+                          "--sink", "sim", "--loop", "--seconds", "60", "--report", str(report),
+                          "--record", str(recording)],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
-    time.sleep(8)  # model worker loaded, loop running
+    # the loop commands only once the worker has said it is ready: wait for the first command
+    deadline = time.monotonic() + 120
+    while '"kind":"command"' not in (recording.read_text() if recording.exists() else ""):
+        assert p.poll() is None and time.monotonic() < deadline, p.stderr.read() if p.poll() is not None else ""
+        time.sleep(0.1)
     os.killpg(p.pid, signal.SIGTERM)
     out, err = p.communicate(timeout=60)
     assert p.returncode == 0, err[-2000:]
@@ -318,9 +320,14 @@ class ProbeSink:
     """A sink that notes, at every command, how many objects the collector leaves frozen."""
 
     name = "probe"
+    measured = False
+    fault = None
 
     def __init__(self):
         self.frozen = []
+
+    def idle(self, now):
+        pass
 
     def start(self, q, root_pos, root_quat, now):
         return np.asarray(q)
@@ -345,8 +352,8 @@ def test_the_loop_keeps_what_it_was_built_with_out_of_the_collector(model, clip,
 
     from controller.clock import VirtualClock
     from controller.loop import LoopConfig, ReactionLoop
-    from controller.reactor import ReactorStage
-    from controller.robot import RetargetStage, rest_frame
+    from controller.model_stage import InProcessModel
+    from controller.retarget_stage import RetargetStage, rest_frame
     from controller.safety import SafetyFilter
     from controller.sources import open_source
     from controller.watchdog import Watchdog
@@ -355,7 +362,7 @@ def test_the_loop_keeps_what_it_was_built_with_out_of_the_collector(model, clip,
     robot = load_robot("op3")
     rest, clock, sink = rest_frame(robot), VirtualClock(), ProbeSink()
     before = gc.get_freeze_count()
-    loop = ReactionLoop(open_source(clip, clock), ReactorStage(model, untrained=True), RetargetStage(robot),
+    loop = ReactionLoop(open_source(clip, clock), InProcessModel(model, untrained=True), RetargetStage(robot),
                         [sink], SafetyFilter(robot.joint_limits, 1 / 30), Watchdog(rest.q), clock, rest,
                         config=LoopConfig(freeze_gc=freeze))
     rep = loop.run()
@@ -374,8 +381,8 @@ def test_an_idle_simulation_keeps_up_with_the_clock(model):
     still advances on those idle ticks, so the first command simulates no long wait."""
     from controller.clock import VirtualClock
     from controller.loop import ReactionLoop
-    from controller.reactor import ReactorStage
-    from controller.robot import RetargetStage, rest_frame
+    from controller.model_stage import InProcessModel
+    from controller.retarget_stage import RetargetStage, rest_frame
     from controller.safety import SafetyFilter
     from controller.sinks.sim import SimSink
     from controller.watchdog import Watchdog
@@ -387,7 +394,7 @@ def test_an_idle_simulation_keeps_up_with_the_clock(model):
     clock, rest = VirtualClock(), rest_frame(robot)
     sink = SimSink(build_scene(robot, actor=False), keep_frames=False)
     src = StallingSource(actor[:40], clock, t0=0.0, t1=0.5)  # the first 15 frames never come
-    loop = ReactionLoop(src, ReactorStage(model, untrained=True), RetargetStage(robot), [sink],
+    loop = ReactionLoop(src, InProcessModel(model, untrained=True), RetargetStage(robot), [sink],
                         SafetyFilter(robot.joint_limits, 1 / 30), Watchdog(rest.q), clock, rest)
     ticks = []
     first = sink.command
@@ -425,8 +432,8 @@ def test_missed_ticks_carry_the_loop_threads_cpu_time(model, clip, spin):
     """A miss spent asleep is told apart from a miss spent computing."""
     from controller.clock import VirtualClock
     from controller.loop import ReactionLoop
-    from controller.reactor import ReactorStage
-    from controller.robot import RetargetStage, rest_frame
+    from controller.model_stage import InProcessModel
+    from controller.retarget_stage import RetargetStage, rest_frame
     from controller.safety import SafetyFilter
     from controller.sources import open_source
     from controller.watchdog import Watchdog
@@ -434,7 +441,7 @@ def test_missed_ticks_carry_the_loop_threads_cpu_time(model, clip, spin):
 
     robot = load_robot("op3")
     rest, clock, sink = rest_frame(robot), VirtualClock(), SlowSink(spin)
-    loop = ReactionLoop(open_source(clip, clock), ReactorStage(model, untrained=True), RetargetStage(robot),
+    loop = ReactionLoop(open_source(clip, clock), InProcessModel(model, untrained=True), RetargetStage(robot),
                         [sink], SafetyFilter(robot.joint_limits, 1 / 30), Watchdog(rest.q), clock, rest)
     rep = loop.run()
     slow = len(sink.frozen) // 10

@@ -12,9 +12,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-os.environ.setdefault("MUJOCO_GL", "egl")
-
 from model_util import micro_config, random_model  # noqa: E402
 
 from controller.errors import ControllerError  # noqa: E402
@@ -35,9 +32,9 @@ def session(tmp_path_factory):
     d = tmp_path_factory.mktemp("rrd")
     actor, _ = load_actor(CLIP, ["S001C001P005R019A058"])
     np.savez(d / "a.npz", actor=actor[:60])
-    rep, _ = run_session(SessionOptions(source=str(d / "a.npz"), robot="op3", model_obj=random_model(micro_config()),
-                                        model_trained=False, model_process=False, fast=True,
-                                        record=str(d / "s.jsonl"), rrd=str(d / "s.rrd"), width=160, height=120))
+    rep, _ = run_session(SessionOptions(source=str(d / "a.npz"), robot="op3", model_process=False, fast=True,
+                                        record=str(d / "s.jsonl"), rrd=str(d / "s.rrd"), width=160, height=120),
+                         given=(random_model(micro_config()), False))
     return d, rep
 
 

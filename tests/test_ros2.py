@@ -10,9 +10,6 @@ import time
 
 import numpy as np
 import pytest
-
-os.environ.setdefault("MUJOCO_GL", "egl")
-
 from model_util import micro_config, random_model  # noqa: E402
 
 from controller.errors import ControllerError  # noqa: E402
@@ -158,8 +155,8 @@ def test_the_sink_publishes_joint_states_and_tf_to_a_dds_subscriber(tmp_path, mo
     th.start()
     rec = str(tmp_path / "s.jsonl")
     rep, _ = run_session(SessionOptions(source=str(tmp_path / "a.npz"), robot="op3", sinks=("sim", "ros2"),
-                                        model_obj=model, model_trained=False, model_process=False,
-                                        fast=True, record=rec, ros2=o, width=160, height=120))
+                                        model_process=False, fast=True, record=rec, ros2=o, width=160,
+                                        height=120), given=(model, False))
     time.sleep(0.5)
     stop.set()
     th.join()
@@ -252,8 +249,8 @@ def test_the_actor_comes_from_a_ros2_tf_topic(tmp_path, model, actor):
     rec = str(tmp_path / "r.jsonl")
     try:
         rep, _ = run_session(SessionOptions(source="ros2:/mocap/tf?prefix=mocap/", robot="op3",
-                                            model_obj=model, model_trained=False, model_process=False,
-                                            max_seconds=4.5, record=rec, ros2=o, width=160, height=120))
+                                            model_process=False, max_seconds=4.5, record=rec, ros2=o,
+                                            width=160, height=120), given=(model, False))
     finally:
         src.Ros2Source.__init__ = orig
         th.join()

@@ -16,9 +16,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-os.environ.setdefault("MUJOCO_GL", "egl")
-
 from chromium_util import Chromium, chromium_path, wait_http  # noqa: E402
 
 from controller.errors import ControllerError  # noqa: E402

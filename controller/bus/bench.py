@@ -18,6 +18,7 @@ import subprocess
 import sys
 import threading
 import time
+from importlib.metadata import PackageNotFoundError, version
 
 import numpy as np
 
@@ -166,8 +167,6 @@ def run_bench(bauds=(1_000_000, 2_000_000), n: int = 20, seconds: float = 1.0, r
 
 
 def _sdk_version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
     try:
         return version("dynamixel-sdk")
     except PackageNotFoundError:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 
@@ -210,30 +209,9 @@ def _no_emulator(a) -> int:
 
 def _bench(a) -> int:
     from controller.bus.bench import run_bench
+    from controller.cli.report import print_json
 
     bauds = tuple(int(b) for b in a.bauds.split(",") if b.strip())
     report = run_bench(bauds, a.servos, a.seconds, a.runs, a.return_delay, a.latency_ms)
-    text = json.dumps(report, indent=2)
-    print(text)
-    if a.out:
-        with open(a.out, "w") as f:
-            f.write(text + "\n")
+    print_json(report, a.out)
     return 0
-
-
-def main(argv: list[str] | None = None) -> int:
-    """`python -m controller.cli.bus ...`: this group alone (same as `reactor bus ...`)."""
-    from marrs.errors import ReactorError
-
-    parser = argparse.ArgumentParser(prog="reactor")
-    register(parser.add_subparsers(dest="command"))
-    args = parser.parse_args(["bus", *(sys.argv[1:] if argv is None else argv)])
-    try:
-        return int(args.func(args) or 0)
-    except ReactorError as e:
-        print(f"reactor bus: error: {e}", file=sys.stderr)
-        return 2
-
-
-if __name__ == "__main__":
-    sys.exit(main())

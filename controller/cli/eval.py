@@ -157,7 +157,7 @@ def run_sessions(args: argparse.Namespace) -> int:
     if args.sheet:
         import imageio.v2 as imageio
 
-        from controller.cli.view import session_sheet
+        from sim.clip_video import session_sheet
 
         gen = next(iter_sessions(save))
         real = next(iter_sessions(args.data, [gen.key]))

@@ -9,8 +9,6 @@ pace it was recorded (controller/sinks/view.py)."""
 
 from __future__ import annotations
 
-import os
-
 from controller.cli import loop_options
 
 
@@ -32,7 +30,6 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    os.environ.setdefault("MUJOCO_GL", "egl")
     from pathlib import Path
 
     import numpy as np

@@ -24,8 +24,6 @@ with the same, and exits with the status of its kind:
 from __future__ import annotations
 
 import argparse
-import json
-import os
 import sys
 
 from controller.cli import loop_options
@@ -82,9 +80,9 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    os.environ.setdefault("MUJOCO_GL", "egl")
+    from controller.cli.report import print_json
     from controller.safety import SafetyConfig
-    from controller.session import SessionOptions, dump, run_session
+    from controller.session import SessionOptions, run_session
     from controller.stops import EXIT_STATUS
     from controller.watchdog import WatchdogConfig
 
@@ -98,9 +96,7 @@ def run(args) -> int:
         safety=SafetyConfig(max_velocity=args.max_velocity, max_acceleration=args.max_acceleration),
         watchdog=WatchdogConfig(timeout=args.watchdog_ms / 1e3))
     report, _ = run_session(opts)
-    print(json.dumps(report, indent=1, default=float))
-    if args.report:
-        dump(report, args.report)
+    print_json(report, args.report)
     if report["exit_status"] == EXIT_STATUS["fault"]:
         print(f"reactor run: {report['stopped_by']} (robot stopped, torque off)", file=sys.stderr)
     return report["exit_status"]

@@ -21,10 +21,14 @@ from controller.bus import DynamixelBus
 from controller.bus.errors import BusError
 from controller.errors import ControllerError
 from dynamixel.servo_table import ServoTable
+from sim.dxl import VirtualBus, VirtualChain
 from sim.dxl.backend import JointMount, MujocoBackend
+from sim.physics import Physics
 
 
 class BusSink:
+    """A controller.stages.Sink: the driver's cycles on their own thread."""
+
     name = "dynamixel"
     measured = True  # start() returns the robot's real pose
 
@@ -94,6 +98,9 @@ class BusSink:
                 next_t = t1 + self.period
             self._stop.wait(max(0.0, next_t - time.perf_counter()))
 
+    def idle(self, now: float) -> None:
+        pass  # the bus thread keeps its own time
+
     def measured_q(self) -> np.ndarray | None:
         """The servos' positions at the last fresh read [rad] (None before one)."""
         return self._measured
@@ -147,16 +154,14 @@ class PinnedBackend(MujocoBackend):
 
 
 class VirtualRig:
-    """Scene physics + virtual chain + VirtualBus (pty) + DynamixelBus + BusSink."""
+    """Scene physics + virtual chain + VirtualBus (pty) + DynamixelBus + BusSink: a
+    controller.stages.Sink."""
 
     name = "dynamixel (virtual chain backed by MuJoCo)"
     measured = True
 
     def __init__(self, scene, table: ServoTable, rate_hz: float = 125.0, loop_hz: float = 30.0,
                  baud: int = 2_000_000, wire_timing: bool = True, safety=None):
-        from sim.dxl import VirtualBus, VirtualChain
-        from sim.physics import Physics
-
         self.scene = scene
         self.physics = Physics(scene.model, scene.robot)
         mounts = {r.id: JointMount(r.joint, r.direction, r.zero_offset) for r in table}
@@ -198,6 +203,9 @@ class VirtualRig:
                 self.physics.set_mocap(*self.scene.actor_mocap(actor))
             self.frames_qpos.append(self.physics.qpos())
         self.frames_actor.append(None if actor is None else np.asarray(actor))
+
+    def idle(self, now):
+        pass  # the bus thread steps the physics
 
     def measured_q(self):
         return self.sink.measured_q()

@@ -11,52 +11,44 @@ from pathlib import Path
 import numpy as np
 
 from controller.errors import ControllerError
+from controller.sinks.recorder import read_recording
 from controller.sources.frame import Packet
 from controller.sources.sequencer import ActorFrame, Sequencer
 from marrs.data.regennet import check_motion
 
 
 def load_actor(path: str | Path, keys: list[str] | None = None) -> tuple[np.ndarray, list[tuple[str, int]]]:
-    """Actor frames (T, 56, 3) float32 of a clip file and its parts [(key, frames)]; several
-    HDF5 keys are played one after the other. Mocap files (.bvh, AMASS .npz) take options
-    as `PATH?names=mixamo&unit=cm&up=z` (marrs.mocap.files.OPTIONS)."""
+    """Actor frames (T, 56, 3) float32 of a clip file (marrs.data.clips), a mocap file or a
+    recording, and its parts [(key, frames)]; several HDF5 keys are played one after the
+    other. Mocap files (.bvh, AMASS .npz) take options as `PATH?names=mixamo&unit=cm&up=z`
+    (marrs.mocap.files.OPTIONS)."""
+    # Imported here: the camera's capture process imports controller.sources (for the wire
+    # format) in its own environment, which has neither h5py (clips) nor the mocap readers' needs.
+    from marrs.data.clips import SUFFIXES, load_motion
+    from marrs.mocap.files import is_mocap, load_mocap, parse_options
+
     path, _, query = str(path).partition("?")
     p = Path(path)
     if not p.exists():
         raise ControllerError(f"{p}: no such clip file")
     suf = p.suffix.lower()
-    from marrs.mocap.files import is_mocap, load_mocap, parse_options
-
     if is_mocap(p):
         pairs = dict(kv.partition("=")[::2] for kv in query.split("&") if kv)
         clip = load_mocap(p, **parse_options(pairs))
         return check_motion(clip.pose, str(p)), [(p.stem, len(clip.pose))]
     if query:
         raise ControllerError(f"{p}: options ({query!r}) apply to mocap files (.bvh, AMASS .npz) only")
-    if suf in (".h5", ".hdf5"):
-        from marrs.data.regennet import list_keys, read_clip
-
-        keys = keys or list_keys(p)[:1]
-        clips = [read_clip(p, k).actor for k in keys]
-        return np.concatenate(clips).astype(np.float32), [(k, len(c)) for k, c in zip(keys, clips, strict=True)]
-    if suf in (".npz", ".npy"):
-        data = np.load(p)
-        if suf == ".npz":
-            name = "actor" if "actor" in data.files else data.files[0]
-            a = data[name]
-        else:
-            a = data
-        a = check_motion(a, str(p))  # shape, values, ranges: the check every command shares
-        return a[..., 0:3], [(p.stem, len(a))]
     if suf == ".jsonl" or p.name.endswith(".rec"):
-        from controller.sinks.recorder import read_recording
-
         a = read_recording(p).actor
         if not len(a):
             raise ControllerError(f"{p}: the recording holds no actor frames")
         return check_motion(a, str(p)), [(p.stem, len(a))]
-    raise ControllerError(f"{p}: unknown clip format {suf!r}; use .h5, .npz, .npy, .bvh, an AMASS .npz "
-                          "or a recording (.jsonl)")
+    if suf not in SUFFIXES:
+        raise ControllerError(f"{p}: unknown clip format {suf!r}; use .h5, .npz, .npy, .bvh, an AMASS .npz "
+                              "or a recording (.jsonl)")
+    motions = [load_motion(p, k) for k in keys] if keys else [load_motion(p)]
+    return (np.concatenate([m.actor for m in motions]).astype(np.float32),
+            [(m.name, len(m.actor)) for m in motions])
 
 
 class FileSource:

@@ -1,8 +1,10 @@
-"""The model stage: the shipped online MARRS model behind a StreamingReactor.
+"""The model stage in the loop's own process: an online MARRS model behind a StreamingReactor.
 
-`load_reactor()` loads marrs/weights/nano (the shipped weights). Until they exist it
-falls back, loudly, to a randomly initialised nano model, so the pipeline can still be
-run and timed; its motion means nothing.
+`load_model()` loads marrs/weights/nano (the shipped weights) or a checkpoint folder.
+Until the shipped weights exist it falls back, loudly, to a randomly initialised nano
+model, so the pipeline can still be run and timed; its motion means nothing.
+`InProcessModel` is the `controller.stages.ModelStage` that computes inside the tick;
+model_process.py `ModelProcess` is the one whose worker computes in another process.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from controller.errors import ControllerError
 from marrs.skeleton import TRANSL_ROW
 
 SHIPPED = Path(__file__).resolve().parents[1] / "marrs" / "weights" / "nano"
@@ -24,6 +27,21 @@ class ModelInfo(NamedTuple):
     r: int  # frames per token
     parameters: int
     lag: int  # actor frames after frame k before reactor frame k is out (r - 1; 0 anticipating)
+
+
+# torch is imported inside these functions: it loads only in the process that runs the
+# model (the worker, by default), never in the loop's.
+
+
+def given_model(model, trained: bool, threads: int = 1):
+    """(model, ModelInfo) for a MARRS model built in this process (a notebook's, a test's);
+    `trained` False makes its outputs retargetable, as for the untrained fallback."""
+    import torch
+
+    from marrs.model import count_parameters
+
+    torch.set_num_threads(threads)  # as load_model: small per-token ops, 2 shared cores
+    return model, ModelInfo("given", trained, model.r, count_parameters(model), lag_frames(model))
 
 
 def load_model(path: str | Path | None = None, size: str = "nano", seed: int = 0, threads: int = 1):
@@ -38,8 +56,6 @@ def load_model(path: str | Path | None = None, size: str = "nano", seed: int = 0
         model, _ = checkpoint.load(p)
         info = ModelInfo(str(p), True, model.r, count_parameters(model), lag_frames(model))
     elif path is not None and str(path) != str(SHIPPED):
-        from controller.errors import ControllerError
-
         raise ControllerError(f"{p}: no checkpoint there (needs {checkpoint.CONFIG} and "
                               f"{checkpoint.WEIGHTS}); omit --model for the shipped weights")
     else:
@@ -57,9 +73,9 @@ def lag_frames(model) -> int:
     return max(0, model.r - 1 - model.generator.lead * model.r)
 
 
-class ReactorStage:
+class InProcessModel:
     """Actor frames in, reactor frames out, each tagged with the actor frame index it
-    answers (frame k of the reactor answers actor frame k)."""
+    answers (frame k of the reactor answers actor frame k); computed inside `submit`."""
 
     def __init__(self, model, seed: int = 0, reanchor: bool = True, untrained: bool = False,
                  **sampling):
@@ -103,7 +119,7 @@ class ReactorStage:
         k0 = self.start + self.stream.frames_out - len(out)
         return [(k0 + j, out[j]) for j in range(len(out))]
 
-    # -- the loop's stage surface (shared with controller.model_process.ModelProcess) -----
+    # -- controller.stages.ModelStage -----------------------------------------------------
     in_process = True
     pending = 0  # computed at once: nothing is ever outstanding
 
