@@ -127,7 +127,7 @@ def _write(results: dict, out: Path, plots: str | None) -> None:
 
 def run_sessions(args: argparse.Namespace) -> int:
     _threads(args.threads)
-    from controller.reactor import SHIPPED
+    from controller.model_stage import SHIPPED
     from marrs.eval import sessions
     from marrs.eval.errors import EvalError
     from marrs.model import checkpoint
