@@ -118,3 +118,9 @@ def read_servo_table(path: Path | str, joint_names: Sequence[str], joint_limits)
         raise DynamixelError(f"{path}: {e}") from None
     except (OSError, KeyError, TypeError, ValueError, json.JSONDecodeError) as e:
         raise DynamixelError(f"{path}: malformed servo table ({type(e).__name__}: {e})") from None
+
+
+def demo_table(ids=range(1, 5), lower: float = -1.5, upper: float = 1.5) -> ServoTable:
+    """A small XM430-W350 table: joints j<id>, alternating direction, small zero offsets."""
+    return ServoTable(ServoRecord(f"j{i}", i, "XM430-W350", 1 if i % 2 else -1, 0.01 * (i % 3), lower, upper)
+                      for i in ids)

@@ -34,7 +34,7 @@ def test_scan_lists_the_emulated_servos(emulator, capsys):
 
 def test_monitor_reads_without_moving(emulator, capsys, monkeypatch):
     import retarget.robots as robots
-    from controller.bus.testing import demo_table
+    from dynamixel.servo_table import demo_table
 
     monkeypatch.setattr(robots, "load_servo_table", lambda name: demo_table(range(1, 4)))
     assert main(["monitor", "--port", emulator, "--robot", "x", "--count", "2", "--rate", "50", "--json",

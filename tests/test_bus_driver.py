@@ -7,9 +7,10 @@ import numpy as np
 import pytest
 
 from controller.bus import BusConfigError, DynamixelBus
-from controller.bus.testing import demo_table, virtual_robot
+from controller.virtual_robot import virtual_robot
 from dynamixel.control_table import Reg
 from dynamixel.protocol import HardwareError
+from dynamixel.servo_table import demo_table
 from retarget.robots import load_servo_table
 from sim.dxl import VirtualBus, VirtualChain
 

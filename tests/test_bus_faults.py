@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 
 from controller.bus import HardwareFaultError, SafeStopError
-from controller.bus.testing import demo_table, virtual_robot
+from controller.virtual_robot import virtual_robot
 from dynamixel.protocol import HardwareError
+from dynamixel.servo_table import demo_table
 
 GOAL = np.array([0.4, -0.4, 0.2, 2.0])  # the last is beyond the +-1.5 rad limit
 

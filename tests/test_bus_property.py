@@ -7,7 +7,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from controller.bus import BusConfigError
-from controller.bus.testing import demo_table, virtual_robot
+from controller.virtual_robot import virtual_robot
+from dynamixel.servo_table import demo_table
 
 N = 3
 MAX_STEP = 0.15  # [rad]

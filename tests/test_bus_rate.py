@@ -11,10 +11,11 @@ import time
 import numpy as np
 import pytest
 
-from controller.bus.testing import demo_table, virtual_robot
 from controller.bus.wire import chain_goals, window_acceleration, window_velocity, wire_report
 from controller.safety import RateLimiter, SafetyConfig, SafetyFilter
 from controller.sinks.bus import BusSink, bus_caps
+from controller.virtual_robot import virtual_robot
+from dynamixel.servo_table import demo_table
 
 VMAX, AMAX = 4.0, 40.0
 

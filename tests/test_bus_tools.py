@@ -11,10 +11,11 @@ from controller import cli
 from controller.bus import calibration
 from controller.bus.conversion import Converter
 from controller.bus.errors import BusConfigError, HardwareFaultError
-from controller.bus.testing import demo_table, virtual_robot
 from controller.bus.usb_latency import check
+from controller.virtual_robot import virtual_robot
 from dynamixel.control_table import Reg
 from dynamixel.protocol import HardwareError
+from dynamixel.servo_table import demo_table
 from sim.dxl import VirtualBus, VirtualChain
 
 

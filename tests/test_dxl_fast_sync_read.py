@@ -13,10 +13,11 @@ from dynamixel_sdk import (
     PortHandler,
 )
 
-from controller.bus.testing import demo_table, virtual_robot
+from controller.virtual_robot import virtual_robot
 from dynamixel.control_table import Reg, load_control_table
 from dynamixel.packet import crc16, fast_status_length, split_fast_status
 from dynamixel.protocol import BROADCAST_ID, HEADER, Instruction
+from dynamixel.servo_table import demo_table
 from sim.dxl import VirtualBus, VirtualChain
 
 T = load_control_table()

@@ -68,10 +68,9 @@ def _modules(path: Path) -> set[str]:
 
 
 def test_the_bus_driver_never_imports_sim():
-    # only the helpers that start a virtual chain (testing.py, bench.py) may
-    emulator_users = {"testing.py", "bench.py"}
-    bad = [p.name for p in (ROOT / "controller" / "bus").glob("*.py")
-           if p.name not in emulator_users and "sim" in _imports(p)]
+    # the bench starts the virtual chain as a process (python -m sim.dxl), and the driver
+    # wired to an in-process chain lives outside (controller/virtual_robot.py)
+    bad = [p.name for p in (ROOT / "controller" / "bus").glob("*.py") if "sim" in _imports(p)]
     assert not bad, f"controller/bus/ files importing sim: {bad}"
 
 

@@ -24,10 +24,10 @@ import numpy as np
 
 from controller.bus.driver import DynamixelBus
 from controller.bus.errors import BusError
-from controller.bus.testing import demo_table
 from controller.bus.wire import cycle_bytes
 from dynamixel.control_table import Reg
 from dynamixel.protocol import BITS_PER_BYTE
+from dynamixel.servo_table import demo_table
 from marrs.hardware import describe
 
 READS = ("sync", "fast")  # SYNC_READ, FAST_SYNC_READ

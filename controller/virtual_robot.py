@@ -1,4 +1,5 @@
-"""A driver wired to a virtual chain in one call, for tests, demos and the CLI.
+"""A driver wired to a virtual chain in one call, for tests, demos and the CLI. It lives
+outside controller/bus/, which runs on a robot without the simulator.
 
     with virtual_robot(table) as (chain, link, bus):
         bus.configure(); bus.torque_on(); bus.cycle(q)
@@ -10,14 +11,8 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 
 from controller.bus.driver import DynamixelBus
-from dynamixel.servo_table import ServoRecord, ServoTable
+from dynamixel.servo_table import ServoTable
 from sim.dxl import VirtualBus, VirtualChain
-
-
-def demo_table(ids=range(1, 5), lower: float = -1.5, upper: float = 1.5) -> ServoTable:
-    """A small XM430-W350 table: joints j<id>, alternating direction, small zero offsets."""
-    return ServoTable(ServoRecord(f"j{i}", i, "XM430-W350", 1 if i % 2 else -1, 0.01 * (i % 3), lower, upper)
-                      for i in ids)
 
 
 @contextmanager
