@@ -207,3 +207,26 @@ def test_stream_specs_and_their_errors(tmp_path, skeleton):
             open_source(f"vmc://127.0.0.1:{busy.address[1]}", RealClock())
     finally:
         busy.close()
+
+
+class _BrokenVmc(VmcSource):
+    def handle(self, data, arrival):
+        raise RuntimeError("a bug in the OSC handler")
+
+
+@pytest.mark.parametrize("how", ["handler", "socket"])
+def test_a_mocap_receiver_that_fails_says_so_instead_of_going_quiet(how):
+    """Every network source's receiver is guarded like the UDP one: a failure its source does
+    not handle sets `fault` (the loop stops the session safely on it) and wakes `poll`."""
+    src = _BrokenVmc("127.0.0.1", 0) if how == "handler" else VmcSource("127.0.0.1", 0)
+    try:
+        if how == "handler":
+            socket.socket(socket.AF_INET, socket.SOCK_DGRAM).sendto(b"x", src.address)
+        else:
+            src.sock.close()  # the socket fails under the receiver, which was not told to stop
+        deadline = time.monotonic() + 5
+        while src.fault is None and time.monotonic() < deadline:
+            src.poll(0.05)
+        assert src.fault and "receiver thread died" in src.fault and src.stats()["fault"] == src.fault
+    finally:
+        src.close()

@@ -23,6 +23,7 @@ import numpy as np
 from controller.errors import ControllerError
 from controller.ros2 import Ros2Options, dds_topic, participant, pose_from_tf
 from controller.sources.frame import BadPacket, Packet, check_pose
+from controller.sources.receiver import start_receiver
 from controller.sources.sequencer import ActorFrame, Sequencer
 
 
@@ -62,6 +63,7 @@ class Ros2Source:
         self.rejected: Counter[str] = Counter()
         self.ended = False
         self.estop_requested = False
+        self.fault: str | None = None  # set if the receiver thread dies
         self._now = clock.now if clock is not None else time.perf_counter
         self._frames: deque[ActorFrame] = deque()
         self._cond = threading.Condition()
@@ -73,8 +75,7 @@ class Ros2Source:
         self._partial: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self._partial_stamp: float | None = None
         self._t0: float | None = None  # the first frame's stamp
-        self._thread = threading.Thread(target=self._receive, name="ros2-source", daemon=True)
-        self._thread.start()
+        self._thread = start_receiver(self, self._receive, "ros2-source")
 
     def _receive(self) -> None:
         from cyclonedds.internal import InvalidSample
@@ -122,7 +123,7 @@ class Ros2Source:
 
     def poll(self, timeout: float) -> list[ActorFrame]:
         with self._cond:
-            if not self._frames:
+            if not self._frames and not self.fault:
                 self._cond.wait(timeout)
             out = list(self._frames)
             self._frames.clear()
@@ -130,7 +131,8 @@ class Ros2Source:
 
     def stats(self) -> dict:
         return {"source": self.name, **dict(self.sequencer.counts),
-                "rejected": dict(self.rejected), "rejected_total": sum(self.rejected.values())}
+                "rejected": dict(self.rejected), "rejected_total": sum(self.rejected.values()),
+                "fault": self.fault}
 
     def close(self) -> None:
         self._stop.set()

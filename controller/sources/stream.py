@@ -6,7 +6,6 @@ cannot be read is dropped and counted by reason in `rejected`."""
 
 from __future__ import annotations
 
-import socket
 import threading
 import time
 from collections import Counter, deque
@@ -15,8 +14,10 @@ from urllib.parse import parse_qsl
 import numpy as np
 
 from controller.errors import ControllerError
-from controller.sources.frame import MAX_DATAGRAM, BadPacket, Packet, check_pose
+from controller.sources.frame import BadPacket, Packet, check_pose
+from controller.sources.receiver import bind_udp, start_receiver
 from controller.sources.sequencer import ActorFrame, Sequencer
+from controller.sources.udp import receive_datagrams
 from marrs.mocap.clip import FPS, StreamResampler
 
 
@@ -28,6 +29,7 @@ class StreamSource:
         self.counts: Counter[str] = Counter()  # what the stream carried besides poses
         self.ended = False
         self.estop_requested = False
+        self.fault: str | None = None  # set if the receiver thread dies (controller/sources/receiver.py)
         self._now = clock.now if clock is not None else time.perf_counter
         self._frames: deque[ActorFrame] = deque()
         self._cond = threading.Condition()
@@ -38,31 +40,12 @@ class StreamSource:
     def listen_udp(self, host: str, port: int, on_datagram) -> None:
         """Bind a UDP socket and hand each datagram to `on_datagram(data, arrival)` from
         the receiver thread."""
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
-        try:
-            self.sock.bind((host, port))
-        except OSError as e:
-            self.sock.close()
-            raise ControllerError(f"cannot listen on {self.name} ({e.strerror or e})") from None
+        self.sock = bind_udp(host, port, self.name)
         self.address = self.sock.getsockname()
-        self.sock.settimeout(0.05)
-
-        def receive() -> None:
-            while not self._stop.is_set():
-                try:
-                    data = self.sock.recv(MAX_DATAGRAM)
-                except TimeoutError:
-                    continue
-                except OSError:
-                    break
-                on_datagram(data, self._now())
-
-        self._start(receive)
+        self._start(lambda: receive_datagrams(self, on_datagram))
 
     def _start(self, target) -> None:
-        self._thread = threading.Thread(target=target, name=self.name, daemon=True)
-        self._thread.start()
+        self._thread = start_receiver(self, target, self.name)
 
     def deliver(self, t: float, pose: np.ndarray, arrival: float) -> int:
         """A pose (56, 3) sampled at `t` [s]; returns how many 30 fps frames it released."""
@@ -86,7 +69,7 @@ class StreamSource:
     def poll(self, timeout: float) -> list[ActorFrame]:
         """Every frame queued by now; waits up to `timeout` [s] for one when none is."""
         with self._cond:
-            if not self._frames and not self.ended and not self.estop_requested:
+            if not self._frames and not self.ended and not self.estop_requested and not self.fault:
                 self._cond.wait(timeout)
             out = list(self._frames)
             self._frames.clear()
@@ -94,7 +77,8 @@ class StreamSource:
 
     def stats(self) -> dict:
         return {"source": self.name, **dict(self.sequencer.counts), **dict(self.counts),
-                "rejected": dict(self.rejected), "rejected_total": sum(self.rejected.values())}
+                "rejected": dict(self.rejected), "rejected_total": sum(self.rejected.values()),
+                "fault": self.fault}
 
     def close(self) -> None:
         self._stop.set()

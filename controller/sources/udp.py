@@ -11,15 +11,29 @@ otherwise.
 
 from __future__ import annotations
 
-import socket
 import threading
 import time
-import traceback
 from collections import Counter, deque
 
 from controller.errors import ControllerError
 from controller.sources.frame import MAX_DATAGRAM, BadPacket, decode
+from controller.sources.receiver import bind_udp, start_receiver
 from controller.sources.sequencer import ActorFrame, Sequencer
+
+
+def receive_datagrams(source, on_datagram) -> None:
+    """The receiver loop of a UDP source: each datagram to `on_datagram(data, arrival)`
+    until the source's stop flag is set; a socket error before then is raised (a fault)."""
+    while not source._stop.is_set():
+        try:
+            data = source.sock.recv(MAX_DATAGRAM)
+        except TimeoutError:
+            continue
+        except OSError:
+            if source._stop.is_set():
+                break
+            raise
+        on_datagram(data, source._now())
 
 
 def parse_address(text: str, default_host: str = "127.0.0.1") -> tuple[str, int]:
@@ -49,35 +63,9 @@ class UdpSource:
         self._frames: deque[ActorFrame] = deque()
         self._cond = threading.Condition()
         self._stop = threading.Event()
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
-        try:
-            self.sock.bind((host, port))
-        except OSError as e:
-            self.sock.close()
-            raise ControllerError(f"cannot listen on udp://{host}:{port} ({e})") from None
+        self.sock = bind_udp(host, port, self.name)
         self.address = self.sock.getsockname()
-        self.sock.settimeout(0.05)
-        self._thread = threading.Thread(target=self._receive, name="udp-source", daemon=True)
-        self._thread.start()
-
-    def _receive(self) -> None:
-        try:
-            while not self._stop.is_set():
-                try:
-                    data = self.sock.recv(MAX_DATAGRAM)
-                except TimeoutError:
-                    continue
-                except OSError:
-                    if self._stop.is_set():
-                        break
-                    raise
-                self.handle(data, self._now())
-        except BaseException as e:  # noqa: BLE001 - never silently: the loop stops safely on it
-            self.fault = f"udp receiver thread died: {type(e).__name__}: {e}"
-            traceback.print_exc()
-            with self._cond:
-                self._cond.notify_all()
+        self._thread = start_receiver(self, lambda: receive_datagrams(self, self.handle), "udp")
 
     def handle(self, data: bytes, arrival: float) -> None:
         """One datagram: accepted (frames queued, commands latched) or counted as rejected."""
