@@ -33,6 +33,18 @@ def start_receiver(source, target, name: str) -> threading.Thread:
     return thread
 
 
+def take_frames(source, timeout: float) -> list:
+    """A network source's `poll`: every frame queued by now (`source._frames`), waiting up
+    to `timeout` [s] for one while none is and the stream has not ended, been e-stopped
+    or failed."""
+    with source._cond:
+        if not (source._frames or source.ended or source.estop_requested or source.fault):
+            source._cond.wait(timeout)
+        out = list(source._frames)
+        source._frames.clear()
+    return out
+
+
 def bind_udp(host: str, port: int, name: str, timeout: float = 0.05) -> socket.socket:
     """A UDP socket bound to (host, port) with a 1 MiB receive buffer and a `timeout` [s]
     on reads (so the receiver sees its stop flag); the error names `name`."""

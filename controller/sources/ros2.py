@@ -23,7 +23,7 @@ import numpy as np
 from controller.errors import ControllerError
 from controller.ros2 import Ros2Options, dds_topic, participant, pose_from_tf
 from controller.sources.frame import BadPacket, Packet, check_pose
-from controller.sources.receiver import start_receiver
+from controller.sources.receiver import start_receiver, take_frames
 from controller.sources.sequencer import ActorFrame, Sequencer
 
 
@@ -122,12 +122,7 @@ class Ros2Source:
             self._cond.notify_all()
 
     def poll(self, timeout: float) -> list[ActorFrame]:
-        with self._cond:
-            if not self._frames and not self.fault:
-                self._cond.wait(timeout)
-            out = list(self._frames)
-            self._frames.clear()
-        return out
+        return take_frames(self, timeout)
 
     def stats(self) -> dict:
         return {"source": self.name, **dict(self.sequencer.counts),

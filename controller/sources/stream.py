@@ -15,7 +15,7 @@ import numpy as np
 
 from controller.errors import ControllerError
 from controller.sources.frame import BadPacket, Packet, check_pose
-from controller.sources.receiver import bind_udp, start_receiver
+from controller.sources.receiver import bind_udp, start_receiver, take_frames
 from controller.sources.sequencer import ActorFrame, Sequencer
 from controller.sources.udp import receive_datagrams
 from marrs.mocap.clip import FPS, StreamResampler
@@ -68,12 +68,7 @@ class StreamSource:
 
     def poll(self, timeout: float) -> list[ActorFrame]:
         """Every frame queued by now; waits up to `timeout` [s] for one when none is."""
-        with self._cond:
-            if not self._frames and not self.ended and not self.estop_requested and not self.fault:
-                self._cond.wait(timeout)
-            out = list(self._frames)
-            self._frames.clear()
-        return out
+        return take_frames(self, timeout)
 
     def stats(self) -> dict:
         return {"source": self.name, **dict(self.sequencer.counts), **dict(self.counts),

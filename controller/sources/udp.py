@@ -17,7 +17,7 @@ from collections import Counter, deque
 
 from controller.errors import ControllerError
 from controller.sources.frame import MAX_DATAGRAM, BadPacket, decode
-from controller.sources.receiver import bind_udp, start_receiver
+from controller.sources.receiver import bind_udp, start_receiver, take_frames
 from controller.sources.sequencer import ActorFrame, Sequencer
 
 
@@ -97,12 +97,7 @@ class UdpSource:
 
     def poll(self, timeout: float) -> list[ActorFrame]:
         """Every frame queued by now; waits up to `timeout` [s] for one when none is."""
-        with self._cond:
-            if not self._frames and not self.ended and not self.estop_requested and not self.fault:
-                self._cond.wait(timeout)
-            out = list(self._frames)
-            self._frames.clear()
-        return out
+        return take_frames(self, timeout)
 
     def stats(self) -> dict:
         out = {"source": self.name, **dict(self.sequencer.counts), "accepted": dict(self.accepted),
