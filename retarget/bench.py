@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +20,7 @@ from marrs.hardware import describe
 from marrs.skeleton import JOINT_INDEX, Skeleton
 from retarget.ik import IKConfig
 from retarget.quality import evaluate, jitter, keypoint_error
-from retarget.retargeter import RetargetConfig, Retargeter
+from retarget.retargeter import RetargetConfig, Retargeter, Trajectory
 from retarget.smoothing import smooth_trajectory
 
 
@@ -126,55 +127,144 @@ def timings(robot, motion, frames: int, repeats: int, ik=None) -> dict:
     return out
 
 
-def quality(robot, clips, noise: float = 0.0, seed: int = 0, ik=None) -> dict:
-    """Quality of each mode on the clips: unfiltered per-frame IK, the causal (streaming)
-    filter, the offline (whole-clip) smoother, the direct fallback. Means are weighted by
-    frames; with noise, errors also against the clean motion."""
+def causal_from(rt: Retargeter, raw: Trajectory) -> Trajectory:
+    """What `rt.run(clip)` (the streaming path, `step` with its causal filter) gives,
+    from the same clip's unfiltered per-frame IK `raw`: the IK does not see the filter
+    (its warm start is its own last solution), so one IK pass serves both."""
+    f = rt._filter
+    if f is None:
+        return raw
+    f.reset()
+    n, lo, hi = raw.q.shape[1], rt.robot.joint_limits[:, 0], rt.robot.joint_limits[:, 1]
+    q, pos, quat = np.empty_like(raw.q), np.empty_like(raw.root_pos), np.empty_like(raw.root_quat)
+    last = None
+    for t in range(len(raw.q)):
+        rq = raw.root_quat[t]
+        if last is not None and np.dot(rq, last) < 0:
+            rq = -rq
+        y = f(np.concatenate([raw.q[t], raw.root_pos[t], rq]))
+        q[t], pos[t] = np.clip(y[:n], lo, hi), y[n:n + 3]
+        quat[t] = last = y[n + 3:] / np.linalg.norm(y[n + 3:])
+    f.reset()
+    return raw._replace(q=q, root_pos=pos, root_quat=quat)
 
 
+def clip_trajectories(rt: Retargeter, direct: Retargeter, motion: np.ndarray,
+                      skeleton) -> tuple[dict[str, Trajectory], float]:
+    """The four modes of one clip from one IK pass of `rt`: unfiltered, causal
+    (`causal_from`), offline (the smoother on the unfiltered IK, as `run(clip,
+    offline=True)`), direct; and the IK pass's thread CPU time [s]."""
+    rt.set_skeleton(skeleton)
+    direct.set_skeleton(skeleton)
+    causal, rt._filter = rt._filter, None  # as run(offline=True) does
+    try:
+        c0 = time.thread_time()
+        raw = rt.run(motion)
+        cpu = time.thread_time() - c0
+    finally:
+        rt._filter = causal
+    lim = rt.ik.collision_limit
+    collisions = (lim.geom_id_pairs, rt.ik.min_collision_distance) if lim is not None else None
+    trajs = {"unfiltered": raw, "causal": causal_from(rt, raw),
+             "offline": (smooth_trajectory(rt.robot, raw, rt._smoother, collisions)
+                         if rt._smoother is not None else raw),
+             "direct": direct.run(motion)}
+    return trajs, cpu
+
+
+def class_label(key: str) -> str:
+    try:
+        return f"A{parse_label(key) + 1:03d}"
+    except Exception:
+        return "?"
+
+
+def _clip_rows(robot, clips, indices, noise, seed, ik, hook_factory) -> dict:
+    """Per-clip figures of `clips[i]` for i in `indices` (one worker's share)."""
     kw = ik_overrides(ik)
-    rts = {"unfiltered": Retargeter(robot, RetargetConfig(filter=None, **kw)),
-           "causal": Retargeter(robot, RetargetConfig(**kw)),
-           "offline": Retargeter(robot, RetargetConfig(**kw)),
-           "direct": Retargeter(robot, RetargetConfig(method="direct"))}
+    rt = Retargeter(robot, RetargetConfig(**kw))
+    direct = Retargeter(robot, RetargetConfig(method="direct"))
     hand = [robot.joint_index(f.joint) for f in robot.body_map.fingers]
     body = np.setdiff1d(np.arange(robot.n_joints), hand)
-    rng = np.random.default_rng(seed)
-    acc: dict[str, list] = {m: [] for m in rts}
-    per_class: dict[str, dict[str, list]] = {}
-    frames, violations = [], 0
-    for key, clean, skeleton in clips:
+    hook = hook_factory(robot) if hook_factory is not None else None
+    out = {"rows": {}, "classes": [], "frames": [], "violations": 0, "ik_cpu": 0.0}
+    for i in indices:
+        key, clean, skeleton = clips[i]
         motion = clean
-        if noise > 0:
+        if noise > 0:  # seeded per clip: the same noise whatever the number of workers
             motion = clean.copy()
+            rng = np.random.default_rng([seed, i])
             motion[:, :22] += rng.normal(scale=noise, size=motion[:, :22].shape)
-        truth = None
-        for mode, rt in rts.items():
-            rt.set_skeleton(skeleton)
-            if truth is None and noise > 0:
-                truth = rt.scaled.targets(clean)[0]
-            traj = rt.run(motion, offline=mode == "offline")
-            q = evaluate(robot, traj)
-            violations += q.limit_violations
+        trajs, cpu = clip_trajectories(rt, direct, motion, skeleton)
+        out["ik_cpu"] += cpu
+        plain = replace(rt.scaled, arm_abduction=0.0)
+        asked = plain.targets(motion)[0]
+        truth = plain.targets(clean)[0] if noise > 0 else None
+        for mode, traj in trajs.items():
+            q = evaluate(robot, traj._replace(targets=asked))
+            out["violations"] += q.limit_violations
             row = [q.keypoint_error, q.jitter, jitter(traj.q[:, body], traj.fps)]
             if truth is not None:
                 row.append(keypoint_error(robot, traj._replace(targets=truth))[0])
-            acc[mode].append(row)
-            try:
-                label = f"A{parse_label(key) + 1:03d}"
-            except Exception:
-                label = "?"
-            per_class.setdefault(mode, {}).setdefault(label, []).append(q.keypoint_error)
-        frames.append(len(motion))
+            out["rows"].setdefault(mode, []).append(row)
+        if hook is not None:
+            hook(key, trajs)
+        out["classes"].append(class_label(key))
+        out["frames"].append(len(motion))
+    out["collision_fallbacks"] = rt.ik.collision_fallbacks if rt.ik is not None else 0
+    out["collision_avoidance"] = rt.ik.collision_limit is not None
+    out["hook"] = hook.result() if hook is not None else None
+    return out
+
+
+_JOB: tuple | None = None  # the work a forked worker reads (its share is an index range)
+
+
+def _worker(indices):
+    return _clip_rows(*_JOB[:2], indices, *_JOB[2:])
+
+
+def quality(robot, clips, noise: float = 0.0, seed: int = 0, ik=None, hook=None,
+            workers: int = 1) -> dict:
+    """Quality of each mode on the clips: unfiltered per-frame IK, the causal (streaming)
+    filter, the offline (whole-clip) smoother, the direct fallback. Means are weighted by
+    frames; with noise, errors also against the clean motion. Keypoint errors are
+    against the scaled human without the body map's `arm_abduction` (what the robot
+    was asked to follow), so that offset's cost shows.
+
+    `hook(robot)`, where given, makes an object called with `(key, trajectories)` per
+    clip whose `result()` is a dict of figures summed over clips (the simulation's:
+    sim/bench.py), under "per_clip". `workers` > 1: the clips shared among forked
+    processes (the figures do not depend on it)."""
+    global _JOB
+    parts = np.array_split(np.arange(len(clips)), max(1, min(workers, len(clips))))
+    if len(parts) == 1:
+        results = [_clip_rows(robot, clips, parts[0], noise, seed, ik, hook)]
+    else:
+        import multiprocessing
+
+        _JOB = (robot, clips, noise, seed, ik, hook)
+        try:
+            with multiprocessing.get_context("fork").Pool(len(parts)) as pool:
+                results = pool.map(_worker, parts)
+        finally:
+            _JOB = None
+    modes = list(results[0]["rows"])
+    acc = {m: [r for res in results for r in res["rows"][m]] for m in modes}
+    classes = [c for res in results for c in res["classes"]]
+    frames = [f for res in results for f in res["frames"]]
+    ik_cpu = sum(res["ik_cpu"] for res in results)
     w = np.array(frames, float) / sum(frames)  # frame-weighted means
     mean = {m: w @ np.array(v) for m, v in acc.items()}
     base = mean["unfiltered"]
 
     def mode_entry(m):
+        per_class: dict[str, list] = {}
+        for c, row in zip(classes, acc[m], strict=True):
+            per_class.setdefault(c, []).append(row[0])
         e = {"keypoint_error": float(mean[m][0]), "keypoint_error_m": float(mean[m][0] * robot.height),
              "jitter": float(mean[m][1]), "jitter_body": float(mean[m][2]),
-             "keypoint_error_per_class": {k: float(np.mean(v))
-                                          for k, v in sorted(per_class[m].items())}}
+             "keypoint_error_per_class": {k: float(np.mean(v)) for k, v in sorted(per_class.items())}}
         if m != "unfiltered":
             e |= {"jitter_ratio": float(base[1] / mean[m][1]) if mean[m][1] else None,
                   "jitter_ratio_body": float(base[2] / mean[m][2]) if mean[m][2] else None,
@@ -185,22 +275,41 @@ def quality(robot, clips, noise: float = 0.0, seed: int = 0, ik=None) -> dict:
                 e["keypoint_error_vs_clean_change"] = float(mean[m][3] / base[3] - 1)
         return e
 
-    modes = {m: mode_entry(m) for m in rts}
-    c = modes["causal"]
+    out_modes = {m: mode_entry(m) for m in modes}
+    c = out_modes["causal"]
     out = {"clips": len(clips), "frames": int(sum(frames)),
            "subject_skeletons": sum(sk is not None for _, _, sk in clips),
-           "collision_avoidance": rts["unfiltered"].ik.collision_limit is not None,
-           "limit_violations": int(violations),  # every mode, every frame
-           "modes": modes,
+           "collision_avoidance": results[0]["collision_avoidance"],
+           "arm_abduction": robot.body_map.arm_abduction,
+           "limit_violations": int(sum(res["violations"] for res in results)),  # every mode, every frame
+           # the per-frame IK over every clip, thread CPU time (load shows in it less)
+           "ik_frames_per_cpu_s": float(sum(frames) / ik_cpu) if ik_cpu else None,
+           "collision_fallbacks": int(sum(res["collision_fallbacks"] for res in results)),
+           "workers": len(parts),
+           "modes": out_modes,
            # The figures of earlier versions of this report: the causal filter's.
            "keypoint_error": c["keypoint_error"], "keypoint_error_m": c["keypoint_error_m"],
-           "keypoint_error_unfiltered": modes["unfiltered"]["keypoint_error"],
-           "keypoint_error_direct": modes["direct"]["keypoint_error"],
-           "jitter": c["jitter"], "jitter_unfiltered": modes["unfiltered"]["jitter"],
+           "keypoint_error_unfiltered": out_modes["unfiltered"]["keypoint_error"],
+           "keypoint_error_direct": out_modes["direct"]["keypoint_error"],
+           "jitter": c["jitter"], "jitter_unfiltered": out_modes["unfiltered"]["jitter"],
            "jitter_ratio": c["jitter_ratio"], "keypoint_error_change": c["keypoint_error_change"],
            "keypoint_error_per_class": c["keypoint_error_per_class"]}
+    if hook is not None:
+        out["per_clip"] = merge_sums([res["hook"] for res in results])
     if noise > 0:
         out["noise_rad"] = noise
+    return out
+
+
+def merge_sums(parts: list[dict]) -> dict:
+    """Sum dicts of numbers (and dicts of them) key by key."""
+    out: dict = {}
+    for p in parts:
+        for k, v in p.items():
+            if isinstance(v, dict):
+                out[k] = merge_sums([out.get(k, {}), v])
+            else:
+                out[k] = out.get(k, 0) + v
     return out
 
 
@@ -217,12 +326,14 @@ def smoother_time(robot, motion, skeleton=None, ik=None) -> dict:
 
 
 def robot_figures(robot, clips: list[tuple], timing_frames: int = 600, repeats: int = 3,
-                  noise: float = 0.0, seed: int = 0, collisions: bool | None = None) -> dict:
-    """Timing (on the longest clip) and quality (on all `clips`) of one robot."""
+                  noise: float = 0.0, seed: int = 0, collisions: bool | None = None,
+                  hook=None, workers: int = 1) -> dict:
+    """Timing (on the longest clip, in this process) and quality (on all `clips`, with
+    `hook` per clip, over `workers` processes) of one robot."""
     longest = max(clips, key=lambda c: len(c[1]))
     entry = {"timing": timings(robot, longest[1], timing_frames, repeats, collisions)
              | {"offline_smoother": smoother_time(robot, longest[1], longest[2], collisions)},
-             "quality": quality(robot, clips, 0.0, seed, collisions)}
+             "quality": quality(robot, clips, 0.0, seed, collisions, hook, workers)}
     if noise > 0:
-        entry["quality_noisy"] = quality(robot, clips, noise, seed, collisions)
+        entry["quality_noisy"] = quality(robot, clips, noise, seed, collisions, None, workers)
     return entry

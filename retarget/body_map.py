@@ -103,6 +103,8 @@ class BodyMap:
     position_actuators: PositionActuators | None = None
     calibration: dict[str, float] = field(default_factory=dict)  # T-pose joint angles [rad]
     joint_order: tuple[str, ...] = ()  # the robot's joint order (default: its actuators')
+    # [rad] how far a hanging arm's targets are turned out from the body (scaling.py)
+    arm_abduction: float = 0.0
 
 
 def _human(name: str, where: str) -> str:
@@ -222,6 +224,7 @@ def read_body_map(path: Path) -> BodyMap:
             sites=sites, joint_ranges=ranges, position_actuators=actuators,
             calibration={str(k): float(v) for k, v in raw.get("calibration", {}).items()},
             joint_order=tuple(str(j) for j in raw.get("joint_order", ())),
+            arm_abduction=float(raw.get("arm_abduction", 0.0)),
         )
     except (KeyError, TypeError, ValueError, AttributeError) as e:
         raise RetargetError(f"{where}: malformed body map ({type(e).__name__}: {e})") from None

@@ -15,6 +15,7 @@ import mink
 import mujoco
 import numpy as np
 
+from retarget.collision import CompactCollisionLimit
 from retarget.errors import RetargetError
 from retarget.robots import Robot
 
@@ -35,6 +36,7 @@ class IKConfig:
 
 
 HELD_VELOCITY = 1e-6  # [rad/s] velocity limit of a joint the solver must not move
+HELD_COST = 1e3  # damping of a held joint's motion per frame (frame tasks weigh 0.1 .. 4)
 FIRST_STEP = 0.1  # [rad] per QP on the first frame, with collision avoidance
 
 
@@ -67,12 +69,18 @@ class IKSolver:
         min_dist = self.config.min_collision_distance
         self.min_collision_distance = bmap.collision_distance if min_dist is None else min_dist
         held = {f.joint for f in bmap.fingers} if avoid else set()
-        vmax = {j: (HELD_VELOCITY if j in held else bmap.velocity_limit)
-                for j in robot.joint_names}
+        # Per frame the held joints' motion is damped hard in the objective (HELD_COST)
+        # rather than bounded by the velocity limit: fourteen near-zero bounds in the
+        # active set made every G1 QP about a quarter slower (docs/retarget.md).
+        vmax = {j: bmap.velocity_limit for j in robot.joint_names}
         self.limits: list[mink.Limit] = [
             mink.ConfigurationLimit(model),
             mink.VelocityLimit(model, vmax),
         ]
+        if held:
+            cost = np.zeros(model.nv)
+            cost[[model.jnt_dofadr[model.joint(j).id] for j in held]] = HELD_COST
+            self.tasks.append(mink.DampingTask(model, cost))
         self.holds_fingers = bool(held)
         # The first frame goes without the frame rate's velocity limit, but held joints
         # stay held and, with collision avoidance, no joint moves more than
@@ -89,7 +97,7 @@ class IKSolver:
         self.collision_fallbacks = 0  # QPs where the collision limit had to be relaxed
         if avoid:
             pairs = [(list(a), list(b)) for a, b in bmap.collision_pairs]
-            self.collision_limit = mink.CollisionAvoidanceLimit(
+            self.collision_limit = CompactCollisionLimit(
                 model, geom_pairs=pairs,
                 gain=self.config.collision_gain,
                 minimum_distance_from_collisions=self.min_collision_distance,

@@ -25,6 +25,10 @@ from retarget.frames import positions_to_human, positions_to_mujoco, rotations_t
 from retarget.robots import Robot
 
 MAX_SCALE = 3.0
+# (upper arm joint, its child, the sign of a turn about the forward axis z that moves the
+# arm out): left arm along +x, right along -x in the human canonical frame.
+ARMS = ((JOINT_INDEX["left_shoulder"], JOINT_INDEX["left_elbow"], 1.0),
+        (JOINT_INDEX["right_shoulder"], JOINT_INDEX["right_elbow"], -1.0))
 MIN_SEGMENT = 0.005  # [m] below this a segment's axis is left at the overall ratio
 
 
@@ -43,6 +47,10 @@ class ScaledHuman:
     rotation_offsets: np.ndarray | None
     residuals: np.ndarray  # (F, 3) [m] in the human joint's frame (human axes)
     segment_ratio: np.ndarray  # (55,) length ratio of each scaled segment
+    # [rad] a hanging upper arm is turned this far out from the body (about the chest's
+    # forward axis), fading to 0 as the arm comes up to the horizontal: the body map's
+    # `arm_abduction`, for robots whose hips stand out past their hanging hands.
+    arm_abduction: float = 0.0
 
     def targets(self, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Poses (..., 56, 3) -> frame targets in MuJoCo's world.
@@ -71,6 +79,8 @@ class ScaledHuman:
         idx = list(self.joints)
         local = np.zeros(lead + (N_JOINTS, 3, 3))
         local[..., idx, :, :] = axis_angle_to_matrix(pose[..., idx, :])
+        if self.arm_abduction:
+            self._abduct(local)
         rot = np.zeros(lead + (N_JOINTS, 3, 3))
         pos = np.zeros(lead + (N_JOINTS, 3))
         rot[..., 0, :, :] = local[..., 0, :, :]
@@ -81,6 +91,21 @@ class ScaledHuman:
             rot[..., j, :, :] = rot[..., p, :, :] @ local[..., j, :, :]
             pos[..., j, :] = pos[..., p, :] + np.einsum("...jab,jb->...ja", rot[..., p, :, :], off)
         return pos, rot
+
+    def _abduct(self, local: np.ndarray) -> None:
+        """Turn each hanging upper arm out by up to `arm_abduction` (in place)."""
+        for shoulder, elbow, sign in ARMS:
+            if shoulder not in self.joints:
+                continue
+            r = local[..., shoulder, :, :]
+            bone = self.skeleton.offsets[elbow]
+            d = r @ (bone / np.linalg.norm(bone))  # the upper arm in the collar's frame
+            a = sign * self.arm_abduction * np.clip(-d[..., 1], 0.0, 1.0)
+            c, s = np.cos(a), np.sin(a)
+            turn = np.zeros(a.shape + (3, 3))
+            turn[..., 0, 0], turn[..., 0, 1], turn[..., 1, 0], turn[..., 1, 1] = c, -s, s, c
+            turn[..., 2, 2] = 1.0
+            local[..., shoulder, :, :] = turn @ r
 
     @cached_property
     def _levels(self) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
@@ -205,4 +230,5 @@ def scale_human(robot: Robot, skeleton: Skeleton | None = None,
                        offsets=np.array([f.position_offset for f in frames]),
                        rotation_offsets=(None if np.allclose(robot_rot, np.eye(3), atol=1e-9)
                                          else robot_rot),
-                       residuals=residuals, segment_ratio=seg)
+                       residuals=residuals, segment_ratio=seg,
+                       arm_abduction=robot.body_map.arm_abduction)

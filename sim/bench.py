@@ -29,3 +29,30 @@ def sim_speed(robot, motion, seconds: float, skeleton=None, ik=None) -> dict:
             "self_collision_ticks": res.metrics.self_collision_ticks,
             "self_collision_pairs": list(res.metrics.self_collision_pairs)}
     return out
+
+
+class SelfCollisions:
+    """Per clip of the retarget bench (`retarget.bench.quality(hook=SelfCollisions)`):
+    the causal and offline trajectories played in the pinned simulation; control ticks
+    with any robot-robot contact, clips with one, and how often each pair was seen
+    (in ticks' clips)."""
+
+    MODES = ("causal", "offline")
+
+    def __init__(self, robot):
+        self.scene = build_scene(robot, actor=False)
+        self.sums: dict = {}
+
+    def __call__(self, key: str, trajs: dict) -> None:
+        for mode in self.MODES:
+            m = simulate(self.scene, trajs[mode], config=SimConfig(mode="pinned")).metrics
+            s = self.sums.setdefault(mode, {"ticks": 0, "self_collision_ticks": 0,
+                                            "clips_with_self_collision": 0, "pairs": {}})
+            s["ticks"] += m.ticks
+            s["self_collision_ticks"] += m.self_collision_ticks
+            s["clips_with_self_collision"] += bool(m.self_collision_ticks)
+            for p in m.self_collision_pairs:
+                s["pairs"][p] = s["pairs"].get(p, 0) + 1
+
+    def result(self) -> dict:
+        return self.sums

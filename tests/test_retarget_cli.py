@@ -80,6 +80,10 @@ def test_bench_retarget_prints_timing_and_quality(capsys):
         op3["quality"]["modes"]["offline"])
     assert op3["timing"]["offline_smoother"]["cpu_ms_per_frame"] > 0
     assert op3["sim"]["pinned"]["realtime_factor"] > 0
+    sc = op3["quality"]["per_clip"]  # every clip played in the pinned simulation
+    assert set(sc) == {"causal", "offline"}
+    assert sc["offline"]["ticks"] > 0 and sc["offline"]["self_collision_ticks"] == 0
+    assert op3["quality"]["ik_frames_per_cpu_s"] > 0
 
 
 def test_retarget_and_bench_take_robot_names_and_refuse_unknown_ones(tmp_path, capsys):
@@ -95,3 +99,27 @@ def test_retarget_and_bench_take_robot_names_and_refuse_unknown_ones(tmp_path, c
     assert "unknown robot 'nao'" in err
     for name in ("op3", "g1", "h1", "t1", "humanoid", ".xml with its body map"):
         assert name in err
+
+
+def test_bench_quality_takes_every_mode_from_one_ik_pass_and_any_number_of_workers():
+    """The causal trajectory the bench derives from the unfiltered IK is exactly the
+    streaming path's (`run(clip)`), the offline one `run(clip, offline=True)`'s; and the
+    figures do not depend on how many processes share the clips."""
+    from retarget.bench import clip_trajectories, quality
+    from retarget.retargeter import RetargetConfig, Retargeter
+    from retarget.robots import load_robot
+
+    robot = load_robot("op3")
+    clip = motion(24)
+    trajs, cpu = clip_trajectories(Retargeter(robot), Retargeter(robot, RetargetConfig(method="direct")),
+                                   clip, None)
+    ref = Retargeter(robot)
+    for mode, want in (("causal", ref.run(clip)), ("offline", ref.run(clip, offline=True))):
+        np.testing.assert_array_equal(trajs[mode].q, want.q)
+        np.testing.assert_array_equal(trajs[mode].root_quat, want.root_quat)
+    assert cpu > 0
+    clips = [(f"c{i}", motion(12 + 4 * i), None) for i in range(3)]
+    one, two = quality(robot, clips, noise=0.02), quality(robot, clips, noise=0.02, workers=2)
+    assert two["workers"] == 2
+    for k in ("keypoint_error", "jitter_ratio", "limit_violations", "frames"):
+        assert one[k] == two[k]

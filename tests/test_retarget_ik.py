@@ -106,7 +106,10 @@ def test_direct_fallback_lowers_the_arms(name, robots):
     i = robot.joint_index(roll)
     cal = robot.q_calibration[robot.qpos_index[i]]
     sign = 1.0 if name in ("op3", "humanoid") else -1.0
-    assert out.q[i] == pytest.approx(cal + sign * 1.45, abs=1e-6)
+    # less the body map's arm abduction, turned out in full on an arm straight down
+    # (here sin(1.45) of it; retarget/scaling.py)
+    down = 1.45 - robot.body_map.arm_abduction * np.sin(1.45)
+    assert out.q[i] == pytest.approx(cal + sign * down, abs=1e-6)
     assert out.root_pos[2] == pytest.approx(standing_root_height(robot), abs=0.005)
 
 

@@ -34,9 +34,16 @@ def register(bench_subparsers) -> None:
                                   "(e.g. the synthetic xsub.test.h5); default: a built-in motion")
     p.add_argument("--robot", "--robots", dest="robots", nargs="+",
                    default=["op3", "g1", "h1", "t1", "humanoid"], help=f"one or more: {ROBOT_HELP}")
-    p.add_argument("--clips", type=int, default=0, help="use only the first N clips (0: all)")
-    p.add_argument("--per-class", type=int, default=4,
-                   help="with --data: the first N clips of each class (0: every clip)")
+    p.add_argument("--clips", type=int, default=0,
+                   help="use only the first N clips (0: all; a quick run: --clips 24 --per-class 2)")
+    p.add_argument("--per-class", type=int, default=0,
+                   help="with --data: the first N clips of each class (0: every clip, the default)")
+    p.add_argument("--workers", type=int, default=1,
+                   help="processes sharing the quality and self-collision clips (the timing "
+                        "runs alone on one core first; the figures do not depend on it)")
+    p.add_argument("--no-self-collisions", dest="self_collisions", action="store_false",
+                   help="skip the pinned simulation of every clip (causal and offline) that "
+                        "counts self-collision ticks")
     p.add_argument("--timing-frames", type=int, default=600, help="frames timed per robot")
     p.add_argument("--repeats", type=int, default=3, help="timing runs per robot")
     p.add_argument("--sim-seconds", type=float, default=4.0)
@@ -55,7 +62,7 @@ def register(bench_subparsers) -> None:
 def run(args) -> int:
     from retarget.bench import machine, pick_clips, robot_figures
     from retarget.robots import load_robot
-    from sim.bench import sim_speed
+    from sim.bench import SelfCollisions, sim_speed
 
     if not args.all_cores and hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
@@ -66,7 +73,8 @@ def run(args) -> int:
     for name in args.robots:
         robot = load_robot(name)
         entry = robot_figures(robot, clips, args.timing_frames, args.repeats, args.noise, args.seed,
-                              args.collisions)
+                              args.collisions, SelfCollisions if args.self_collisions else None,
+                              args.workers)
         entry["sim"] = sim_speed(robot, longest[1], args.sim_seconds, longest[2], args.collisions)
         report["robots"][name] = entry
     report["hardware"]["load_average_after"] = [round(x, 2) for x in os.getloadavg()]
