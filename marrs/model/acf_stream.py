@@ -3,164 +3,182 @@
 `StackedACF.step` runs the layers on one new actor token and a few new reactor tokens
 against cached keys/values; it equals the whole-sequence forward on those positions.
 
-Body and hands have separate weights but the same shapes, so their layers run as one
-batched matmul (`baddbmm` over a leading unit axis G) instead of two: at streaming sizes
-(one or two tokens of width 128) a token costs per-op overhead, not arithmetic, and this
-halves the op count of `Generator.step`. The weights are stacked once per weight version
-(`stacked_acf`); the streaming tests hold the result to the whole-clip forward.
+At streaming sizes (one or two tokens of width 128) a token costs per-op overhead, not
+arithmetic, so the weights are rearranged once per stream (`stacked_acf`) to need few ops:
+- body and hands have separate weights but the same shapes: their layers run as one
+  batched matmul (`baddbmm` over a leading unit axis G) instead of two;
+- every LayerNorm feeds linears only, so its affine is folded into them
+  (LN(x) w + b) W + c = LN0(x) (diag(w) W) + (b W + c), leaving a plain normalisation;
+- a self-attention's query and key/value projections are one matmul, the softmax scale
+  is folded into the query weights;
+- the attention geometry (relative-position bias and band mask, per layer) depends on
+  the step's positions relative to each other only: it is computed once per geometry and
+  kept (in the steady state of a stream every step has the same one).
+The streaming tests hold the result to the whole-clip forward (float tolerance: the
+folded weights round differently).
 
-Tensors carry the unit axis first: tokens (G, B, L, w), cached keys/values
-(G, B, H, S, dh).
+Tensors carry the unit axis first: tokens (G, B, L, w), cached keys and values together
+(2, G, B, H, S, dh).
 """
 
 from __future__ import annotations
-
-from typing import NamedTuple
 
 import torch
 import torch.nn.functional as F
 from torch import nn
 
 from marrs.model.acf import ACF
-from marrs.model.attention import Attention, Layout
+from marrs.model.attention import Layout
+
+Linear = tuple[torch.Tensor, torch.Tensor]  # (G, in, out) weights, (G, 1, out) biases
 
 
 class KVCache:
-    """Keys/values of the last `window` positions of one attention, all units:
-    (G, B, H, S, dh) each, positions (S,) (consecutive: slicing keeps a window)."""
+    """Keys and values of the last positions of one attention, all units: kv
+    (2, G, B, H, S, dh) and their positions (S consecutive or not, as stored)."""
 
     def __init__(self) -> None:
-        self.k: torch.Tensor | None = None
-        self.v: torch.Tensor | None = None
-        self.pos: torch.Tensor | None = None
+        self.kv: torch.Tensor | None = None
+        self.pos: tuple[int, ...] = ()
 
-    def extended(self, k: torch.Tensor, v: torch.Tensor, pos: torch.Tensor
-                 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        if self.k is None:
-            return k, v, pos
-        return torch.cat([self.k, k], -2), torch.cat([self.v, v], -2), torch.cat([self.pos, pos])
+    def extended(self, kv: torch.Tensor) -> torch.Tensor:
+        return kv if self.kv is None else torch.cat([self.kv, kv], -2)
 
-    def store(self, k: torch.Tensor, v: torch.Tensor, pos: torch.Tensor, window: int) -> None:
-        self.k, self.v, self.pos = k[..., -window:, :], v[..., -window:, :], pos[-window:]
+    def store(self, kv: torch.Tensor, pos: tuple[int, ...], keep: int) -> None:
+        """Keep the last `keep` of kv (whose positions are `pos`)."""
+        n = kv.shape[-2]
+        self.kv, self.pos = kv[..., n - min(keep, n):, :], pos[len(pos) - min(keep, len(pos)):]
 
     def nbytes(self) -> int:
-        return 0 if self.k is None else 2 * self.k.numel() * self.k.element_size()
+        return 0 if self.kv is None else self.kv.numel() * self.kv.element_size()
 
 
-class StepLayout(NamedTuple):
-    """The positions of one streaming step and the three attention layouts they give;
-    the same for every layer and unit, so computed once per step."""
-
-    y_pos: torch.Tensor  # new actor positions
-    x_pos: torch.Tensor  # new reactor positions
-    actor: Layout  # actor queries over cached + new actor keys
-    reactor: Layout  # reactor queries over cached + new reactor keys
-    cross: Layout  # reactor queries over the actor keys kept for cross-attention
-
-    @staticmethod
-    def of(cache: dict[str, KVCache], y_pos: torch.Tensor, x_pos: torch.Tensor,
-           window: int, causal: bool) -> StepLayout:
-        """Mirrors the cache updates of `_Layer.step`, from the positions alone."""
-        def grown(c: KVCache, new: torch.Tensor) -> torch.Tensor:
-            return new if c.pos is None else torch.cat([c.pos, new])
-
-        lay = lambda q, k: Layout.of(q, k, window, causal)  # noqa: E731
-        return StepLayout(y_pos, x_pos, lay(y_pos, grown(cache["actor"], y_pos)),
-                          lay(x_pos, grown(cache["reactor"], x_pos)),
-                          lay(x_pos, grown(cache["cross"], y_pos)[-(window + 1):]))
-
-
-def _linear(mods: list[nn.Linear]) -> tuple[torch.Tensor, torch.Tensor]:
-    """(G, in, out) weights and (G, 1, out) biases of G same-shaped Linears."""
+def stack_linears(mods: list[nn.Linear]) -> Linear:
     return torch.stack([m.weight.t() for m in mods]), torch.stack([m.bias for m in mods])[:, None]
 
 
-def _apply(wb: tuple[torch.Tensor, torch.Tensor], x: torch.Tensor) -> torch.Tensor:
+def _fold_norm(norms: list[nn.LayerNorm], lin: Linear) -> Linear:
+    """The linear applied to LN(x) w + b as one applied to the plain LN(x)."""
+    w = torch.stack([n.weight for n in norms])  # (G, in)
+    b = torch.stack([n.bias for n in norms])[:, None]  # (G, 1, in)
+    return (w[:, :, None] * lin[0]).contiguous(), torch.baddbmm(lin[1], b, lin[0])
+
+
+def _cat(*lins: Linear) -> Linear:
+    return torch.cat([x[0] for x in lins], -1).contiguous(), torch.cat([x[1] for x in lins], -1).contiguous()
+
+
+def _scaled(lin: Linear, s: float) -> Linear:
+    return lin[0] * s, lin[1] * s
+
+
+def apply_stacked(wb: Linear, x: torch.Tensor) -> torch.Tensor:
     """x (G, B, L, in) -> (G, B, L, out)."""
     g, b, n, k = x.shape
     return torch.baddbmm(wb[1], x.reshape(g, b * n, k), wb[0]).view(g, b, n, -1)
 
 
-class _Norm:
-    def __init__(self, mods: list[nn.LayerNorm]):
-        self.w = torch.stack([m.weight for m in mods])[:, None, None]
-        self.b = torch.stack([m.bias for m in mods])[:, None, None]
-        self.eps = mods[0].eps
-
-    def __call__(self, x: torch.Tensor) -> torch.Tensor:
-        return torch.addcmul(self.b, F.layer_norm(x, x.shape[-1:], eps=self.eps), self.w)
-
-
-class _MLP:
-    def __init__(self, mods: list[nn.Sequential]):
-        self.fc1, self.fc2 = _linear([m[0] for m in mods]), _linear([m[2] for m in mods])
-
-    def __call__(self, x: torch.Tensor) -> torch.Tensor:
-        return _apply(self.fc2, F.gelu(_apply(self.fc1, x)))
-
-
-class _Attention:
-    def __init__(self, mods: list[Attention]):
-        self.heads, self.scale = mods[0].heads, mods[0].scale
-        self.q, self.kv, self.proj = (_linear([getattr(m, n) for m in mods]) for n in ("q", "kv", "proj"))
-        self.rel_bias = torch.stack([m.rel_bias for m in mods])  # (G, H, 2m+1)
-
-    def project_kv(self, ctx: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """(G, B, S, w) -> k, v each (G, B, H, S, dh)."""
-        g, b, s, w = ctx.shape
-        k, v = _apply(self.kv, ctx).view(g, b, s, 2, self.heads, w // self.heads).permute(3, 0, 1, 4, 2, 5)
-        return k, v
-
-    def attend(self, x: torch.Tensor, k: torch.Tensor, v: torch.Tensor, layout: Layout) -> torch.Tensor:
-        g, b, lq, w = x.shape
-        q = _apply(self.q, x).view(g, b, lq, self.heads, -1).transpose(2, 3)  # (G, B, H, Lq, dh)
-        bias = (self.rel_bias[:, :, layout.index] + layout.hidden.to(q.dtype))[:, None]  # (G, 1, H, Lq, Lk)
-        att = torch.matmul(q, k.transpose(-1, -2)).mul_(self.scale).add_(bias).softmax(-1)
-        out = torch.matmul(att, v).transpose(2, 3).reshape(g, b, lq, w)
-        return _apply(self.proj, out)
+def _residual(x: torch.Tensor, wb: Linear, h: torch.Tensor) -> torch.Tensor:
+    """x + h W + c for x (G, B, L, out), h (G, B, L, in)."""
+    g, b, n, k = h.shape
+    return torch.baddbmm(x.reshape(g, b * n, -1), h.reshape(g, b * n, k), wb[0]).view(x.shape).add_(wb[1][:, None])
 
 
 class _Layer:
-    def __init__(self, layers: list):
-        names = ("a_norm1", "a_norm2", "r_norm1", "r_norm2", "r_norm3", "c_norm")
-        for n in names:
-            setattr(self, n, _Norm([getattr(m, n) for m in layers]))
-        for n in ("a_attn", "r_self", "r_cross"):
-            setattr(self, n, _Attention([getattr(m, n) for m in layers]))
-        self.a_mlp, self.r_mlp = _MLP([m.a_mlp for m in layers]), _MLP([m.r_mlp for m in layers])
-        self.window = layers[0].window
+    """One layer of every unit, folded (see the module's docstring)."""
+
+    def __init__(self, layers: list, heads: int):
+        self.heads, self.window = heads, layers[0].window
+        self.eps = {n: getattr(layers[0], n).eps for n in ("a_norm1", "a_norm2", "r_norm1", "r_norm2",
+                                                            "r_norm3", "c_norm")}
+        norms = lambda n: [getattr(m, n) for m in layers]  # noqa: E731
+        lin = lambda path: stack_linears([m.get_submodule(path) for m in layers])  # noqa: E731
+        scale = layers[0].a_attn.scale
+        self.a_qkv = _fold_norm(norms("a_norm1"), _cat(_scaled(lin("a_attn.q"), scale), lin("a_attn.kv")))
+        self.a_proj = lin("a_attn.proj")
+        self.a_fc1 = _fold_norm(norms("a_norm2"), lin("a_mlp.0"))
+        self.a_fc2 = lin("a_mlp.2")
+        self.r_qkv = _fold_norm(norms("r_norm1"), _cat(_scaled(lin("r_self.q"), scale), lin("r_self.kv")))
+        self.r_proj = lin("r_self.proj")
+        self.c_q = _fold_norm(norms("r_norm2"), _scaled(lin("r_cross.q"), scale))
+        self.c_kv = _fold_norm(norms("c_norm"), lin("r_cross.kv"))
+        self.c_proj = lin("r_cross.proj")
+        self.r_fc1 = _fold_norm(norms("r_norm3"), lin("r_mlp.0"))
+        self.r_fc2 = lin("r_mlp.2")
+        self.rel_bias = {n: torch.stack([getattr(m, n).rel_bias for m in layers])
+                         for n in ("a_attn", "r_self", "r_cross")}  # (G, H, 2m+1)
+
+    def _ln(self, x: torch.Tensor, name: str) -> torch.Tensor:
+        return F.layer_norm(x, x.shape[-1:], eps=self.eps[name])
+
+    def _split(self, t: torch.Tensor, parts: int) -> torch.Tensor:
+        """(G, B, L, parts * w) -> (parts, G, B, H, L, dh)."""
+        g, b, n, _ = t.shape
+        return t.view(g, b, n, parts, self.heads, -1).permute(3, 0, 1, 4, 2, 5)
+
+    def bias(self, name: str, layout: Layout, batch: int) -> torch.Tensor:
+        """(G * B * H, Lq, Lk): relative-position bias plus band mask, per unit and head."""
+        rb = self.rel_bias[name]
+        bias = rb[:, :, layout.index] + layout.hidden.to(rb.dtype)  # (G, H, Lq, Lk)
+        g, h, lq, lk = bias.shape
+        return bias[:, None].expand(g, batch, h, lq, lk).reshape(g * batch * h, lq, lk).contiguous()
+
+    @staticmethod
+    def _attend(q: torch.Tensor, kv: torch.Tensor, bias: torch.Tensor) -> torch.Tensor:
+        """q (G, B, H, Lq, dh), kv (2, G, B, H, Lk, dh) -> (G, B, Lq, H * dh)."""
+        g, b, h, lq, dh = q.shape
+        k, v = kv.reshape(2, g * b * h, -1, dh).unbind(0)
+        att = torch.baddbmm(bias, q.reshape(g * b * h, lq, dh), k.mT).softmax(-1)
+        return torch.bmm(att, v).view(g, b, h, lq, dh).transpose(2, 3).reshape(g, b, lq, h * dh)
 
     def step(self, y: torch.Tensor, x: torch.Tensor, n_known: int, cache: dict[str, KVCache],
-             step: StepLayout) -> tuple[torch.Tensor, torch.Tensor]:
+             geo: StepGeometry, biases: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
         """New actor tokens y (G, B, Ly, w) and reactor tokens x (G, B, Lx, w); the first
         `n_known` of x are final and enter the reactor cache, the rest are queries only."""
         w = self.window
-        h = self.a_norm1(y)
-        k, v, kp = cache["actor"].extended(*self.a_attn.project_kv(h), step.y_pos)
-        y = y + self.a_attn.attend(h, k, v, step.actor)
-        cache["actor"].store(k, v, kp, w)
-        y = y + self.a_mlp(self.a_norm2(y))
-        k, v, kp = cache["cross"].extended(*self.r_cross.project_kv(self.c_norm(y)), step.y_pos)
-        cache["cross"].store(k, v, kp, w + 1)  # the known reactor token i-1 needs actor i-w
-        ck, cv = cache["cross"].k, cache["cross"].v
+        qkv = self._split(apply_stacked(self.a_qkv, self._ln(y, "a_norm1")), 3)
+        kv = cache["actor"].extended(qkv[1:])
+        y = _residual(y, self.a_proj, self._attend(qkv[0], kv, biases["a_attn"]))
+        cache["actor"].store(kv, geo.actor_keys, w)
+        y = _residual(y, self.a_fc2, F.gelu(apply_stacked(self.a_fc1, self._ln(y, "a_norm2"))))
+        ckv = cache["cross"].extended(self._split(apply_stacked(self.c_kv, self._ln(y, "c_norm")), 2))
+        cache["cross"].store(ckv, geo.cross_keys, w + 1)  # the known reactor token i-1 needs actor i-w
+        ckv = cache["cross"].kv
 
-        h = self.r_norm1(x)
-        k, v, kp = cache["reactor"].extended(*self.r_self.project_kv(h), step.x_pos)
-        x = x + self.r_self.attend(h, k, v, step.reactor)
-        keep = kp.numel() - step.x_pos.numel() + n_known
-        cache["reactor"].store(k[..., :keep, :], v[..., :keep, :], kp[:keep], w)
-        x = x + self.r_cross.attend(self.r_norm2(x), ck, cv, step.cross)
-        x = x + self.r_mlp(self.r_norm3(x))
+        qkv = self._split(apply_stacked(self.r_qkv, self._ln(x, "r_norm1")), 3)
+        kv = cache["reactor"].extended(qkv[1:])
+        x = _residual(x, self.r_proj, self._attend(qkv[0], kv, biases["r_self"]))
+        keep = len(geo.reactor_keys) - len(geo.x_pos) + n_known
+        cache["reactor"].store(kv[..., :keep, :], geo.reactor_keys[:keep], w)
+        q = self._split(apply_stacked(self.c_q, self._ln(x, "r_norm2")), 1)[0]
+        x = _residual(x, self.c_proj, self._attend(q, ckv, biases["r_cross"]))
+        x = _residual(x, self.r_fc2, F.gelu(apply_stacked(self.r_fc1, self._ln(x, "r_norm3"))))
         return y, x
+
+
+class StepGeometry:
+    """The positions of one streaming step: queries and, per attention, the keys after
+    this step's tokens join the caches (mirrors the cache updates of `_Layer.step`)."""
+
+    def __init__(self, cache: dict[str, KVCache], y_pos: tuple[int, ...], x_pos: tuple[int, ...],
+                 window: int):
+        self.y_pos, self.x_pos = y_pos, x_pos
+        self.actor_keys = cache["actor"].pos + y_pos
+        self.reactor_keys = cache["reactor"].pos + x_pos
+        self.cross_keys = (cache["cross"].pos + y_pos)[-(window + 1):]
+        p = x_pos[-1]
+        self.key = tuple(tuple(q - p for q in ps) for ps in (y_pos, x_pos, self.actor_keys,
+                                                              self.reactor_keys, self.cross_keys))
 
 
 class StreamCache(list):
     """Per layer, the {"actor", "cross", "reactor"} caches of one stream, and the stacked
-    weights they were made with (taken once per stream, not checked on every step)."""
+    weights they were made with (taken once per stream, not checked on every step);
+    `embed` holds whatever else of the weights the stream's owner stacks with them."""
 
-    def __init__(self, layers: list[dict[str, KVCache]], acf: StackedACF):
+    def __init__(self, layers: list[dict[str, KVCache]], acf: StackedACF, embed: object = None):
         super().__init__(layers)
-        self.acf = acf
+        self.acf, self.embed = acf, embed
 
 
 class StackedACF:
@@ -168,17 +186,38 @@ class StackedACF:
 
     def __init__(self, stacks: list[ACF]):
         with torch.no_grad():
-            self.layers = [_Layer(list(ls)) for ls in zip(*(s.layers for s in stacks), strict=True)]
+            heads = stacks[0].layers[0].a_attn.heads
+            self.layers = [_Layer(list(ls), heads) for ls in zip(*(s.layers for s in stacks), strict=True)]
         self.window, self.causal = stacks[0].window, stacks[0].causal
+        self._biases: dict[tuple, list[dict[str, torch.Tensor]]] = {}
 
-    def new_cache(self) -> StreamCache:
+    def new_cache(self, embed: object = None) -> StreamCache:
         return StreamCache([{"actor": KVCache(), "cross": KVCache(), "reactor": KVCache()}
-                            for _ in self.layers], self)
+                            for _ in self.layers], self, embed)
 
-    def step(self, y: torch.Tensor, x: torch.Tensor, n_known: int, cache: list[dict[str, KVCache]],
-             step: StepLayout) -> torch.Tensor:
-        for layer, c in zip(self.layers, cache, strict=True):
-            y, x = layer.step(y, x, n_known, c, step)
+    def biases(self, geo: StepGeometry, batch: int, device: torch.device) -> list[dict[str, torch.Tensor]]:
+        """Per layer, each attention's bias + mask for this geometry (kept: a stream has a
+        handful of geometries, the steady state one)."""
+        key = (geo.key, batch, device)
+        hit = self._biases.get(key)
+        if hit is None:
+            t = lambda ps: torch.tensor(ps, device=device)  # noqa: E731
+            lay = lambda q, k: Layout.of(t(q), t(k), self.window, self.causal)  # noqa: E731
+            layouts = {"a_attn": lay(geo.y_pos, geo.actor_keys), "r_self": lay(geo.x_pos, geo.reactor_keys),
+                       "r_cross": lay(geo.x_pos, geo.cross_keys)}
+            with torch.no_grad():
+                hit = [{n: layer.bias(n, lo, batch) for n, lo in layouts.items()} for layer in self.layers]
+            if len(self._biases) > 256:  # geometries are few; bound it anyway
+                self._biases.clear()
+            self._biases[key] = hit
+        return hit
+
+    def step(self, y: torch.Tensor, x: torch.Tensor, n_known: int, cache: StreamCache,
+             y_pos: tuple[int, ...], x_pos: tuple[int, ...]) -> torch.Tensor:
+        geo = StepGeometry(cache[0], y_pos, x_pos, self.window)
+        biases = self.biases(geo, y.shape[1], y.device)
+        for layer, c, b in zip(self.layers, cache, biases, strict=True):
+            y, x = layer.step(y, x, n_known, c, geo, b)
         return x
 
 

@@ -15,7 +15,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from marrs.model.diffusion import Schedule, sample
+from marrs.model.diffusion import Schedule, advance, initial_noise, steps_of
 
 
 def timestep_embedding(t: torch.Tensor, dim: int, max_period: float = 10000.0) -> torch.Tensor:
@@ -111,25 +111,8 @@ class DiffusionHead(nn.Module):
 
     def sample(self, z: torch.Tensor, *, method: str, steps: int, temperature: float,
                generator: torch.Generator | None) -> torch.Tensor:
-        """Tokens (N, d) for conditions z (N, c).
-
-        The condition of every step depends on (t, z) only, so the adaLN modulations of all
-        steps are computed up front in a few batched matmuls; the loop runs the rest."""
-        ts, _ = self.schedule.respaced(steps)
-        t = torch.as_tensor(ts, device=z.device)
-        c = self.time_embed(timestep_embedding(t, self.freq_dim).to(z.dtype))[:, None] \
-            + self.cond_embed(z)[None]  # (S, N, w)
-        mods = [b.ada(c).chunk(3, -1) for b in self.blocks]
-        fmod = self.final.ada(c).chunk(2, -1)
-
-        def eps(x: torch.Tensor, _t: torch.Tensor, k: int) -> torch.Tensor:
-            h = self.input_proj(x)
-            for b, m in zip(self.blocks, mods, strict=True):
-                h = b.modulated(h, tuple(part[k] for part in m))
-            return self.final.modulated(h, tuple(part[k] for part in fmod))
-
-        return sample(eps, self.schedule, (z.shape[0], self.token_dim), method=method, steps=steps,
-                      temperature=temperature, generator=generator, device=z.device, dtype=z.dtype)
+        """Tokens (N, d) for conditions z (N, c)."""
+        return GroupedSampler([self], method, steps, temperature)(z[None], generator)[0]
 
 
 def _stack_linear(layers: list[nn.Linear]) -> tuple[torch.Tensor, torch.Tensor]:
@@ -137,72 +120,78 @@ def _stack_linear(layers: list[nn.Linear]) -> tuple[torch.Tensor, torch.Tensor]:
     return (torch.stack([m.weight.t() for m in layers]), torch.stack([m.bias for m in layers])[:, None])
 
 
-def _stacked_weights(heads: list[DiffusionHead]) -> dict:
-    """The heads' weights stacked per layer, cached on the first head until any weight
-    changes (the key holds every parameter's storage address and in-place version)."""
-    key = tuple((id(h), p.data_ptr(), p._version) for h in heads for p in h.parameters())
-    hit = getattr(heads[0], "_grouped_weights", None)
-    if hit is not None and hit["key"] == key:
-        return hit
-    n = len(heads[0].blocks)
-    with torch.no_grad():
-        w = {"key": key,
-             "ada": [_stack_linear([h.blocks[i].ada[-1] for h in heads]) for i in range(n)],
-             "final_ada": _stack_linear([h.final.ada[-1] for h in heads]),
-             "in": _stack_linear([h.input_proj for h in heads]),
-             "mlp": [(_stack_linear([h.blocks[i].mlp[0] for h in heads]),
-                      _stack_linear([h.blocks[i].mlp[2] for h in heads])) for i in range(n)],
-             "out": _stack_linear([h.final.linear for h in heads]),
-             "norm_w": [torch.stack([h.blocks[i].norm.weight for h in heads])[:, None] for i in range(n)],
-             "norm_b": [torch.stack([h.blocks[i].norm.bias for h in heads])[:, None] for i in range(n)]}
-    heads[0]._grouped_weights = w
-    return w
+class GroupedSampler:
+    """G same-shaped heads sampled in lockstep with a fixed (method, steps, temperature);
+    inference only (the weights are detached copies, taken at construction).
+
+    At streaming sizes (one token per head) a token costs per-op overhead, not arithmetic,
+    so everything that depends on the weights and the step alone is computed here, once:
+    - the timestep embeddings through each head's time MLP, per step;
+    - every adaLN modulation of every block and of the final layer as ONE linear map of
+      SiLU(c), with the blocks' LN affine folded in: LN(h) w (1 + scale) + b (1 + scale)
+      + shift = LN(h) * mul + add, mul and add linear in SiLU(c);
+    - the final linear folded into the x0 estimate: x0 = x / sqrt(ab) - sqrt(1 - ab) / sqrt(ab)
+      (u W + b) is one baddbmm and one add per step.
+    Per call: three ops for all modulations of all steps, then per step one matmul in,
+    six ops per block, and five for the final layer and the update (`diffusion.advance`)."""
+
+    def __init__(self, heads: list[DiffusionHead], method: str, steps: int, temperature: float):
+        h0 = heads[0]
+        self.method, self.temperature = method, temperature
+        self.plan = steps_of(h0.schedule, method, steps, temperature)
+        self.depth, self.token_dim = len(h0.blocks), h0.token_dim
+        self.ln_eps = h0.blocks[0].norm.eps if h0.blocks else 1e-6
+        with torch.no_grad():
+            p = next(h0.parameters())
+            t = torch.tensor([s.t for s in self.plan], device=p.device)
+            temb = timestep_embedding(t, h0.freq_dim).to(p.dtype)
+            self.time = torch.stack([h.time_embed(temb) for h in heads])[:, :, None]  # (G, S, 1, w)
+            self.cond = _stack_linear([h.cond_embed for h in heads])
+            ws, bs = [], []  # per block: mul, add, gate; final: mul, add
+            for i in range(self.depth):
+                wa, ba = _stack_linear([h.blocks[i].ada[-1] for h in heads])  # (G, w, 3w), (G, 1, 3w)
+                nw = torch.stack([h.blocks[i].norm.weight for h in heads])[:, None]  # (G, 1, w)
+                nb = torch.stack([h.blocks[i].norm.bias for h in heads])[:, None]
+                (w_sh, w_sc, w_g), (b_sh, b_sc, b_g) = wa.chunk(3, -1), ba.chunk(3, -1)
+                ws += [w_sc * nw, w_sc * nb + w_sh, w_g]
+                bs += [(1 + b_sc) * nw, (1 + b_sc) * nb + b_sh, b_g]
+            wf, bf = _stack_linear([h.final.ada[-1] for h in heads])
+            (w_sh, w_sc), (b_sh, b_sc) = wf.chunk(2, -1), bf.chunk(2, -1)
+            ws += [w_sc, w_sh]
+            bs += [1 + b_sc, b_sh]
+            self.parts = len(ws)
+            self.mod = (torch.cat(ws, -1).contiguous(), torch.cat(bs, -1).contiguous())
+            self.w_in = _stack_linear([h.input_proj for h in heads])
+            self.mlp = [(_stack_linear([h.blocks[i].mlp[0] for h in heads]),
+                         _stack_linear([h.blocks[i].mlp[2] for h in heads])) for i in range(self.depth)]
+            self.w_out, b_out = _stack_linear([h.final.linear for h in heads])
+            self.x0_bias = [s.x0_eps * b_out for s in self.plan]  # (G, 1, d) per step
+
+    def __call__(self, z: torch.Tensor, generator: torch.Generator | None) -> torch.Tensor:
+        """Tokens (G, N, d) for conditions z (G, N, c)."""
+        g, n, _ = z.shape
+        steps, width = len(self.plan), self.time.shape[-1]
+        c = F.silu(self.time + torch.baddbmm(self.cond[1], z, self.cond[0])[:, None])  # (G, S, N, w)
+        mods = torch.baddbmm(self.mod[1], c.view(g, steps * n, width), self.mod[0])
+        mods = mods.view(g, steps, n, self.parts, width).permute(1, 3, 0, 2, 4).contiguous()
+        per_step = [m.unbind(0) for m in mods.unbind(0)]  # [step][part] -> (G, N, w)
+        x = initial_noise((g, n, self.token_dim), self.method, self.temperature, generator,
+                          z.device, z.dtype)
+        w_in, mlp, ln = self.w_in, self.mlp, (width,)
+        for s, m, x0_bias in zip(self.plan, per_step, self.x0_bias, strict=True):
+            h = torch.baddbmm(w_in[1], x, w_in[0])
+            for i, ((w1, b1), (w2, b2)) in enumerate(mlp):
+                u = torch.addcmul(m[3 * i + 1], F.layer_norm(h, ln, eps=self.ln_eps), m[3 * i])
+                u = torch.baddbmm(b2, F.silu(torch.baddbmm(b1, u, w1), inplace=True), w2)
+                h = torch.addcmul(h, m[3 * i + 2], u)
+            u = torch.addcmul(m[-1], F.layer_norm(h, ln, eps=1e-6), m[-2])
+            x0 = torch.baddbmm(x, u, self.w_out, beta=s.x0_x, alpha=s.x0_eps).add_(x0_bias)
+            x = advance(x, x0, s, generator)
+        return x
 
 
 def sample_grouped(heads: list[DiffusionHead], zs: list[torch.Tensor], *, method: str, steps: int,
                    temperature: float, generator: torch.Generator | None) -> list[torch.Tensor]:
-    """Sample G same-shaped heads in lockstep (one batched matmul per layer for all of
-    them, half the kernel launches of one head after the other): tokens (N, d) per head
+    """Sample G same-shaped heads in lockstep (`GroupedSampler`): tokens (N, d) per head
     for conditions zs[g] (N, c). Noise is drawn as one (G, N, d) tensor per step."""
-    g0 = heads[0]
-    w = _stacked_weights(heads)
-    ts, _ = g0.schedule.respaced(steps)
-    t = torch.as_tensor(ts, device=zs[0].device)
-    temb = timestep_embedding(t, g0.freq_dim).to(zs[0].dtype)  # (S, f)
-    c = torch.stack([h.time_embed(temb)[:, None] + h.cond_embed(z)[None] for h, z in zip(heads, zs, strict=True)])
-    silu_c = F.silu(c)  # (G, S, N, w)
-
-    def ada(wb: tuple[torch.Tensor, torch.Tensor], parts: int) -> tuple[torch.Tensor, ...]:
-        g, s, n, k = silu_c.shape
-        out = torch.baddbmm(wb[1], silu_c.reshape(g, s * n, k), wb[0]).reshape(g, s, n, -1)
-        return out.chunk(parts, -1)
-
-    # Everything that depends on (step, condition) alone, per step: the blocks' LN affine
-    # folded into their adaLN modulation, LN(h) * w * (1 + scale) + (b * (1 + scale) + shift),
-    # so each block is one addcmul, two matmuls and one gated addcmul per sampling step.
-    blocks = []
-    for (shift, scale, gate), nw, nb in zip((ada(wb, 3) for wb in w["ada"]), w["norm_w"], w["norm_b"],
-                                            strict=True):
-        one_scale = 1 + scale
-        mul, add = nw[:, None] * one_scale, torch.addcmul(shift, nb[:, None], one_scale)
-        blocks.append(list(zip(mul.unbind(1), add.unbind(1), gate.unbind(1), strict=True)))
-    f_shift, f_scale = ada(w["final_ada"], 2)
-    final = list(zip((1 + f_scale).unbind(1), f_shift.unbind(1), strict=True))
-    w_in, mlp, w_out = w["in"], w["mlp"], w["out"]
-    eps_ln = g0.blocks[0].norm.eps if g0.blocks else 1e-6
-
-    def eps(x: torch.Tensor, _t: torch.Tensor, k: int) -> torch.Tensor:
-        h = torch.baddbmm(w_in[1], x, w_in[0])  # (G, N, w)
-        for per_step, ((w1, b1), (w2, b2)) in zip(blocks, mlp, strict=True):
-            mul, add, gate = per_step[k]
-            u = torch.addcmul(add, F.layer_norm(h, h.shape[-1:], eps=eps_ln), mul)
-            u = torch.baddbmm(b2, F.silu(torch.baddbmm(b1, u, w1)), w2)
-            h = torch.addcmul(h, gate, u)
-        mul, add = final[k]
-        u = torch.addcmul(add, F.layer_norm(h, h.shape[-1:], eps=1e-6), mul)
-        return torch.baddbmm(w_out[1], u, w_out[0])
-
-    x = sample(eps, g0.schedule, (len(heads), zs[0].shape[0], g0.token_dim), method=method,
-               steps=steps, temperature=temperature, generator=generator, device=zs[0].device,
-               dtype=zs[0].dtype)
-    return list(x.unbind(0))
+    return list(GroupedSampler(heads, method, steps, temperature)(torch.stack(zs), generator).unbind(0))

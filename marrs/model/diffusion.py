@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
 import torch
@@ -58,36 +59,70 @@ class Schedule:
         return ts, self.alphas_cumprod[ts]
 
 
-def sample(eps_fn: EpsFn, schedule: Schedule, shape: tuple[int, ...], *, method: str,
-           steps: int, temperature: float, generator: torch.Generator | None,
-           device: torch.device, dtype: torch.dtype) -> torch.Tensor:
-    """Draw x_0 of `shape` from noise in `steps` respaced steps (`schedule.respaced`)."""
+class Step(NamedTuple):
+    """One respaced sampling step, as constants: x0 = clip(x0_x * x + x0_eps * eps) and
+    then x <- keep_x * x + keep_x0 * x0 (+ noise * N(0, 1))."""
+
+    k: int  # index among the respaced steps (sampling runs k = n-1 .. 0)
+    t: int  # the original timestep
+    x0_x: float  # 1 / sqrt(ab)
+    x0_eps: float  # -sqrt(1 - ab) / sqrt(ab)
+    keep_x: float
+    keep_x0: float
+    noise: float  # DDPM: posterior std * temperature (0 at the last step); DDIM: 0
+
+
+def steps_of(schedule: Schedule, method: str, steps: int, temperature: float) -> list[Step]:
+    """The constants of every sampling step, in sampling order (noisiest first).
+
+    Both samplers predict x0 from eps, clip it to +-X0_CLIP and take the eps matching the
+    clipped x0, as DDPM's clip_denoised does: at the noisiest steps sqrt(alpha-bar) is
+    ~1e-4, so the head's small epsilon error becomes a huge x0. The update is then linear
+    in (x, x0): DDIM (eta 0) x' = sqrt(ab') x0 + sqrt(1 - ab') eps, DDPM the posterior mean
+    plus the posterior ("fixed small") std times temperature times noise."""
     if method not in SAMPLERS:
         raise ConfigError(f"sampler {method!r} is not one of: {', '.join(SAMPLERS)}")
     ts, ab = schedule.respaced(steps)
     ab_prev = np.concatenate([[1.0], ab[:-1]])
-    noise = lambda: torch.randn(shape, generator=generator, device=device, dtype=dtype)  # noqa: E731
-    x = noise()
-    if method == "ddim":
-        x = x * temperature
+    out = []
     for k in range(len(ts) - 1, -1, -1):
-        t = torch.full((shape[0],), int(ts[k]), device=device, dtype=torch.long)
-        eps = eps_fn(x, t, k)
         a, ap = float(ab[k]), float(ab_prev[k])
-        x0 = (x - math.sqrt(1 - a) * eps) / math.sqrt(a)
-        # At the noisiest steps sqrt(alpha-bar) is ~1e-4, so the head's small epsilon error
-        # becomes a huge x0: clip it to the tokens' range (they are normalised to unit std)
-        # and take the epsilon that matches the clipped x0, as DDPM's clip_denoised does.
-        x0 = x0.clamp(-X0_CLIP, X0_CLIP)
-        eps = (x - math.sqrt(a) * x0) / math.sqrt(1 - a)
-        if method == "ddim":
-            x = math.sqrt(ap) * x0 + math.sqrt(1 - ap) * eps
-            continue
-        beta = 1 - a / ap
-        mean = (beta * math.sqrt(ap) / (1 - a)) * x0 + ((1 - ap) * math.sqrt(1 - beta) / (1 - a)) * x
-        if k > 0:
-            var = beta * (1 - ap) / (1 - a)  # posterior variance (the "fixed small" choice)
-            x = mean + math.sqrt(var) * temperature * noise()
+        if method == "ddim":  # x' = sqrt(ap) x0 + sqrt(1 - ap) (x - sqrt(a) x0) / sqrt(1 - a)
+            keep_x = math.sqrt(1 - ap) / math.sqrt(1 - a)
+            keep_x0, noise = math.sqrt(ap) - keep_x * math.sqrt(a), 0.0
         else:
-            x = mean
+            beta = 1 - a / ap
+            keep_x0 = beta * math.sqrt(ap) / (1 - a)
+            keep_x = (1 - ap) * math.sqrt(1 - beta) / (1 - a)
+            noise = math.sqrt(beta * (1 - ap) / (1 - a)) * temperature if k > 0 else 0.0
+        out.append(Step(k, int(ts[k]), 1 / math.sqrt(a), -math.sqrt(1 - a) / math.sqrt(a),
+                        keep_x, keep_x0, noise))
+    return out
+
+
+def initial_noise(shape: tuple[int, ...], method: str, temperature: float,
+                  generator: torch.Generator | None, device: torch.device, dtype: torch.dtype) -> torch.Tensor:
+    """x at the noisiest step; temperature scales it for DDIM (DDPM: the step noise)."""
+    x = torch.randn(shape, generator=generator, device=device, dtype=dtype)
+    return x.mul_(temperature) if method == "ddim" else x
+
+
+def advance(x: torch.Tensor, x0: torch.Tensor, s: Step, generator: torch.Generator | None) -> torch.Tensor:
+    """x at the next step from x and the (unclipped) x0 estimate; clips x0 in place."""
+    x0.clamp_(-X0_CLIP, X0_CLIP)
+    x = torch.add(x.mul(s.keep_x), x0, alpha=s.keep_x0)
+    if s.noise:
+        x.add_(torch.randn(x.shape, generator=generator, device=x.device, dtype=x.dtype), alpha=s.noise)
+    return x
+
+
+def sample(eps_fn: EpsFn, schedule: Schedule, shape: tuple[int, ...], *, method: str,
+           steps: int, temperature: float, generator: torch.Generator | None,
+           device: torch.device, dtype: torch.dtype) -> torch.Tensor:
+    """Draw x_0 of `shape` from noise in `steps` respaced steps (`schedule.respaced`)."""
+    plan = steps_of(schedule, method, steps, temperature)
+    x = initial_noise(shape, method, temperature, generator, device, dtype)
+    for s in plan:
+        eps = eps_fn(x, torch.full((shape[0],), s.t, device=device, dtype=torch.long), s.k)
+        x = advance(x, torch.add(x.mul(s.x0_x), eps, alpha=s.x0_eps), s, generator)
     return x

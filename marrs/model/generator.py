@@ -21,7 +21,7 @@ from torch import nn
 
 from marrs.model.ablations import ConcatFuse, L2Head
 from marrs.model.acf import ACF
-from marrs.model.acf_stream import StepLayout, StreamCache, stacked_acf
+from marrs.model.acf_stream import StreamCache, apply_stacked, stack_linears, stacked_acf
 from marrs.model.aum import AUM
 from marrs.model.config import UNITS, GeneratorConfig
 from marrs.model.diffloss import DiffusionHead
@@ -119,7 +119,14 @@ class Generator(nn.Module):
     def new_cache(self) -> StreamCache:
         """A stream's caches, holding the weights as they are now (a stream started before
         the weights change keeps the old ones; start a new cache to see the new)."""
-        return self._stacked().new_cache()
+        acf = self._stacked()
+        with torch.no_grad():
+            embed = StreamEmbed(stack_linears([self.actor_in[u] for u in self.units]),
+                                stack_linears([self.reactor_in[u] for u in self.units]),
+                                torch.stack([self.mask_token[u] for u in self.units])[:, None, None],
+                                torch.stack([self.actor_start[u] for u in self.units])[:, None, None]
+                                if self.lead else None)
+        return acf.new_cache(embed)
 
     def step(self, cache: StreamCache, actor: Tokens | None, pos: int, reactor_prev: Tokens | None,
              batch: int = 1) -> Tokens:
@@ -127,19 +134,26 @@ class Generator(nn.Module):
         conditions it, (B, d): the actor's token at pos, or with anticipation at pos - 1
         (None at pos 0: the start embedding, for `batch` streams); and the reactor's
         now-known token at pos - 1 (B, d) or None."""
-        acf = cache.acf
-        y_pos = torch.tensor([pos], device=self.mask_token[self.units[0]].device)
-        x_pos = torch.arange(pos - (reactor_prev is not None), pos + 1, device=y_pos.device)
-        layout = StepLayout.of(cache[0], y_pos, x_pos, self.cfg.context_tokens, self.cfg.causal)
+        e: StreamEmbed = cache.embed
         if actor is None:
             if not self.lead or pos != 0:
                 raise ValueError(f"an actor token is needed at position {pos} "
                                  f"(condition {self.cfg.condition!r})")
-            y = torch.stack([self.actor_start[u].expand(batch, 1, -1) for u in self.units])
+            y = e.start.expand(-1, batch, -1, -1)
         else:
-            y = torch.stack([self.actor_in[u](actor[u][:, None]) for u in self.units])  # (G, B, 1, w)
-        m = torch.stack([self.mask_token[u].to(y.dtype).expand(y.shape[1], 1, -1) for u in self.units])
+            y = apply_stacked(e.actor_in, torch.stack([actor[u] for u in self.units])[:, :, None])  # (G, B, 1, w)
+        m = e.mask.to(y.dtype).expand(-1, y.shape[1], -1, -1)
         x = m if reactor_prev is None else torch.cat(
-            [torch.stack([self.reactor_in[u](reactor_prev[u][:, None]) for u in self.units]), m], 2)
-        fused = acf.step(y, x, x.shape[2] - 1, cache, layout)[:, :, -1]  # (G, B, w)
+            [apply_stacked(e.reactor_in, torch.stack([reactor_prev[u] for u in self.units])[:, :, None]), m], 2)
+        x_pos = tuple(range(pos - (reactor_prev is not None), pos + 1))
+        fused = cache.acf.step(y, x, x.shape[2] - 1, cache, (pos,), x_pos)[:, :, -1]  # (G, B, w)
         return self._modulate(dict(zip(self.units, fused.unbind(0), strict=True)))
+
+
+class StreamEmbed(NamedTuple):
+    """A stream's token embeddings, all units stacked (G first)."""
+
+    actor_in: tuple[torch.Tensor, torch.Tensor]
+    reactor_in: tuple[torch.Tensor, torch.Tensor]
+    mask: torch.Tensor  # (G, 1, 1, w)
+    start: torch.Tensor | None  # (G, 1, 1, w): anticipation's start embedding

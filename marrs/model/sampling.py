@@ -17,7 +17,7 @@ import torch
 
 from marrs.model.blend import blend
 from marrs.model.config import SamplingConfig
-from marrs.model.diffloss import DiffusionHead, sample_grouped
+from marrs.model.diffloss import DiffusionHead, GroupedSampler
 from marrs.model.errors import InputError
 from marrs.model.model import MARRS
 from marrs.skeleton import N_ROWS, TRANSL_ROW
@@ -31,15 +31,24 @@ def _opts(model: MARRS, **kw) -> SamplingConfig:
                              for k in ("method", "steps", "temperature", "iterations", "blend")})
 
 
-def _draw(model: MARRS, z: Tokens, o: SamplingConfig, generator: torch.Generator | None) -> Tokens:
-    """One token per condition row: z[u] (N, w) -> (N, d); both units' heads in lockstep."""
-    heads = [model.generator.heads[u] for u in model.units]
-    if not all(isinstance(h, DiffusionHead) for h in heads):  # the L2 ablation
-        return {u: h.sample(z[u], method=o.method, steps=o.steps, temperature=o.temperature,
-                            generator=generator) for u, h in zip(model.units, heads, strict=True)}
-    out = sample_grouped(heads, [z[u] for u in model.units], method=o.method, steps=o.steps,
-                         temperature=o.temperature, generator=generator)
-    return dict(zip(model.units, out, strict=True))
+class TokenDraw:
+    """Draws one token per condition row, z[u] (N, w) -> (N, d), with the sampling options
+    `o`; both units' diffusion heads in lockstep (`GroupedSampler`), their weights as they
+    are at construction (a stream builds one per reset; whole-clip sampling one per call)."""
+
+    def __init__(self, model: MARRS, o: SamplingConfig):
+        self.units, self.o = model.units, o
+        self.heads = [model.generator.heads[u] for u in model.units]
+        self.grouped = (GroupedSampler(self.heads, o.method, o.steps, o.temperature)
+                        if all(isinstance(h, DiffusionHead) for h in self.heads) else None)
+
+    def __call__(self, z: Tokens, generator: torch.Generator | None) -> Tokens:
+        o = self.o
+        if self.grouped is None:  # the L2 ablation
+            return {u: h.sample(z[u], method=o.method, steps=o.steps, temperature=o.temperature,
+                                generator=generator) for u, h in zip(self.units, self.heads, strict=True)}
+        out = self.grouped(torch.stack([z[u] for u in self.units]), generator)
+        return dict(zip(self.units, out.unbind(0), strict=True))
 
 
 @torch.inference_mode()
@@ -51,6 +60,7 @@ def sample_causal(model: MARRS, actor: Tokens, generator: torch.Generator | None
     reactor = {u: actor[u].new_zeros(b, length, d) for u in model.units}
     pos = torch.arange(length, device=next(iter(actor.values())).device)
     states = model.generator.actor_states(actor)
+    draw = TokenDraw(model, o)
     for i in range(length):
         # Causal attention: positions after i cannot change position i, so leave them out.
         mask = (pos[: i + 1] >= i)[None].expand(b, -1)
@@ -58,7 +68,7 @@ def sample_causal(model: MARRS, actor: Tokens, generator: torch.Generator | None
                                  {u: reactor[u][:, : i + 1] for u in model.units}, mask,
                                  {u: [s[:, : i + 1] for s in states[u]] for u in model.units}
                                  if model.cfg.generator.causal else None)
-        tok = _draw(model, {u: z[u][:, i] for u in model.units}, o, generator)
+        tok = draw({u: z[u][:, i] for u in model.units}, generator)
         for u in model.units:
             reactor[u][:, i] = tok[u]
     return reactor
@@ -76,13 +86,14 @@ def sample_offline(model: MARRS, actor: Tokens, generator: torch.Generator | Non
     n_masked = length
     iterations = max(1, min(o.iterations, length))
     states = model.generator.actor_states(actor)
+    draw = TokenDraw(model, o)
     for k in range(iterations):
         n_next = int(math.floor(length * math.cos(math.pi / 2 * (k + 1) / iterations)))
         n_next = 0 if k == iterations - 1 else max(0, min(n_next, n_masked - 1))
         masked = rank < n_masked
         z = model.generator.fuse(actor, reactor, masked, states)
         reveal = masked & (rank >= n_next)
-        tok = _draw(model, {u: z[u][reveal] for u in model.units}, o, generator)
+        tok = draw({u: z[u][reveal] for u in model.units}, generator)
         for u in model.units:
             reactor[u][reveal] = tok[u]
         n_masked = n_next

@@ -30,7 +30,7 @@ from marrs.model.blend import blend
 from marrs.model.config import UNITS
 from marrs.model.conv import StreamState
 from marrs.model.model import MARRS
-from marrs.model.sampling import _draw, _opts, check_actor
+from marrs.model.sampling import TokenDraw, _opts, check_actor
 from marrs.model.vae import decoder_history_tokens, encoder_history_frames
 from marrs.skeleton import N_ROWS, TRANSL_ROW
 
@@ -66,6 +66,7 @@ class StreamingReactor:
         self.reactor_hist = np.zeros((0, N_ROWS, 3), np.float32)
         self.enc_state, self.dec_state = StreamState(), StreamState()
         self.cache = self.model.generator.new_cache()
+        self.draw = TokenDraw(self.model, self.opts)
         self.prev: dict[str, torch.Tensor] | None = None
         self.decoded_tail: dict[str, torch.Tensor] | None = None  # the token blend's state
         self.token = 0  # index of the next reactor token
@@ -136,7 +137,7 @@ class StreamingReactor:
         ((1, d) per unit; None for an anticipating model's token 0)."""
         m = self.model
         z = m.generator.step(self.cache, actor, self.token, self.prev)
-        tok = _draw(m, z, self.opts, self.generator)  # (1, d) per unit
+        tok = self.draw(z, self.generator)  # (1, d) per unit
         feats = m.decode({u: tok[u][:, None] for u in m.units}, self.dec_state)
         if self.opts.blend:
             feats, self.decoded_tail = blend(feats, self.r, self.decoded_tail)
