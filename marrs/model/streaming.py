@@ -32,6 +32,7 @@ from marrs.model.conv import StreamState
 from marrs.model.model import MARRS
 from marrs.model.sampling import TokenDraw, _opts, check_actor
 from marrs.model.vae import decoder_history_tokens, encoder_history_frames
+from marrs.model.vae_stream import StackedVAE
 from marrs.skeleton import N_ROWS, TRANSL_ROW
 
 HORIZONTAL = [0, 2]  # x and z; y is up
@@ -65,6 +66,7 @@ class StreamingReactor:
         self.actor_hist = np.zeros((0, N_ROWS, 3), np.float32)
         self.reactor_hist = np.zeros((0, N_ROWS, 3), np.float32)
         self.enc_state, self.dec_state = StreamState(), StreamState()
+        self.vae = StackedVAE(self.model)
         self.cache = self.model.generator.new_cache()
         self.draw = TokenDraw(self.model, self.opts)
         self.prev: dict[str, torch.Tensor] | None = None
@@ -125,11 +127,10 @@ class StreamingReactor:
         return {u: torch.as_tensor(f[u], device=self.device, dtype=self.dtype) for u in UNITS}  # data units
 
     def _token_step(self, chunk: np.ndarray) -> np.ndarray:
-        m = self.model
         if self.token > self.lead and self._drifted(chunk):
             self._reanchor()
         self.actor_hist = np.concatenate([self.actor_hist, chunk])[-self.history_frames:]
-        actor = {u: t[:, -1] for u, t in m.encode(self._feats(chunk), self.enc_state).items()}
+        actor = {u: t[:, -1] for u, t in self.vae.encode(self._feats(chunk), self.enc_state).items()}
         return self._emit(actor)
 
     def _emit(self, actor: dict[str, torch.Tensor] | None) -> np.ndarray:
@@ -138,7 +139,7 @@ class StreamingReactor:
         m = self.model
         z = m.generator.step(self.cache, actor, self.token, self.prev)
         tok = self.draw(z, self.generator)  # (1, d) per unit
-        feats = m.decode({u: tok[u][:, None] for u in m.units}, self.dec_state)
+        feats = self.vae.decode({u: tok[u][:, None] for u in m.units}, self.dec_state)
         if self.opts.blend:
             feats, self.decoded_tail = blend(feats, self.r, self.decoded_tail)
         pose = m.features_to_pose(feats, self.anchor[None])[0]  # (r, 56, 3)
@@ -179,12 +180,12 @@ class StreamingReactor:
         a0, r0 = self.token - self.lead - n_a, self.token - n_r  # the histories' first tokens
         self.anchor = self.actor_hist[max(0, n_a - w) * r, TRANSL_ROW].astype(np.float64)
         self.enc_state, self.dec_state = StreamState(), StreamState()
-        actor = m.encode(self._feats(self.actor_hist), self.enc_state)  # (1, n_a, d)
+        actor = self.vae.encode(self._feats(self.actor_hist), self.enc_state)  # (1, n_a, d)
         reactor = m.encode(self._feats(self.reactor_hist))
         # Fill the decoder caches (the frames are out already). The re-encoded history
         # decodes close to, not exactly onto, what was emitted: the gap at the last frame
         # is carried forward and faded out so the reactor's root stays continuous.
-        decoded = m.decode(reactor, self.dec_state)
+        decoded = self.vae.decode(reactor, self.dec_state)
         self.decoded_tail = {u: f[:, -2:] for u, f in decoded.items()}  # in the new frame
         seen = m.features_to_pose(decoded, self.anchor[None])[0]
         self.root_offset = (self.reactor_hist[-1, TRANSL_ROW] - seen[-1, TRANSL_ROW]).astype(np.float64)

@@ -1,0 +1,55 @@
+"""The streaming forms with rearranged weights (`vae_stream.StackedVAE`, the folded ACF step,
+`GroupedSampler`) compute what the plain modules compute, to float64 rounding."""
+
+import numpy as np
+import pytest
+import torch
+from model_util import micro_config, random_model, random_motion
+
+from marrs.model.conv import StreamState
+from marrs.model.sampling import generate
+from marrs.model.streaming import StreamingReactor, stream_clip
+from marrs.model.vae_stream import StackedVAE
+
+torch.set_num_threads(1)
+
+
+def with_latent_stats(m, seed=0):
+    """Non-trivial latent statistics: the stacked VAE folds them into its weights and its
+    decoder caches' start value."""
+    g = torch.Generator().manual_seed(seed)
+    d = m.cfg.vae.latent
+    m.set_latent_stats({u: torch.randn(d, generator=g, dtype=torch.double) for u in m.units},
+                       {u: 0.5 + torch.rand(d, generator=g, dtype=torch.double) for u in m.units})
+    return m
+
+
+@pytest.mark.parametrize("units", ["body_hands", "whole"])
+def test_stacked_vae_chunk_by_chunk_equals_the_whole_clip(units):
+    m = with_latent_stats(random_model(micro_config(aum="both" if units == "body_hands" else "none")
+                                       .replace(units=units)))
+    g = torch.Generator().manual_seed(1)
+    feats = {"body": torch.randn(2, 48, 153, generator=g, dtype=torch.double),
+             "hands": torch.randn(2, 48, 180, generator=g, dtype=torch.double)}
+    whole = m.encode(feats)
+    v, state, parts = StackedVAE(m), StreamState(), []
+    for a, b in ((0, 4), (4, 12), (12, 16), (16, 48)):  # ragged chunks of whole tokens
+        parts.append(v.encode({u: f[:, a:b] for u, f in feats.items()}, state))
+    for u in m.units:
+        torch.testing.assert_close(torch.cat([p[u] for p in parts], 1), whole[u], rtol=0, atol=1e-10)
+    tokens = {u: torch.randn(2, 12, m.cfg.vae.latent, generator=g, dtype=torch.double) for u in m.units}
+    whole = m.decode(tokens)
+    state, parts = StreamState(), []
+    for a, b in ((0, 1), (1, 2), (2, 7), (7, 12)):
+        parts.append(v.decode({u: t[:, a:b] for u, t in tokens.items()}, state))
+    for u in ("body", "hands"):
+        torch.testing.assert_close(torch.cat([p[u] for p in parts], 1), whole[u], rtol=0, atol=1e-10)
+
+
+@pytest.mark.parametrize("condition", ["same", "past"])
+def test_stream_with_latent_stats_equals_whole_clip_causal_sampling(condition):
+    m = with_latent_stats(random_model(micro_config(condition=condition)))
+    actor = random_motion(60, seed=3)
+    whole = generate(m, actor, "causal", seed=2)
+    streamed = stream_clip(StreamingReactor(m, seed=2, reanchor_distance=None), actor, chunk=7)
+    np.testing.assert_allclose(streamed[: len(whole)], whole, rtol=0, atol=1e-8)
