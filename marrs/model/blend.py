@@ -27,14 +27,21 @@ def blend(feats: Feats, r: int, last: Feats | None = None) -> tuple[Feats, Feats
     out, tail = {}, {}
     for u, x in feats.items():
         b, t, d = x.shape
-        prev = None if last is None else last[u]
-        seq = x if prev is None else torch.cat([prev, x], 1)
-        first = torch.arange(0, t, r, device=x.device) + (0 if prev is None else prev.shape[1])
-        jump = x.new_zeros(b, t // r, d)
-        ok = first >= 2  # a token with two frames before it
-        f = first[ok]
-        jump[:, ok] = seq[:, f] - 2 * seq[:, f - 1] + seq[:, f - 2]
+        n = t // r
         w = 1.0 - torch.arange(1, r + 1, device=x.device, dtype=x.dtype) / r  # (r,)
+        p = 0 if last is None else last[u].shape[1]
+        seq = x if p == 0 else torch.cat([last[u], x], 1)  # token j's first frame: seq[:, p + r j]
+        if p >= 2:
+            jump = _jump(seq, p, r, n)
+        else:  # token 0 has not two frames before it: no jump (r >= 2: every later one has)
+            jump = torch.cat([x.new_zeros(b, min(1, n), d), _jump(seq, p + r, r, max(n - 1, 0))], 1)
         out[u] = x - (jump[:, :, None, :] * w[None, None, :, None]).reshape(b, t, d)
         tail[u] = seq[:, -2:]
     return out, tail
+
+
+def _jump(seq: torch.Tensor, first: int, r: int, n: int) -> torch.Tensor:
+    """For the n tokens whose first frames are seq[:, first + r j]: that frame minus the
+    straight continuation of the two frames before it, (B, n, D)."""
+    at = lambda k: seq[:, k::r][:, :n]  # noqa: E731
+    return at(first) - 2 * at(first - 1) + at(first - 2)

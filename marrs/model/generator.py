@@ -17,6 +17,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from marrs.model.ablations import ConcatFuse, L2Head
@@ -125,8 +126,20 @@ class Generator(nn.Module):
                                 stack_linears([self.reactor_in[u] for u in self.units]),
                                 torch.stack([self.mask_token[u] for u in self.units])[:, None, None],
                                 torch.stack([self.actor_start[u] for u in self.units])[:, None, None]
-                                if self.lead else None)
+                                if self.lead else None, self._stacked_aum())
         return acf.new_cache(embed)
+
+    def _stacked_aum(self) -> tuple[torch.Tensor, torch.Tensor, float] | None:
+        """AUM "both" as one matmul for both units: unit g is modulated by the other one,
+        (1 + scale) * LN(x) + shift with the 1 folded into the scale's bias. None for the
+        other modes (they run as modules)."""
+        if self.units != UNITS or self.cfg.aum != "both":
+            return None
+        mods = [self.aum.hands_to_body.to_scale_shift, self.aum.body_to_hands.to_scale_shift]  # per target
+        w, b = stack_linears(mods)
+        b = b.clone()
+        b[..., : b.shape[-1] // 2] += 1.0  # the scale half (chunk order: scale, shift)
+        return w, b, self.aum.norm_body.eps
 
     def step(self, cache: StreamCache, actor: Tokens | None, pos: int, reactor_prev: Tokens | None,
              batch: int = 1) -> Tokens:
@@ -147,7 +160,12 @@ class Generator(nn.Module):
             [apply_stacked(e.reactor_in, torch.stack([reactor_prev[u] for u in self.units])[:, :, None]), m], 2)
         x_pos = tuple(range(pos - (reactor_prev is not None), pos + 1))
         fused = cache.acf.step(y, x, x.shape[2] - 1, cache, (pos,), x_pos)[:, :, -1]  # (G, B, w)
-        return self._modulate(dict(zip(self.units, fused.unbind(0), strict=True)))
+        if e.aum is None:
+            return self._modulate(dict(zip(self.units, fused.unbind(0), strict=True)))
+        w, b, eps = e.aum
+        scale, shift = torch.baddbmm(b, fused.flip(0), w).chunk(2, -1)  # unit g from unit 1 - g
+        out = torch.addcmul(shift, F.layer_norm(fused, fused.shape[-1:], eps=eps), scale)
+        return dict(zip(self.units, out.unbind(0), strict=True))
 
 
 class StreamEmbed(NamedTuple):
@@ -157,3 +175,4 @@ class StreamEmbed(NamedTuple):
     reactor_in: tuple[torch.Tensor, torch.Tensor]
     mask: torch.Tensor  # (G, 1, 1, w)
     start: torch.Tensor | None  # (G, 1, 1, w): anticipation's start embedding
+    aum: tuple[torch.Tensor, torch.Tensor, float] | None  # `Generator._stacked_aum`
