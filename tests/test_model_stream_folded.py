@@ -53,3 +53,29 @@ def test_stream_with_latent_stats_equals_whole_clip_causal_sampling(condition):
     whole = generate(m, actor, "causal", seed=2)
     streamed = stream_clip(StreamingReactor(m, seed=2, reanchor_distance=None), actor, chunk=7)
     np.testing.assert_allclose(streamed[: len(whole)], whole, rtol=0, atol=1e-8)
+
+
+@pytest.mark.parametrize("gen", [{}, {"condition": "past"}, {"aum": "body_to_hands"}, {"causal": False}])
+def test_whole_clip_fuse_equals_the_module_fuse(gen):
+    """Sampling's stacked, folded fuse (`Generator.whole_clip`) against the modules, for
+    MAR masks over the whole clip and for the prefixes causal sampling takes."""
+    m = random_model(micro_config(**gen))
+    g = torch.Generator().manual_seed(4)
+    length, d = 14, m.cfg.generator.token_dim  # longer than the 6-token context
+    actor = {u: torch.randn(3, length, d, generator=g, dtype=torch.double) for u in m.units}
+    reactor = {u: torch.randn(3, length, d, generator=g, dtype=torch.double) for u in m.units}
+    whole = m.generator.whole_clip(actor)
+    mask = torch.rand(3, length, generator=g) < 0.5
+    ref, got = m.generator.fuse(actor, reactor, mask), whole.fuse(reactor, mask)
+    for u in m.units:
+        torch.testing.assert_close(got[u], ref[u], rtol=0, atol=1e-10)
+    if m.cfg.generator.causal:
+        for n in (1, 5, 9):
+            ref = m.generator.fuse({u: x[:, :n] for u, x in actor.items()},
+                                   {u: x[:, :n] for u, x in reactor.items()}, mask[:, :n])
+            got = whole.fuse(reactor, mask[:, :n])
+            for u in m.units:
+                torch.testing.assert_close(got[u], ref[u], rtol=0, atol=1e-10)
+    else:
+        with pytest.raises(ValueError, match="non-causal"):
+            whole.fuse(reactor, mask[:, :5])

@@ -131,29 +131,45 @@ class _Layer:
         att = torch.baddbmm(bias, q.reshape(g * b * h, lq, dh), k.mT).softmax(-1)
         return torch.bmm(att, v).view(g, b, h, lq, dh).transpose(2, 3).reshape(g, b, lq, h * dh)
 
+    def _self_attn(self, x: torch.Tensor, qkv: Linear, proj: Linear, norm: str, cache: KVCache | None,
+                   bias: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """x + SelfAttn(LN(x)) over the cached and the new keys; also the keys/values."""
+        t = self._split(apply_stacked(qkv, self._ln(x, norm)), 3)
+        kv = t[1:] if cache is None else cache.extended(t[1:])
+        return _residual(x, proj, self._attend(t[0], kv, bias)), kv
+
+    def actor(self, y: torch.Tensor, bias: torch.Tensor, cache: KVCache | None = None,
+              keys: tuple[int, ...] = ()) -> tuple[torch.Tensor, torch.Tensor]:
+        """The actor branch (Eq. 3) on y (G, B, L, w) -> (y', the cross-attention's keys and
+        values of y'); with a cache, the keys at `keys` enter it."""
+        y, kv = self._self_attn(y, self.a_qkv, self.a_proj, "a_norm1", cache, bias)
+        if cache is not None:
+            cache.store(kv, keys, self.window)
+        y = _residual(y, self.a_fc2, F.gelu(apply_stacked(self.a_fc1, self._ln(y, "a_norm2"))))
+        return y, self._split(apply_stacked(self.c_kv, self._ln(y, "c_norm")), 2)
+
+    def reactor_rest(self, x: torch.Tensor, ckv: torch.Tensor, bias: torch.Tensor) -> torch.Tensor:
+        """The reactor branch after its self-attention: cross-attention to ckv, MLP."""
+        q = self._split(apply_stacked(self.c_q, self._ln(x, "r_norm2")), 1)[0]
+        x = _residual(x, self.c_proj, self._attend(q, ckv, bias))
+        return _residual(x, self.r_fc2, F.gelu(apply_stacked(self.r_fc1, self._ln(x, "r_norm3"))))
+
+    def reactor(self, x: torch.Tensor, ckv: torch.Tensor, biases: dict[str, torch.Tensor]) -> torch.Tensor:
+        """The reactor branch (Eq. 4-5) on a whole sequence x (G, B, L, w)."""
+        x, _ = self._self_attn(x, self.r_qkv, self.r_proj, "r_norm1", None, biases["r_self"])
+        return self.reactor_rest(x, ckv, biases["r_cross"])
+
     def step(self, y: torch.Tensor, x: torch.Tensor, n_known: int, cache: dict[str, KVCache],
              geo: StepGeometry, biases: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
         """New actor tokens y (G, B, Ly, w) and reactor tokens x (G, B, Lx, w); the first
         `n_known` of x are final and enter the reactor cache, the rest are queries only."""
-        w = self.window
-        qkv = self._split(apply_stacked(self.a_qkv, self._ln(y, "a_norm1")), 3)
-        kv = cache["actor"].extended(qkv[1:])
-        y = _residual(y, self.a_proj, self._attend(qkv[0], kv, biases["a_attn"]))
-        cache["actor"].store(kv, geo.actor_keys, w)
-        y = _residual(y, self.a_fc2, F.gelu(apply_stacked(self.a_fc1, self._ln(y, "a_norm2"))))
-        ckv = cache["cross"].extended(self._split(apply_stacked(self.c_kv, self._ln(y, "c_norm")), 2))
-        cache["cross"].store(ckv, geo.cross_keys, w + 1)  # the known reactor token i-1 needs actor i-w
-        ckv = cache["cross"].kv
-
-        qkv = self._split(apply_stacked(self.r_qkv, self._ln(x, "r_norm1")), 3)
-        kv = cache["reactor"].extended(qkv[1:])
-        x = _residual(x, self.r_proj, self._attend(qkv[0], kv, biases["r_self"]))
+        y, ckv = self.actor(y, biases["a_attn"], cache["actor"], geo.actor_keys)
+        ckv = cache["cross"].extended(ckv)
+        cache["cross"].store(ckv, geo.cross_keys, self.window + 1)  # the known reactor token i-1 needs actor i-w
+        x, kv = self._self_attn(x, self.r_qkv, self.r_proj, "r_norm1", cache["reactor"], biases["r_self"])
         keep = len(geo.reactor_keys) - len(geo.x_pos) + n_known
-        cache["reactor"].store(kv[..., :keep, :], geo.reactor_keys[:keep], w)
-        q = self._split(apply_stacked(self.c_q, self._ln(x, "r_norm2")), 1)[0]
-        x = _residual(x, self.c_proj, self._attend(q, ckv, biases["r_cross"]))
-        x = _residual(x, self.r_fc2, F.gelu(apply_stacked(self.r_fc1, self._ln(x, "r_norm3"))))
-        return y, x
+        cache["reactor"].store(kv[..., :keep, :], geo.reactor_keys[:keep], self.window)
+        return y, self.reactor_rest(x, cache["cross"].kv, biases["r_cross"])
 
 
 class StepGeometry:
@@ -195,22 +211,46 @@ class StackedACF:
         return StreamCache([{"actor": KVCache(), "cross": KVCache(), "reactor": KVCache()}
                             for _ in self.layers], self, embed)
 
-    def biases(self, geo: StepGeometry, batch: int, device: torch.device) -> list[dict[str, torch.Tensor]]:
-        """Per layer, each attention's bias + mask for this geometry (kept: a stream has a
-        handful of geometries, the steady state one)."""
-        key = (geo.key, batch, device)
+    def biases(self, geo: StepGeometry | int, batch: int, device: torch.device) -> list[dict[str, torch.Tensor]]:
+        """Per layer, each attention's bias + mask for a step's geometry, or (an int L) for
+        whole sequences of L tokens; kept: a stream has a handful of geometries (the steady
+        state one), whole-clip sampling a few lengths."""
+        key = (geo if isinstance(geo, int) else geo.key, batch, device)
         hit = self._biases.get(key)
         if hit is None:
             t = lambda ps: torch.tensor(ps, device=device)  # noqa: E731
             lay = lambda q, k: Layout.of(t(q), t(k), self.window, self.causal)  # noqa: E731
-            layouts = {"a_attn": lay(geo.y_pos, geo.actor_keys), "r_self": lay(geo.x_pos, geo.reactor_keys),
-                       "r_cross": lay(geo.x_pos, geo.cross_keys)}
+            if isinstance(geo, int):
+                every = lay(range(geo), range(geo))
+                layouts = {"a_attn": every, "r_self": every, "r_cross": every}
+            else:
+                layouts = {"a_attn": lay(geo.y_pos, geo.actor_keys), "r_self": lay(geo.x_pos, geo.reactor_keys),
+                           "r_cross": lay(geo.x_pos, geo.cross_keys)}
             with torch.no_grad():
                 hit = [{n: layer.bias(n, lo, batch) for n, lo in layouts.items()} for layer in self.layers]
             if len(self._biases) > 256:  # geometries are few; bound it anyway
                 self._biases.clear()
             self._biases[key] = hit
         return hit
+
+    def actor_whole(self, y: torch.Tensor) -> list[torch.Tensor]:
+        """The actor branch over whole sequences y (G, B, L, w): per layer, the reactor's
+        cross-attention keys and values (2, G, B, H, L, dh). They do not depend on the
+        reactor, so sampling computes them once per clip; a causal model's first L' of
+        them are those of the clip's first L' tokens."""
+        out, biases = [], self.biases(y.shape[2], y.shape[1], y.device)
+        for layer, b in zip(self.layers, biases, strict=True):
+            y, ckv = layer.actor(y, b["a_attn"])
+            out.append(ckv)
+        return out
+
+    def reactor_whole(self, x: torch.Tensor, ckvs: list[torch.Tensor]) -> torch.Tensor:
+        """The reactor branch over whole sequences x (G, B, L, w) given `actor_whole`'s keys
+        and values of the same L positions -> fusion embeddings (G, B, L, w)."""
+        biases = self.biases(x.shape[2], x.shape[1], x.device)
+        for layer, ckv, b in zip(self.layers, ckvs, biases, strict=True):
+            x = layer.reactor(x, ckv, b)
+        return x
 
     def step(self, y: torch.Tensor, x: torch.Tensor, n_known: int, cache: StreamCache,
              y_pos: tuple[int, ...], x_pos: tuple[int, ...]) -> torch.Tensor:

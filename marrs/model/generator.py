@@ -120,14 +120,31 @@ class Generator(nn.Module):
     def new_cache(self) -> StreamCache:
         """A stream's caches, holding the weights as they are now (a stream started before
         the weights change keeps the old ones; start a new cache to see the new)."""
-        acf = self._stacked()
+        return self._stacked().new_cache(self._stacked_embed())
+
+    def _stacked_embed(self) -> StreamEmbed:
         with torch.no_grad():
-            embed = StreamEmbed(stack_linears([self.actor_in[u] for u in self.units]),
-                                stack_linears([self.reactor_in[u] for u in self.units]),
-                                torch.stack([self.mask_token[u] for u in self.units])[:, None, None],
-                                torch.stack([self.actor_start[u] for u in self.units])[:, None, None]
-                                if self.lead else None, self._stacked_aum())
-        return acf.new_cache(embed)
+            return StreamEmbed(stack_linears([self.actor_in[u] for u in self.units]),
+                               stack_linears([self.reactor_in[u] for u in self.units]),
+                               torch.stack([self.mask_token[u] for u in self.units])[:, None, None],
+                               torch.stack([self.actor_start[u] for u in self.units])[:, None, None]
+                               if self.lead else None, self._stacked_aum())
+
+    def whole_clip(self, actor: Tokens) -> WholeClip | None:
+        """The stacked (all units in lockstep, folded) fuse for sampling whole clips of these
+        actor tokens (B, L, d), the actor branch run once; None for the concatenate fuse
+        (sample it with `fuse`)."""
+        return WholeClip(self, actor) if self.cfg.fuse == "acf" else None
+
+    def _modulate_stacked(self, fused: torch.Tensor, e: StreamEmbed) -> Tokens:
+        """AUM on the units' fusion embeddings (G, ..., w)."""
+        if e.aum is None:
+            return self._modulate(dict(zip(self.units, fused.unbind(0), strict=True)))
+        w, b, eps = e.aum
+        src = fused.flip(0).reshape(fused.shape[0], -1, fused.shape[-1])  # unit g from unit 1 - g
+        scale, shift = torch.baddbmm(b, src, w).view(*fused.shape[:-1], -1).chunk(2, -1)
+        out = torch.addcmul(shift, F.layer_norm(fused, fused.shape[-1:], eps=eps), scale)
+        return dict(zip(self.units, out.unbind(0), strict=True))
 
     def _stacked_aum(self) -> tuple[torch.Tensor, torch.Tensor, float] | None:
         """AUM "both" as one matmul for both units: unit g is modulated by the other one,
@@ -160,12 +177,7 @@ class Generator(nn.Module):
             [apply_stacked(e.reactor_in, torch.stack([reactor_prev[u] for u in self.units])[:, :, None]), m], 2)
         x_pos = tuple(range(pos - (reactor_prev is not None), pos + 1))
         fused = cache.acf.step(y, x, x.shape[2] - 1, cache, (pos,), x_pos)[:, :, -1]  # (G, B, w)
-        if e.aum is None:
-            return self._modulate(dict(zip(self.units, fused.unbind(0), strict=True)))
-        w, b, eps = e.aum
-        scale, shift = torch.baddbmm(b, fused.flip(0), w).chunk(2, -1)  # unit g from unit 1 - g
-        out = torch.addcmul(shift, F.layer_norm(fused, fused.shape[-1:], eps=eps), scale)
-        return dict(zip(self.units, out.unbind(0), strict=True))
+        return self._modulate_stacked(fused, e)
 
 
 class StreamEmbed(NamedTuple):
@@ -176,3 +188,27 @@ class StreamEmbed(NamedTuple):
     mask: torch.Tensor  # (G, 1, 1, w)
     start: torch.Tensor | None  # (G, 1, 1, w): anticipation's start embedding
     aum: tuple[torch.Tensor, torch.Tensor, float] | None  # `Generator._stacked_aum`
+
+
+class WholeClip:
+    """`Generator.fuse` for sampling whole clips with the stacked, folded weights of the
+    streaming step (`acf_stream`): the actor branch once per clip, then per call the
+    reactor branch of all units in lockstep. Weights as they are at construction."""
+
+    def __init__(self, gen: Generator, actor: Tokens):
+        self.gen, self.acf, self.e = gen, gen._stacked(), gen._stacked_embed()
+        y = apply_stacked(self.e.actor_in, torch.stack([actor[u] for u in gen.units]))  # (G, B, L, w)
+        if gen.lead:  # anticipation: position t holds the actor's token t - 1
+            y = torch.cat([self.e.start.expand(-1, y.shape[1], -1, -1).to(y.dtype), y[:, :, :-1]], 2)
+        self.ckvs = self.acf.actor_whole(y)
+
+    def fuse(self, reactor: Tokens, mask: torch.Tensor) -> Tokens:
+        """Conditions z (B, L', w) for reactor positions 0..L'-1 (L' = mask's length, at
+        most the clip's; a causal model's first L' positions need nothing later)."""
+        n = mask.shape[1]
+        if n < self.ckvs[0].shape[-2] and not self.gen.cfg.causal:
+            raise ValueError("a non-causal model's positions depend on the whole clip: fuse all of it")
+        x = apply_stacked(self.e.reactor_in, torch.stack([reactor[u][:, :n] for u in self.gen.units]))
+        x = torch.where(mask[None, ..., None], self.e.mask.to(x.dtype), x)
+        fused = self.acf.reactor_whole(x, [c[..., :n, :] for c in self.ckvs])
+        return self.gen._modulate_stacked(fused, self.e)

@@ -59,15 +59,20 @@ def sample_causal(model: MARRS, actor: Tokens, generator: torch.Generator | None
     b, length, d = next(iter(actor.values())).shape
     reactor = {u: actor[u].new_zeros(b, length, d) for u in model.units}
     pos = torch.arange(length, device=next(iter(actor.values())).device)
-    states = model.generator.actor_states(actor)
+    causal = model.cfg.generator.causal
+    whole = model.generator.whole_clip(actor) if causal else None
+    states = model.generator.actor_states(actor) if causal and whole is None else None
     draw = TokenDraw(model, o)
     for i in range(length):
         # Causal attention: positions after i cannot change position i, so leave them out.
         mask = (pos[: i + 1] >= i)[None].expand(b, -1)
-        z = model.generator.fuse({u: actor[u][:, : i + 1] for u in model.units},
-                                 {u: reactor[u][:, : i + 1] for u in model.units}, mask,
-                                 {u: [s[:, : i + 1] for s in states[u]] for u in model.units}
-                                 if model.cfg.generator.causal else None)
+        if whole is not None:
+            z = whole.fuse(reactor, mask)
+        else:  # the concatenate fuse; an offline model sees the actor's prefix only
+            z = model.generator.fuse({u: actor[u][:, : i + 1] for u in model.units},
+                                     {u: reactor[u][:, : i + 1] for u in model.units}, mask,
+                                     {u: [s[:, : i + 1] for s in states[u]] for u in model.units}
+                                     if states is not None else None)
         tok = draw({u: z[u][:, i] for u in model.units}, generator)
         for u in model.units:
             reactor[u][:, i] = tok[u]
@@ -85,13 +90,14 @@ def sample_offline(model: MARRS, actor: Tokens, generator: torch.Generator | Non
     rank = torch.rand(b, length, generator=generator, device=dev).argsort(1).argsort(1)
     n_masked = length
     iterations = max(1, min(o.iterations, length))
-    states = model.generator.actor_states(actor)
+    whole = model.generator.whole_clip(actor)
+    states = model.generator.actor_states(actor) if whole is None else None
     draw = TokenDraw(model, o)
     for k in range(iterations):
         n_next = int(math.floor(length * math.cos(math.pi / 2 * (k + 1) / iterations)))
         n_next = 0 if k == iterations - 1 else max(0, min(n_next, n_masked - 1))
         masked = rank < n_masked
-        z = model.generator.fuse(actor, reactor, masked, states)
+        z = whole.fuse(reactor, masked) if whole is not None else model.generator.fuse(actor, reactor, masked, states)
         reveal = masked & (rank >= n_next)
         tok = draw({u: z[u][reveal] for u in model.units}, generator)
         for u in model.units:
