@@ -12,6 +12,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 from marrs.data.clips import ClipSkeletons
 from marrs.data.labels import parse_label
@@ -179,7 +180,7 @@ def class_label(key: str) -> str:
         return "?"
 
 
-def _clip_rows(robot, clips, indices, noise, seed, ik, hook_factory) -> dict:
+def _clip_rows(robot, clips, indices, noise, seed, ik, hook_factory, position=0) -> dict:
     """Per-clip figures of `clips[i]` for i in `indices` (one worker's share)."""
     kw = ik_overrides(ik)
     rt = Retargeter(robot, RetargetConfig(**kw))
@@ -188,7 +189,8 @@ def _clip_rows(robot, clips, indices, noise, seed, ik, hook_factory) -> dict:
     body = np.setdiff1d(np.arange(robot.n_joints), hand)
     hook = hook_factory(robot) if hook_factory is not None else None
     out = {"rows": {}, "classes": [], "frames": [], "violations": 0, "ik_cpu": 0.0}
-    for i in indices:
+    for i in tqdm(indices, desc=f"{robot.name}: clips", unit="clip", leave=False,
+                  disable=None, position=position):
         key, clean, skeleton = clips[i]
         motion = clean
         if noise > 0:  # seeded per clip: the same noise whatever the number of workers
@@ -220,8 +222,9 @@ def _clip_rows(robot, clips, indices, noise, seed, ik, hook_factory) -> dict:
 _JOB: tuple | None = None  # the work a forked worker reads (its share is an index range)
 
 
-def _worker(indices):
-    return _clip_rows(*_JOB[:2], indices, *_JOB[2:])
+def _worker(job):
+    position, indices = job
+    return _clip_rows(*_JOB[:2], indices, *_JOB[2:], position=position)
 
 
 def quality(robot, clips, noise: float = 0.0, seed: int = 0, ik=None, hook=None,
@@ -246,7 +249,7 @@ def quality(robot, clips, noise: float = 0.0, seed: int = 0, ik=None, hook=None,
         _JOB = (robot, clips, noise, seed, ik, hook)
         try:
             with multiprocessing.get_context("fork").Pool(len(parts)) as pool:
-                results = pool.map(_worker, parts)
+                results = pool.map(_worker, list(enumerate(parts)))
         finally:
             _JOB = None
     modes = list(results[0]["rows"])

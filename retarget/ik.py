@@ -40,6 +40,13 @@ HELD_COST = 1e3  # damping of a held joint's motion per frame (frame tasks weigh
 FIRST_STEP = 0.1  # [rad] per QP on the first frame, with collision avoidance
 
 
+class _Configuration(mink.Configuration):
+    def check_limits(self, tol: float = 1e-6, safety_break: bool = True) -> None:
+        """Nothing: mink's solve_ik calls this on every QP to log joints out of range (a
+        Python loop, ~5 % of an OP3 frame), and IKSolver.solve clips each frame's pose
+        to the ranges itself."""
+
+
 class IKSolver:
     """Holds the mink problem for one robot; `solve` moves the configuration in place."""
 
@@ -51,7 +58,7 @@ class IKSolver:
             raise RetargetError(f"IK iterations must be >= 1, got {self.config.iterations}")
         model = robot.model
         bmap = robot.body_map
-        self.configuration = mink.Configuration(model)
+        self.configuration = _Configuration(model)
         self.frame_tasks = [
             mink.FrameTask(f.frame, f.type, position_cost=f.position_weight,
                            orientation_cost=f.rotation_weight, lm_damping=self.config.lm_damping)
@@ -168,21 +175,19 @@ class IKSolver:
                 q0[0:3] = t.translation()
                 q0[3:7] = t.rotation().wxyz
                 cfg.update(q0)
-        if first:
-            # Converge from the zero pose without the frame-rate velocity limit (see
-            # _first_limits: with collision avoidance, in steps of FIRST_STEP).
-            dt = frame_dt / self.config.first_iterations
-            for _ in range(self.config.first_iterations):
-                cfg.integrate_inplace(self._solve_once(self._first_limits, dt), dt)
-        else:
-            dt = frame_dt / self.config.iterations
-            for _ in range(self.config.iterations):
-                cfg.integrate_inplace(self._solve_once(self.limits, dt), dt)
-        # The QP keeps joints inside their ranges up to integration round-off; make it exact.
-        q = cfg.data.qpos
-        idx = self.robot.qpos_index
-        q[idx] = np.clip(q[idx], self._lo, self._hi)
-        cfg.update()
+        # Converge on the first frame from the zero pose without the frame-rate velocity
+        # limit (see _first_limits: with collision avoidance, in steps of FIRST_STEP).
+        n, limits = ((self.config.first_iterations, self._first_limits) if first
+                     else (self.config.iterations, self.limits))
+        dt = frame_dt / n
+        q, idx = cfg.data.qpos, self.robot.qpos_index
+        for k in range(n):
+            mujoco.mj_integratePos(cfg.model, q, self._solve_once(limits, dt), dt)
+            if k == n - 1:
+                # The QP keeps joints inside their ranges up to integration round-off;
+                # make it exact before the one forward kinematics of the new pose.
+                q[idx] = np.clip(q[idx], self._lo, self._hi)
+            cfg.update()
         self.solve_seconds = time.perf_counter() - t0
         return cfg.q.copy()
 

@@ -83,6 +83,8 @@ def test_bench_retarget_prints_timing_and_quality(capsys):
     sc = op3["quality"]["per_clip"]  # every clip played in the pinned simulation
     assert set(sc) == {"causal", "offline"}
     assert sc["offline"]["ticks"] > 0 and sc["offline"]["self_collision_ticks"] == 0
+    assert sc["offline"]["simulated_clips"] == 1 and sc["offline"]["frames"] == 300
+    assert sc["offline"]["commanded_self_collision_frames"] == 0
     assert op3["quality"]["ik_frames_per_cpu_s"] > 0
 
 

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import os
+from functools import partial
 
 from controller.cli.report import print_json
 from controller.cli.robot_option import ROBOT_HELP
@@ -41,9 +42,12 @@ def register(bench_subparsers) -> None:
     p.add_argument("--workers", type=int, default=1,
                    help="processes sharing the quality and self-collision clips (the timing "
                         "runs alone on one core first; the figures do not depend on it)")
+    p.add_argument("--sim-every", type=int, default=20, metavar="K",
+                   help="self-collisions: every clip's commanded poses are checked (causal "
+                        "and offline, no physics), and every K-th clip is also played in the "
+                        "pinned simulation (1: every clip; default: 20)")
     p.add_argument("--no-self-collisions", dest="self_collisions", action="store_false",
-                   help="skip the pinned simulation of every clip (causal and offline) that "
-                        "counts self-collision ticks")
+                   help="skip the self-collision checks")
     p.add_argument("--timing-frames", type=int, default=600, help="frames timed per robot")
     p.add_argument("--repeats", type=int, default=3, help="timing runs per robot")
     p.add_argument("--sim-seconds", type=float, default=4.0)
@@ -73,7 +77,9 @@ def run(args) -> int:
     for name in args.robots:
         robot = load_robot(name)
         entry = robot_figures(robot, clips, args.timing_frames, args.repeats, args.noise, args.seed,
-                              args.collisions, SelfCollisions if args.self_collisions else None,
+                              args.collisions,
+                              partial(SelfCollisions, sim_every=args.sim_every)
+                              if args.self_collisions else None,
                               args.workers)
         entry["sim"] = sim_speed(robot, longest[1], args.sim_seconds, longest[2], args.collisions)
         report["robots"][name] = entry
