@@ -28,6 +28,7 @@ import sys
 import time
 import traceback
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,9 +39,10 @@ from controller.loop_metrics import LoopMetrics
 from controller.retarget_stage import RetargetStage
 from controller.safety import SafetyFilter
 from controller.sinks.recorder import Recorder
-from controller.stages import Clock, ModelStage, Sink, Source
+from controller.stages import Clock, ModelStage, Observer, Sink, Source
 from controller.stops import exit_status
 from controller.stops import stopped_by as stop_text
+from controller.telemetry import Telemetry, mode_of
 from controller.watchdog import Watchdog
 from retarget.retargeter import RobotFrame
 
@@ -57,14 +59,14 @@ class ReactionLoop:
     def __init__(self, source: Source, reactor: ModelStage, retarget: RetargetStage, sinks: list[Sink],
                  safety: SafetyFilter, watchdog: Watchdog, clock: Clock, rest: RobotFrame,
                  estop: EStop | None = None, recorder: Recorder | None = None, placer=None,
-                 config: LoopConfig | None = None, observers=()):
+                 config: LoopConfig | None = None, observers: Sequence[Observer] = ()):
         self.source, self.reactor, self.retarget = source, reactor, retarget
         self.sinks, self.safety, self.watchdog, self.clock = list(sinks), safety, watchdog, clock
         self.rest = rest
         self.estop = estop or EStop()
         self.recorder, self.placer = recorder, placer
         # the live view, the ROS 2 publisher: told of every command (controller/telemetry.py)
-        self.observers = list(observers) + [s for s in self.sinks if hasattr(s, "observe")]
+        self.observers = list(observers)
         self._actor_pose = None
         self.config = config or LoopConfig()
         self.period = 1.0 / self.config.fps
@@ -88,8 +90,7 @@ class ReactionLoop:
         if self.recorder is not None:
             self.recorder.event(t - self.t0, what, **info)
         for o in self.observers:
-            if hasattr(o, "event"):
-                o.event(t - self.t0, what, info)
+            o.event(t - self.t0, what, info)
 
     def _stop_all(self) -> None:
         """Hold and turn torque off on every sink (each tried even if another fails), then
@@ -107,10 +108,12 @@ class ReactionLoop:
 
     def _fault(self) -> str | None:
         """The first fault a sink, the source or the recorder reports (their threads set it)."""
-        for part in (*self.sinks, self.source, self.recorder):
-            fault = getattr(part, "fault", None) if part is not None else None
-            if fault:
-                return f"{getattr(part, 'name', type(part).__name__)}: {fault}"
+        parts: list[Sink | Source | Recorder] = [*self.sinks, self.source]
+        if self.recorder is not None:
+            parts.append(self.recorder)
+        for part in parts:
+            if part.fault:
+                return f"{part.name}: {part.fault}"
         return None
 
     # -- the loop ----------------------------------------------------------------------------
@@ -178,8 +181,7 @@ class ReactionLoop:
         finally:
             metrics = [self._close(s) for s in self.sinks]
             for o in self.observers:  # (the recorder has it in its end record)
-                if hasattr(o, "event"):
-                    o.event(clock.now() - self.t0, "stopped", {"reason": self.stopped_by or "error"})
+                o.event(clock.now() - self.t0, "stopped", {"reason": self.stopped_by or "error"})
         return self.report(metrics)
 
     @staticmethod
@@ -298,9 +300,8 @@ class ReactionLoop:
         self._account(tm, t_start, c_start, work)
 
     def _observe(self, t_cmd: float, index, q, latency, tm: dict, reactor_pose) -> None:
-        from controller.telemetry import Telemetry, mode_of
-
-        measured = next((s.measured_q() for s in self.sinks if hasattr(s, "measured_q")), None)
+        # the first sink's that measures (the simulation's before the servos': sinks in SINKS order)
+        measured = next((m for m in (s.measured_q() for s in self.sinks) if m is not None), None)
         rec = Telemetry(t=t_cmd - self.t0, index=index, q=q, measured=measured,
                         root=np.concatenate([self._root[0], self._root[1]]), actor=self._actor_pos,
                         actor_pose=self._actor_pose, reactor_pose=reactor_pose, latency=latency,

@@ -21,7 +21,8 @@ import time
 from controller import realtime
 from controller.data import DEMO_CLIP, DEMO_KEYS
 from controller.model_process import _os_threads
-from controller.session import SessionOptions, run_session
+from controller.session import run_session
+from controller.session_options import SessionOptions, SourceOptions
 from controller.sources import open_source
 from marrs.hardware import describe
 
@@ -59,7 +60,8 @@ def run_loop_bench(options: SessionOptions, minutes: float) -> dict:
     the UDP stream, its time limit by the stream's length); -> the benchmark's report."""
     port = free_port()
     seconds = minutes * 60.0
-    options = dataclasses.replace(options, source=f"udp://127.0.0.1:{port}", max_seconds=seconds + 20.0)
+    options = dataclasses.replace(options, source=SourceOptions(f"udp://127.0.0.1:{port}"),
+                                  run=dataclasses.replace(options.run, max_seconds=seconds + 20.0))
     hw_before = describe()
     cmd = [sys.executable, "-m", "controller.cli", "send", str(DEMO_CLIP), "--to", f"127.0.0.1:{port}",
            "--loop", "--seconds", f"{seconds}", "--end"]
@@ -69,7 +71,7 @@ def run_loop_bench(options: SessionOptions, minutes: float) -> dict:
 
     def stream_once_bound(clock):
         nonlocal sender
-        source = open_source(options.source, clock)
+        source = open_source(options.source.spec, clock)
         sender = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, preexec_fn=realtime.leave)
         return source
 

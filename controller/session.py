@@ -9,10 +9,12 @@ from __future__ import annotations
 
 import os
 import sys
+import tempfile
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import replace
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -25,118 +27,85 @@ from controller.model_process import ModelProcess
 from controller.model_stage import InProcessModel, ModelInfo, given_model, load_model
 from controller.realtime import realtime
 from controller.retarget_stage import ActorPlacer, RetargetStage, rest_frame
-from controller.safety import SafetyConfig, SafetyFilter
+from controller.safety import SafetyFilter
+from controller.session_options import SessionOptions
 from controller.sinks.bus import BusSink, VirtualRig, bus_caps
-from controller.sinks.recorder import Recorder
+from controller.sinks.recorder import Recorder, read_recording
+from controller.sinks.rerun import write_rrd
+from controller.sinks.ros2 import Ros2Sink
 from controller.sinks.sim import SimSink
+from controller.sinks.view import LiveView
 from controller.sources import FileSource, open_source
-from controller.stages import Clock, ModelStage, Sink, Source
+from controller.stages import Clock, ModelStage, Observer, Sink, Source
 from controller.stops import exit_status
-from controller.watchdog import Watchdog, WatchdogConfig
+from controller.watchdog import Watchdog
 from retarget.robots import load_robot
 from sim import render
 from sim.scene import build_scene
 
-SINKS = ("sim", "dynamixel", "virtual", "ros2")
-
-
-@dataclass
-class SessionOptions:
-    source: str
-    robot: str = "humanoid"
-    sinks: tuple[str, ...] = ("sim",)
-    port: str | None = None  # serial port of the real bus
-    baud: int = 2_000_000
-    bus_hz: float = 125.0
-    sim_hz: float = 125.0
-    takeover: bool = False
-    model: str | None = None  # None: the shipped weights
-    seed: int = 0
-    fast: bool = False  # virtual time (replays only)
-    keys: list[str] | None = None
-    loop_clip: bool = False
-    max_seconds: float | None = None
-    record: str | None = None
-    video: str | None = None
-    video_every: int = 1  # render every n-th loop frame
-    video_fast: bool = False  # small shadow map, no multisampling
-    width: int = 640
-    height: int = 480
-    actor_skeleton: object = None
-    keyboard: bool = False
-    safety: SafetyConfig = field(default_factory=SafetyConfig)
-    watchdog: WatchdogConfig = field(default_factory=WatchdogConfig)
-    model_process: bool = True  # the model in a worker process (False: inside the loop's process)
-    rt_priority: int = 0  # SCHED_FIFO priority of the loop's threads (the worker's is one less); 0 = off
-    ros2: object = None  # controller.ros2.Ros2Options for --sink ros2 and a ros2: source (None: defaults)
-    view: str | None = None  # [HOST:]PORT of the live web view (controller/sinks/view.py)
-    view_linger: float = 0.0  # keep serving the final state this long after the loop [s]
-    rrd: str | None = None  # write a rerun recording here after the loop (controller/sinks/rerun.py)
-    on_loop: object = None  # called with the ReactionLoop just before it runs (the soak injects faults)
+__all__ = ["SessionOptions", "run_session", "write_session_video"]
 
 
 def run_session(o: SessionOptions, given: tuple | None = None,
-                source: Callable[[Clock], Source] | None = None) -> tuple[dict, object]:
-    """Run one session; (report, the sink holding video frames or None). `given`: a
-    (MARRS model, trained) built in this process to use instead of `o.model`; `source`:
-    opens the actor source on the session's clock instead of `o.source` (a benchmark
-    that starts its sender once the socket is bound)."""
-    bad = [s for s in o.sinks if s not in SINKS]
-    if bad or not o.sinks:
-        raise ControllerError(f"unknown sink(s) {bad}; sinks are: {', '.join(SINKS)}")
-    if "dynamixel" in o.sinks and not o.port:
-        raise ControllerError("--sink dynamixel needs --port (e.g. /dev/ttyUSB0)")
-    if "dynamixel" in o.sinks and o.fast:
-        raise ControllerError("a real servo bus runs in real time; drop --fast")
-    if "virtual" in o.sinks and o.fast:
-        raise ControllerError("the virtual servo chain runs in real time; drop --fast")
-    clock = VirtualClock() if o.fast else RealClock()
+                source: Callable[[Clock], Source] | None = None,
+                on_loop: Callable[[ReactionLoop], None] | None = None) -> tuple[dict, object]:
+    """Run one session; (report, the sink holding video frames or None). The options were
+    checked when they were made (controller/session_options.py). `given`: a (MARRS model,
+    trained) built in this process to use instead of `o.model.path`; `source`: opens the
+    actor source on the session's clock instead of `o.source` (a benchmark that starts its
+    sender once the socket is bound); `on_loop`: called with the ReactionLoop just before
+    it runs (the soak injects faults through it)."""
+    clock = VirtualClock() if o.run.virtual_time else RealClock()
     estop = EStop()  # from the start: an e-stop while loading latches and stops the loop at once
     estop.install_signal()
     try:
         robot = load_robot(o.robot)
-        if {"dynamixel", "virtual"} & set(o.sinks) and not robot.servos:
+        if {"dynamixel", "virtual"} & set(o.sinks.names) and not robot.servos:
             raise ControllerError(f"robot {robot.name!r} has no servo table; the bus sinks need one "
                                   "(use --robot op3)")
-        return _run_with_model(o, given, source, clock, robot, estop)
+        return _run_with_model(o, _Hooks(given, source, on_loop), clock, robot, estop)
     finally:
         estop.close()
 
 
-def _run_with_model(o: SessionOptions, given, source, clock, robot, estop: EStop) -> tuple[dict, object]:
-    if o.model_process:
+class _Hooks(NamedTuple):
+    given: tuple | None
+    source: Callable[[Clock], Source] | None
+    on_loop: Callable[[ReactionLoop], None] | None
+
+
+def _run_with_model(o: SessionOptions, hooks: _Hooks, clock, robot, estop: EStop) -> tuple[dict, object]:
+    m, prio = o.model, o.run.rt_priority
+    if m.worker:
         # started first: it loads the model while this process builds the rest
-        reactor = ModelProcess(o.model, seed=o.seed, given=given,
-                               rt_priority=max(o.rt_priority - 1, 1) if o.rt_priority else 0)
+        reactor = ModelProcess(m.path, seed=m.seed, given=hooks.given, rt_priority=max(prio - 1, 1) if prio else 0)
         try:
-            return _run_session(o, source, clock, robot, reactor, None, estop)
+            return _run_session(o, hooks, clock, robot, reactor, None, estop)
         finally:
             reactor.close()
-    model, info = given_model(*given) if given is not None else load_model(o.model, seed=o.seed)
-    reactor = InProcessModel(model, seed=o.seed, reanchor=info.trained, untrained=not info.trained)
-    return _run_session(o, source, clock, robot, reactor, info, estop)
+    model, info = given_model(*hooks.given) if hooks.given is not None else load_model(m.path, seed=m.seed)
+    reactor = InProcessModel(model, seed=m.seed, reanchor=info.trained, untrained=not info.trained)
+    return _run_session(o, hooks, clock, robot, reactor, info, estop)
 
 
-def _run_session(o: SessionOptions, source, clock, robot, reactor: ModelStage, info, estop: EStop,
+def _run_session(o: SessionOptions, hooks: _Hooks, clock, robot, reactor: ModelStage, info, estop: EStop,
                  ) -> tuple[dict, object]:
     retarget = RetargetStage(robot)
     rest = rest_frame(robot)
     scale = retarget.root_scale
-    scene = build_scene(robot, actor=True, actor_scale=scale, skeleton=o.actor_skeleton,
-                        width=o.width, height=o.height)
-    placer = ActorPlacer(scale, o.actor_skeleton)
+    skeleton, video = o.source.skeleton, o.outputs.video
+    scene = build_scene(robot, actor=True, actor_scale=scale, skeleton=skeleton,
+                        width=video.width, height=video.height)
+    placer = ActorPlacer(scale, skeleton)
     if info is None:  # the worker's model: ready once loaded
         info = ModelInfo(**reactor.wait_ready())
     tmp_record = None
-    if o.rrd and not o.record:  # the rerun recording is made from the session's recording
-        import dataclasses
-        import tempfile
-
+    if o.outputs.rrd and not o.outputs.record:  # the rerun recording is made from the session's recording
         fd, tmp_record = tempfile.mkstemp(suffix=".jsonl", prefix="reactor-session-")
         os.close(fd)
-        o = dataclasses.replace(o, record=tmp_record)
+        o = replace(o, outputs=replace(o.outputs, record=tmp_record))
     try:
-        report, video_sink = _run_and_write(o, source, clock, robot, reactor, info, estop, retarget, rest, scene,
+        report, video_sink = _run_and_write(o, hooks, clock, robot, reactor, info, estop, retarget, rest, scene,
                                             placer)
     finally:
         if tmp_record is not None:
@@ -146,97 +115,111 @@ def _run_session(o: SessionOptions, source, clock, robot, reactor: ModelStage, i
     return report, video_sink
 
 
-def _run_and_write(o: SessionOptions, source, clock, robot, reactor, info, estop: EStop, retarget, rest, scene,
-                   placer) -> tuple[dict, object]:
-    observers = []
-    if o.view:  # its process and feeder thread start here, at normal priority
-        from controller.sinks.view import LiveView
-
-        view = LiveView(o.view, robot.name, retarget.root_scale,
-                        None if o.actor_skeleton is None else o.actor_skeleton.offsets, linger=o.view_linger)
-        observers.append(view)
+def _run_and_write(o: SessionOptions, hooks: _Hooks, clock, robot, reactor, info, estop: EStop, retarget, rest,
+                   scene, placer) -> tuple[dict, object]:
+    out, prio = o.outputs, o.run.rt_priority
+    views: list[LiveView] = []
+    if out.view:  # its process and feeder thread start here, at normal priority
+        skeleton = o.source.skeleton
+        view = LiveView(out.view, robot.name, retarget.root_scale,
+                        None if skeleton is None else skeleton.offsets, linger=out.view_linger)
+        views.append(view)
         print(f"reactor: live view at {view.url}", file=sys.stderr, flush=True)
     try:
-        with realtime(o.rt_priority) as rt:  # before the source's and sinks' threads start
+        with realtime(prio) as rt:  # before the source's and sinks' threads start
             if rt.get("error"):
-                print(f"reactor: real-time priority {o.rt_priority} refused ({rt['error']}); "
+                print(f"reactor: real-time priority {prio} refused ({rt['error']}); "
                       "running at normal priority", file=sys.stderr)
-            report, video_sink = _run_loop(o, source, clock, robot, reactor, info, estop, retarget, rest,
-                                           scene, placer, observers)
+            report, video_sink = _run_loop(o, hooks, clock, robot, reactor, info, estop, retarget, rest,
+                                           scene, placer, views)
     finally:
         # the live view: what it was sent and what it dropped
-        observed = [ob.close() for ob in observers]
+        observed = [v.close() for v in views]
     if observed:
         report["observers"] = observed
     report["realtime"] = rt
     report["model_stage"] = reactor.close()
-    report = {"robot": robot.name, "model": info._asdict(), "sinks_used": list(o.sinks), **report}
-    if o.record:
-        report["recording"] = o.record
-    if o.video and video_sink is not None and video_sink.frames_qpos:
+    report = {"robot": robot.name, "model": info._asdict(), "sinks_used": list(o.sinks.names), **report}
+    if out.record:
+        report["recording"] = out.record
+    if out.video.path and video_sink is not None and video_sink.frames_qpos:
+        v = out.video
         t = time.perf_counter()
-        write_session_video(scene, video_sink.frames_qpos, video_sink.frames_actor, o.video,
-                            o.width, o.height, every=o.video_every, fast=o.video_fast)
+        write_session_video(scene, video_sink.frames_qpos, video_sink.frames_actor, v.path,
+                            v.width, v.height, every=v.every, fast=v.fast)
         report["video_render_s"] = round(time.perf_counter() - t, 2)
-        report["video"] = o.video
-    if o.rrd:
-        from controller.sinks.recorder import read_recording
-        from controller.sinks.rerun import write_rrd
-
+        report["video"] = v.path
+    if out.rrd:
         t = time.perf_counter()
-        report["rrd"] = write_rrd(read_recording(o.record), o.rrd)
+        report["rrd"] = write_rrd(read_recording(out.record), out.rrd)
         report["rrd"]["write_s"] = round(time.perf_counter() - t, 2)
     return report, video_sink
 
 
-def _run_loop(o: SessionOptions, open_given, clock, robot, reactor, info, estop: EStop, retarget, rest, scene,
-              placer, observers=()) -> tuple[dict, object]:
+def _open_sinks(o: SessionOptions, robot, scene, sinks: list[Sink], observers: list[Observer]):
+    """The sinks the options name, appended to `sinks` as each opens (so that the caller
+    closes what opened should a later one fail); -> (the sink holding video frames or
+    None, the driver this session opened or None)."""
+    names, bus_o, caps = o.sinks.names, o.sinks.bus, o.safety.caps
+    video_sink, bus = None, None
+    if "sim" in names:
+        video_sink = SimSink(scene, control_hz=o.sinks.sim_hz, keep_frames=o.outputs.video.path is not None)
+        sinks.append(video_sink)
+    if "virtual" in names:
+        rig = VirtualRig(scene, robot.servos, rate_hz=bus_o.hz, baud=bus_o.baud, safety=caps)
+        sinks.append(rig)
+        video_sink = video_sink or rig
+    if "dynamixel" in names:
+        table = robot.servos
+        offsets = calibration.load(robot.name)  # measured by `reactor bus calibrate`, if it was
+        if offsets is not None:
+            table = calibration.apply(table, offsets, str(calibration.calibration_path(robot.name)))
+            print(f"reactor: zero offsets from {calibration.calibration_path(robot.name)}", file=sys.stderr)
+        bus = DynamixelBus(bus_o.port, bus_o.baud, table, latency_ms=1.0, **bus_caps(caps, bus_o.hz)).open()
+        try:
+            sinks.append(BusSink(bus, rate_hz=bus_o.hz, takeover=bus_o.takeover))
+        except BaseException:
+            bus.close()
+            raise
+    if "ros2" in names:
+        ros2 = Ros2Sink(robot.joint_names, o.ros2, skeleton=o.source.skeleton)
+        sinks.append(ros2)
+        observers.append(ros2)  # it publishes what the loop tells its observers
+    return video_sink, bus
+
+
+def _run_loop(o: SessionOptions, hooks: _Hooks, clock, robot, reactor, info, estop: EStop, retarget, rest,
+              scene, placer, views=()) -> tuple[dict, object]:
     """Source, sinks, recorder and the loop, opened and closed around one run."""
-    source = (open_given(clock) if open_given
-              else open_source(o.source, clock, keys=o.keys, loop=o.loop_clip, ros2=o.ros2))
-    if isinstance(source, FileSource) and not o.loop_clip and len(source.actor) <= info.lag:
+    src = o.source
+    source = (hooks.source(clock) if hooks.source
+              else open_source(src.spec, clock, keys=src.keys, loop=src.loop, ros2=o.ros2))
+    if isinstance(source, FileSource) and not src.loop and len(source.actor) <= info.lag:
         source.close()
-        raise ControllerError(f"{o.source}: {len(source.actor)} frame(s); the model answers actor frame k once "
+        raise ControllerError(f"{src.spec}: {len(source.actor)} frame(s); the model answers actor frame k once "
                               f"frame k + {info.lag} has arrived, so no frame of this clip would be answered: a "
                               f"clip needs at least {info.lag + 1} frames (or --loop)")
     sinks: list[Sink] = []
+    observers: list[Observer] = list(views)
     video_sink, bus = None, None
     try:
-        if "sim" in o.sinks:
-            video_sink = SimSink(scene, control_hz=o.sim_hz, keep_frames=o.video is not None)
-            sinks.append(video_sink)
-        if "virtual" in o.sinks:
-            rig = VirtualRig(scene, robot.servos, rate_hz=o.bus_hz, baud=o.baud, safety=o.safety)
-            sinks.append(rig)
-            video_sink = video_sink or rig
-        if "dynamixel" in o.sinks:
-            table = robot.servos
-            offsets = calibration.load(robot.name)  # measured by `reactor bus calibrate`, if it was
-            if offsets is not None:
-                table = calibration.apply(table, offsets, str(calibration.calibration_path(robot.name)))
-                print(f"reactor: zero offsets from {calibration.calibration_path(robot.name)}", file=sys.stderr)
-            bus = DynamixelBus(o.port, o.baud, table, latency_ms=1.0, **bus_caps(o.safety, o.bus_hz)).open()
-            sinks.append(BusSink(bus, rate_hz=o.bus_hz, takeover=o.takeover))
-        if "ros2" in o.sinks:
-            from controller.sinks.ros2 import Ros2Sink
-
-            sinks.append(Ros2Sink(robot.joint_names, o.ros2, skeleton=o.actor_skeleton))
-        if o.keyboard:
+        video_sink, bus = _open_sinks(o, robot, scene, sinks, observers)
+        if o.safety.keyboard:
             estop.watch_keys()
         recorder = None
-        if o.record:
-            recorder = Recorder(o.record, {"robot": robot.name, "joint_names": list(robot.joint_names),
-                                           "fps": 30.0, "source": o.source, "model": info.path,
-                                           "model_trained": info.trained, "sinks": list(o.sinks),
-                                           "root_scale": retarget.root_scale, "started": wall_clock_stamp(),
-                                           "virtual_time": o.fast})
+        if o.outputs.record:
+            recorder = Recorder(o.outputs.record, {
+                "robot": robot.name, "joint_names": list(robot.joint_names), "fps": 30.0, "source": src.spec,
+                "model": info.path, "model_trained": info.trained, "sinks": list(o.sinks.names),
+                "root_scale": retarget.root_scale, "started": wall_clock_stamp(),
+                "virtual_time": o.run.virtual_time})
         loop = ReactionLoop(source, reactor, retarget, sinks,
-                            SafetyFilter(robot.joint_limits, 1.0 / 30.0, o.safety),
-                            Watchdog(rest.q, o.watchdog), clock, rest, estop=estop,
+                            SafetyFilter(robot.joint_limits, 1.0 / 30.0, o.safety.caps),
+                            Watchdog(rest.q, o.safety.watchdog), clock, rest, estop=estop,
                             recorder=recorder, placer=placer, observers=observers,
-                            config=LoopConfig(max_seconds=o.max_seconds))
-        if o.on_loop is not None:
-            o.on_loop(loop)
+                            config=LoopConfig(max_seconds=o.run.max_seconds))
+        if hooks.on_loop is not None:
+            hooks.on_loop(loop)
         try:
             report = loop.run()
         finally:

@@ -33,11 +33,33 @@ import itertools
 import os
 import signal
 import socket
+import tempfile
 import threading
 import time
 from pathlib import Path
 
 import numpy as np
+
+from controller.bus.wire import chain_goals, wire_report
+from controller.loop_bench import free_port
+from controller.safety import SafetyConfig
+from controller.session import run_session
+from controller.session_options import (
+    ModelOptions,
+    OutputOptions,
+    RunOptions,
+    SessionOptions,
+    SinkOptions,
+    SourceOptions,
+)
+from controller.sinks.bus import VirtualRig
+from controller.sinks.recorder import read_recording
+from controller.sources import fuzz
+from controller.sources.replay import load_actor
+from dynamixel.control_table import Reg
+from dynamixel.protocol import HardwareError
+from marrs.errors import ReactorError
+from marrs.hardware import describe
 
 ENDINGS = ("time limit", "estop packet", "worker kill", "hardware fault")
 EXPECTED = {"time limit": "time limit", "estop packet": "estop: stream command",
@@ -48,8 +70,6 @@ class _Traffic:
     """The actor stream (binary and JSON frames) and hostile datagrams, to one port."""
 
     def __init__(self, port: int, actor: np.ndarray, seed: int, fuzz_hz: float):
-        from controller.sources import fuzz
-
         self.addr = ("127.0.0.1", port)
         self.actor, self.fuzz_hz = actor, fuzz_hz
         # the valid commands among them (e-stop, end of stream) are not hostile: the schedule
@@ -111,14 +131,12 @@ def _schedule(rng: np.random.Generator, session_s: float) -> tuple[str, float, l
 def _inject(loop_box: dict, t0: float, ending: str, at: float, faults, traffic: _Traffic,
             done: threading.Event, injected: dict) -> None:
     """Runs beside the session: reply faults, then the scheduled ending."""
-    from dynamixel.protocol import HardwareError
-
     while "loop" not in loop_box and not done.is_set():
         time.sleep(0.05)
     if done.is_set():
         return
     loop = loop_box["loop"]
-    rig = next(s for s in loop.sinks if hasattr(s, "chain"))
+    rig = next(s for s in loop.sinks if isinstance(s, VirtualRig))
     events = [(t, kind, i) for t, kind, i in faults] + ([] if ending == "time limit" else [(at, ending, 0)])
     for t, kind, i in sorted(events):
         while not done.is_set() and time.perf_counter() - loop_box["t0"] < t:
@@ -142,11 +160,6 @@ def _inject(loop_box: dict, t0: float, ending: str, at: float, faults, traffic: 
 
 def _check_session(report: dict, rig, record: Path, ending: str) -> dict:
     """The per-session figures (each must be 0)."""
-    from controller.bus.wire import chain_goals, wire_report
-    from controller.safety import SafetyConfig
-    from controller.sinks.recorder import read_recording
-    from dynamixel.control_table import Reg
-
     out = {"crashes": 0, "silent_thread_deaths": 0, "goals_outside_limits": 0, "wire_breaches": 0,
            "lost_recording_frames": 0, "torque_left_on": 0}
     stopped = report["stopped_by"] or ""
@@ -178,14 +191,6 @@ def _check_session(report: dict, rig, record: Path, ending: str) -> dict:
 def soak(minutes: float, session_s: float = 90.0, seed: int = 0, fuzz_hz: float = 50.0, workdir: str | None = None,
          progress=None) -> dict:
     """Run sessions back to back for `minutes`; the figures summed, and each session's."""
-    import tempfile
-
-    from controller.loop_bench import free_port
-    from controller.session import SessionOptions, run_session
-    from controller.sources.replay import load_actor
-    from marrs.errors import ReactorError
-    from marrs.hardware import describe
-
     actor, _ = load_actor(str(Path(__file__).parent / "data" / "demo_actor.h5"), None)
     rng = np.random.default_rng(seed)
     work = Path(workdir or tempfile.mkdtemp(prefix="reactor-soak-"))
@@ -214,11 +219,12 @@ def soak(minutes: float, session_s: float = 90.0, seed: int = 0, fuzz_hz: float 
         inj = threading.Thread(target=_inject, args=(box, 0.0, ending, at, faults, traffic, done, injected),
                                daemon=True)
         inj.start()
-        opts = SessionOptions(source=f"udp://127.0.0.1:{port}", robot="op3", sinks=("virtual",),
-                              max_seconds=length, record=str(record), seed=k, on_loop=on_loop)
+        opts = SessionOptions(source=SourceOptions(f"udp://127.0.0.1:{port}"), robot="op3",
+                              model=ModelOptions(seed=k), sinks=SinkOptions(("virtual",)),
+                              outputs=OutputOptions(record=str(record)), run=RunOptions(max_seconds=length))
         entry = {"session": k, "ending": ending, "at_s": round(at, 1), "reply_faults": len(faults)}
         try:
-            report, rig = run_session(opts)
+            report, rig = run_session(opts, on_loop=on_loop)
         except Exception as e:  # noqa: BLE001 - a crash is what the soak counts
             done.set()
             traffic.close()

@@ -1,10 +1,16 @@
-"""What the loop needs of each stage: the actor source, the model stage and the sinks.
+"""What the loop needs of each stage: the actor source, the model stage, the sinks and
+the observers that watch it.
 
-Typed `Protocol`s: a new source (a camera, a mocap stream) or sink (ROS 2) is any class
-with these members; the loop reads nothing else of it. The implementations:
-sources/replay.py `FileSource` and sources/udp.py `UdpSource`; model_stage.py
-`InProcessModel` and model_process.py `ModelProcess`; sinks/sim.py `SimSink`,
-sinks/bus.py `BusSink` and `VirtualRig`.
+Typed `Protocol`s: a new source (a camera, a mocap stream) or sink is any class with
+these members; the loop reads nothing else of it and probes for nothing (a member a
+stage has no use for is still declared: `fault = None`, `measured_q()` -> None). The
+implementations: sources/replay.py `FileSource`, sources/udp.py `UdpSource` (and the
+capture source on it), sources/stream.py's VMC and BVH sources, sources/ros2.py
+`Ros2Source`; model_stage.py `InProcessModel` and model_process.py `ModelProcess`;
+sinks/sim.py `SimSink`, sinks/bus.py `BusSink` and `VirtualRig`, sinks/ros2.py
+`Ros2Sink`; observers: sinks/view.py `LiveView` and `Ros2Sink` (which publishes what it
+observes). The session recorder (sinks/recorder.py `Recorder`) is the loop's own
+concrete part, with a `name` and a `fault` like these.
 """
 
 from __future__ import annotations
@@ -14,6 +20,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from controller.sources.sequencer import ActorFrame
+from controller.telemetry import Telemetry
 
 
 @runtime_checkable
@@ -33,6 +40,7 @@ class Source(Protocol):
     name: str
     ended: bool  # no frame will come any more
     estop_requested: bool  # the stream asked for an e-stop
+    fault: str | None  # None, or why the source stopped (its receiver thread died)
 
     def poll(self, timeout: float) -> list[ActorFrame]:
         """Every frame that arrived by now; waits up to `timeout` [s] when none has."""
@@ -89,8 +97,24 @@ class Sink(Protocol):
     def idle(self, now: float) -> None:
         """A tick with nothing new to send (a simulation keeps up with the clock)."""
 
+    def measured_q(self) -> np.ndarray | None:
+        """The joint positions it measured last [rad] (the simulation's, the servos');
+        None when it measures nothing (or has not yet)."""
+
     def torque_off(self, now: float) -> None:
         """E-stop."""
 
     def close(self) -> dict:
         """Stop; -> the sink's metrics for the report."""
+
+
+@runtime_checkable
+class Observer(Protocol):
+    """Watches the loop without commanding anything (controller/telemetry.py): called in
+    the loop's thread, so each call only hands its record on and returns at once."""
+
+    def observe(self, rec: Telemetry) -> None:
+        """Each commanded tick's record."""
+
+    def event(self, t: float, what: str, info: dict) -> None:
+        """A session event at session time `t` [s]: start, watchdog, stop, ..."""

@@ -1,11 +1,13 @@
 """What the loop tells its observers (the live view, the ROS 2 publisher) after each
 command: one `Telemetry` record per commanded tick, and the session's events.
 
-An observer has
+An observer (controller.stages.Observer) has
 
     observer.observe(rec: Telemetry)         # in the loop's thread: must return at once
-    observer.event(t, what, info)             # optional: start, watchdog, e-stop, ...
-    metrics = observer.close()                # optional: after the loop
+    observer.event(t, what, info)             # start, watchdog, e-stop, ... (a no-op is fine)
+
+and whoever made it closes it after the loop (the session closes the live view; the ROS 2
+sink closes as a sink).
 
 `observe` runs inside the tick (its time is the loop's `observe` stage), so an observer
 only hands the record to its own thread or process and drops it when that one is behind:

@@ -24,12 +24,22 @@ def clip(tmp_path_factory):
 def session(tmp_path, clip, condition):
     import torch
 
-    from controller.session import SessionOptions, run_session
+    from controller.session import run_session
+    from controller.session_options import (
+        ModelOptions,
+        OutputOptions,
+        RunOptions,
+        SessionOptions,
+        SourceOptions,
+        VideoOptions,
+    )
 
     torch.set_num_threads(1)
     model = random_model(micro_config(condition=condition), dtype=torch.float32)
-    o = SessionOptions(source=clip, robot="op3", fast=True, record=str(tmp_path / f"{condition}.jsonl"),
-                       width=160, height=120, video_every=4, video_fast=True, model_process=False)
+    o = SessionOptions(SourceOptions(clip), robot="op3", model=ModelOptions(worker=False),
+                       outputs=OutputOptions(record=str(tmp_path / f"{condition}.jsonl"),
+                                             video=VideoOptions(width=160, height=120, every=4, fast=True)),
+                       run=RunOptions(virtual_time=True))
     rep, _ = run_session(o, given=(model, False))
     assert rep["stopped_by"] == "end of stream" and rep["commands"] >= 56
     return rep

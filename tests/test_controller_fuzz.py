@@ -121,11 +121,22 @@ def model():
     return random_model(micro_config(), dtype=torch.float32)
 
 
-def _options(source, **kw):
-    from controller.session import SessionOptions
+def _options(source, sinks=("sim",), port=None, fast=False, max_seconds=None, record=None):
+    from controller.session_options import (
+        BusOptions,
+        ModelOptions,
+        OutputOptions,
+        RunOptions,
+        SessionOptions,
+        SinkOptions,
+        SourceOptions,
+        VideoOptions,
+    )
 
-    kw.setdefault("robot", "op3")
-    return SessionOptions(source=source, width=160, height=120, model_process=False, **kw)
+    return SessionOptions(SourceOptions(source), robot="op3", model=ModelOptions(worker=False),
+                          sinks=SinkOptions(sinks, bus=BusOptions(port)),
+                          outputs=OutputOptions(record=record, video=VideoOptions(width=160, height=120)),
+                          run=RunOptions(virtual_time=fast, max_seconds=max_seconds))
 
 
 def test_a_dead_receiver_thread_stops_the_session_with_a_fault(monkeypatch, model):

@@ -9,6 +9,7 @@ import signal
 import socket
 import threading
 import time
+import types
 
 import numpy as np
 import pytest
@@ -37,11 +38,21 @@ def clip(tmp_path_factory):
     return str(p)
 
 
-def options(source, **kw):
-    from controller.session import SessionOptions
+def options(source, sinks=("sim",), port=None, fast=False, max_seconds=None, video=None, record=None):
+    from controller.session_options import (
+        BusOptions,
+        OutputOptions,
+        RunOptions,
+        SessionOptions,
+        SinkOptions,
+        SourceOptions,
+        VideoOptions,
+    )
 
-    kw.setdefault("robot", "op3")
-    return SessionOptions(source=source, width=160, height=120, video_every=4, video_fast=True, **kw)
+    return SessionOptions(SourceOptions(source), robot="op3", sinks=SinkOptions(sinks, bus=BusOptions(port)),
+                          outputs=OutputOptions(record=record, video=VideoOptions(video, every=4, fast=True,
+                                                                                  width=160, height=120)),
+                          run=RunOptions(virtual_time=fast, max_seconds=max_seconds))
 
 
 def test_end_to_end_in_simulation_writes_video_report_and_recording(tmp_path, model, clip):
@@ -87,6 +98,7 @@ class FakeBus:
         self.n = len(table)
         self.goals, self.times, self.torque, self.stats = [], [], None, {"cycles": 0}
         self.q = np.zeros(self.n)
+        self.limiter = types.SimpleNamespace(last=None)  # the goal last sent, as the driver's StepLimiter
 
     def open(self):
         return self
@@ -109,6 +121,7 @@ class FakeBus:
     def cycle(self, q):
         assert self.torque
         self.goals.append(np.asarray(q, float).copy())
+        self.limiter.last = self.goals[-1]
         self.times.append(time.perf_counter())  # the sink samples its ramps just before
         self.q = 0.5 * self.q + 0.5 * np.asarray(q)
         self.stats["cycles"] += 1
@@ -152,6 +165,7 @@ class StallingSource:
         self.seq, self.i, self.start = Sequencer(), 0, None
         self.name = "stalling"
         self.ended = self.estop_requested = False
+        self.fault = None
 
     def poll(self, timeout):
         from controller.sources.frame import Packet
@@ -322,6 +336,9 @@ class ProbeSink:
     name = "probe"
     measured = False
     fault = None
+
+    def measured_q(self):
+        return None
 
     def __init__(self):
         self.frozen = []

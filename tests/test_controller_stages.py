@@ -6,7 +6,7 @@ import pytest
 from model_util import micro_config, random_model
 
 from controller.clock import RealClock, VirtualClock
-from controller.stages import Clock, ModelStage, Sink, Source
+from controller.stages import Clock, ModelStage, Observer, Sink, Source
 
 CLIP = "controller/data/demo_actor.h5"
 
@@ -17,11 +17,32 @@ def test_clocks_and_sources_are_what_the_loop_expects():
     assert isinstance(RealClock(), Clock) and isinstance(VirtualClock(), Clock)
     file_source = open_source(CLIP, VirtualClock())
     udp_source = open_source("udp://127.0.0.1:0", RealClock())
+    vmc_source = open_source("vmc://127.0.0.1:0", RealClock())
     try:
-        for s in (file_source, udp_source):
+        for s in (file_source, udp_source, vmc_source):
             assert isinstance(s, Source), type(s).__name__
+            assert s.fault is None  # declared, not probed for: the loop reads it every tick
     finally:
         udp_source.close()
+        vmc_source.close()
+
+
+def test_the_ros2_source_sink_and_the_live_view_are_what_the_loop_expects():
+    from controller.ros2 import Ros2Options
+    from controller.sinks.ros2 import Ros2Sink
+    from controller.sinks.view import LiveView
+    from controller.sources.ros2 import Ros2Source
+
+    # observers: methods only, so the classes themselves are checked
+    assert issubclass(LiveView, Observer) and issubclass(Ros2Sink, Observer)
+    dds = Ros2Options(domain=131)  # a domain no other test uses
+    source, sink = Ros2Source("/tf", options=dds), Ros2Sink(["a", "b"], dds)
+    try:
+        assert isinstance(source, Source) and source.fault is None
+        assert isinstance(sink, Sink) and sink.measured_q() is None and sink.fault is None
+    finally:
+        source.close()
+        sink.close()
 
 
 def test_model_stages_are_what_the_loop_expects():
@@ -45,12 +66,24 @@ def test_sinks_are_what_the_loop_expects():
 
     robot = load_robot("op3")
     scene = build_scene(robot, actor=False)
-    assert isinstance(SimSink(scene), Sink)
+    sim = SimSink(scene)
+    assert isinstance(sim, Sink) and sim.measured_q().shape == (len(robot.joint_names),)
     rig = VirtualRig(scene, robot.servos, wire_timing=False)
     try:
         assert isinstance(rig, Sink) and isinstance(rig.sink, Sink)
+        assert rig.measured_q() is None  # no fresh read of the servos yet
     finally:
         rig.close()
+
+
+def test_the_recorder_names_its_fault_like_a_stage(tmp_path):
+    from controller.sinks.recorder import Recorder
+
+    rec = Recorder(tmp_path / "r.jsonl", {"robot": "op3"})
+    try:
+        assert rec.name == f"recorder {tmp_path / 'r.jsonl'}" and rec.fault is None
+    finally:
+        rec.close()
 
 
 def test_a_thing_without_the_members_is_not_a_sink():

@@ -26,14 +26,24 @@ def session(tmp_path_factory):
     """A short session's recording and the rrd its --rrd wrote."""
     import torch
 
-    from controller.session import SessionOptions, run_session
+    from controller.session import run_session
+    from controller.session_options import (
+        ModelOptions,
+        OutputOptions,
+        RunOptions,
+        SessionOptions,
+        SourceOptions,
+        VideoOptions,
+    )
 
     torch.set_num_threads(1)
     d = tmp_path_factory.mktemp("rrd")
     actor, _ = load_actor(CLIP, ["S001C001P005R019A058"])
     np.savez(d / "a.npz", actor=actor[:60])
-    rep, _ = run_session(SessionOptions(source=str(d / "a.npz"), robot="op3", model_process=False, fast=True,
-                                        record=str(d / "s.jsonl"), rrd=str(d / "s.rrd"), width=160, height=120),
+    rep, _ = run_session(SessionOptions(SourceOptions(str(d / "a.npz")), robot="op3", model=ModelOptions(worker=False),
+                                        outputs=OutputOptions(record=str(d / "s.jsonl"), rrd=str(d / "s.rrd"),
+                                                              video=VideoOptions(width=160, height=120)),
+                                        run=RunOptions(virtual_time=True)),
                          given=(random_model(micro_config()), False))
     return d, rep
 

@@ -132,7 +132,16 @@ def test_bad_topic_names_and_qos_are_refused_naming_them():
 def test_the_sink_publishes_joint_states_and_tf_to_a_dds_subscriber(tmp_path, model, actor):
     from cyclonedds.domain import DomainParticipant
 
-    from controller.session import SessionOptions, run_session
+    from controller.session import run_session
+    from controller.session_options import (
+        ModelOptions,
+        OutputOptions,
+        RunOptions,
+        SessionOptions,
+        SinkOptions,
+        SourceOptions,
+        VideoOptions,
+    )
     from controller.sinks.recorder import read_recording
     from retarget.robots import load_robot
 
@@ -154,9 +163,10 @@ def test_the_sink_publishes_joint_states_and_tf_to_a_dds_subscriber(tmp_path, mo
     th = threading.Thread(target=collect, daemon=True)
     th.start()
     rec = str(tmp_path / "s.jsonl")
-    rep, _ = run_session(SessionOptions(source=str(tmp_path / "a.npz"), robot="op3", sinks=("sim", "ros2"),
-                                        model_process=False, fast=True, record=rec, ros2=o, width=160,
-                                        height=120), given=(model, False))
+    rep, _ = run_session(SessionOptions(SourceOptions(str(tmp_path / "a.npz")), robot="op3",
+                                        model=ModelOptions(worker=False), sinks=SinkOptions(("sim", "ros2")),
+                                        outputs=OutputOptions(record=rec, video=VideoOptions(width=160, height=120)),
+                                        run=RunOptions(virtual_time=True), ros2=o), given=(model, False))
     time.sleep(0.5)
     stop.set()
     th.join()
@@ -205,7 +215,15 @@ def test_the_actor_comes_from_a_ros2_tf_topic(tmp_path, model, actor):
     from cyclonedds.pub import DataWriter
     from cyclonedds.topic import Topic
 
-    from controller.session import SessionOptions, run_session
+    from controller.session import run_session
+    from controller.session_options import (
+        ModelOptions,
+        OutputOptions,
+        RunOptions,
+        SessionOptions,
+        SourceOptions,
+        VideoOptions,
+    )
     from controller.sinks.recorder import read_recording
 
     o = Ros2Options(domain=DOMAIN, depth=50)
@@ -248,9 +266,10 @@ def test_the_actor_comes_from_a_ros2_tf_topic(tmp_path, model, actor):
     th.start()
     rec = str(tmp_path / "r.jsonl")
     try:
-        rep, _ = run_session(SessionOptions(source="ros2:/mocap/tf?prefix=mocap/", robot="op3",
-                                            model_process=False, max_seconds=4.5, record=rec, ros2=o,
-                                            width=160, height=120), given=(model, False))
+        rep, _ = run_session(SessionOptions(SourceOptions("ros2:/mocap/tf?prefix=mocap/"), robot="op3",
+                                            model=ModelOptions(worker=False),
+                                            outputs=OutputOptions(record=rec, video=VideoOptions(width=160, height=120)),
+                                            run=RunOptions(max_seconds=4.5), ros2=o), given=(model, False))
     finally:
         src.Ros2Source.__init__ = orig
         th.join()

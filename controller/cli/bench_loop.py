@@ -36,10 +36,19 @@ def register(sub) -> None:
 def run(args) -> int:
     from controller.cli.report import print_json
     from controller.loop_bench import run_loop_bench
-    from controller.session import SessionOptions
+    from controller.session_options import (
+        ModelOptions,
+        OutputOptions,
+        RunOptions,
+        SessionOptions,
+        SinkOptions,
+        SourceOptions,
+    )
 
-    opts = SessionOptions(source="udp://", robot=args.robot, sinks=tuple(args.sink.split(",")),
-                          model=args.model, model_process=args.model_process, rt_priority=args.rt_priority,
-                          ros2=loop_options.ros2_options(args), view=args.view)
+    opts = SessionOptions(source=SourceOptions("udp://"), robot=args.robot,
+                          model=ModelOptions(args.model, worker=args.model_process),
+                          sinks=SinkOptions(loop_options.sink_names(args.sink)),
+                          outputs=OutputOptions(view=args.view), run=RunOptions(rt_priority=args.rt_priority),
+                          ros2=loop_options.ros2_options(args))
     print_json(run_loop_bench(opts, args.minutes), args.out)
     return 0

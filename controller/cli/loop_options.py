@@ -17,6 +17,11 @@ def _priority(text: str) -> int:
     return v
 
 
+def sink_names(text: str) -> tuple[str, ...]:
+    """--sink sim,ros2 -> ("sim", "ros2") (checked by controller.session_options.SinkOptions)."""
+    return tuple(s.strip() for s in text.split(",") if s.strip())
+
+
 def add(p: argparse.ArgumentParser, rt_priority: int) -> None:
     p.add_argument("--model-process", action=argparse.BooleanOptionalAction, default=True,
                    help="run the model in a worker process, off the loop's interpreter lock "

@@ -79,23 +79,42 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def run(args) -> int:
-    from controller.cli.report import print_json
+def session_options(args):
+    """The session `reactor run` describes (checked as it is built)."""
     from controller.safety import SafetyConfig
-    from controller.session import SessionOptions, run_session
-    from controller.stops import EXIT_STATUS
+    from controller.session_options import (
+        BusOptions,
+        ModelOptions,
+        OutputOptions,
+        RunOptions,
+        SafetyOptions,
+        SessionOptions,
+        SinkOptions,
+        SourceOptions,
+        VideoOptions,
+    )
     from controller.watchdog import WatchdogConfig
 
-    opts = SessionOptions(
-        source=args.source, robot=args.robot, sinks=tuple(s.strip() for s in args.sink.split(",") if s.strip()),
-        port=args.port, baud=args.baud, bus_hz=args.bus_hz, takeover=args.takeover, model=args.model,
-        seed=args.seed, model_process=args.model_process, ros2=loop_options.ros2_options(args), rt_priority=args.rt_priority, fast=args.fast,
-        keys=args.keys, loop_clip=args.loop, max_seconds=args.seconds,
-        record=args.record, video=args.video, keyboard=args.keyboard, view=args.view,
-        view_linger=args.view_linger, rrd=args.rrd,
-        safety=SafetyConfig(max_velocity=args.max_velocity, max_acceleration=args.max_acceleration),
-        watchdog=WatchdogConfig(timeout=args.watchdog_ms / 1e3))
-    report, _ = run_session(opts)
+    return SessionOptions(
+        source=SourceOptions(args.source, keys=args.keys, loop=args.loop),
+        robot=args.robot,
+        model=ModelOptions(args.model, seed=args.seed, worker=args.model_process),
+        sinks=SinkOptions(loop_options.sink_names(args.sink),
+                          bus=BusOptions(args.port, baud=args.baud, hz=args.bus_hz, takeover=args.takeover)),
+        safety=SafetyOptions(SafetyConfig(max_velocity=args.max_velocity, max_acceleration=args.max_acceleration),
+                             WatchdogConfig(timeout=args.watchdog_ms / 1e3), keyboard=args.keyboard),
+        outputs=OutputOptions(record=args.record, video=VideoOptions(args.video), rrd=args.rrd, view=args.view,
+                              view_linger=args.view_linger),
+        run=RunOptions(virtual_time=args.fast, max_seconds=args.seconds, rt_priority=args.rt_priority),
+        ros2=loop_options.ros2_options(args))
+
+
+def run(args) -> int:
+    from controller.cli.report import print_json
+    from controller.session import run_session
+    from controller.stops import EXIT_STATUS
+
+    report, _ = run_session(session_options(args))
     print_json(report, args.report)
     if report["exit_status"] == EXIT_STATUS["fault"]:
         print(f"reactor run: {report['stopped_by']} (robot stopped, torque off)", file=sys.stderr)

@@ -8,12 +8,13 @@ A sink takes loop-rate commands and runs at its own rate (controller.stages.Sink
     sink.idle(now)                                      # a tick without one
     sink.torque_off(now)                                # e-stop
     metrics = sink.close()
+    sink.measured_q()                                   # the joints it measured, or None
     sink.fault                                          # None, or why the sink stopped
-    sink.observe(rec)                                   # optional: each command's Telemetry
-                                                        # (controller/telemetry.py; ROS 2)
 
-Beside the sinks, observers get the same records without commanding anything: the live
-view (view.py). rerun.py writes a recording for rerun from a session recording.
+Observers (controller.stages.Observer) get each command's Telemetry record
+(controller/telemetry.py) and the session's events without commanding anything: the live
+view (view.py) and the ROS 2 sink (ros2.py, a sink that publishes what it observes).
+rerun.py writes a recording for rerun from a session recording.
 """
 
 from controller.sinks.recorder import Recorder, Recording, read_recording

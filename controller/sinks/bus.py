@@ -85,8 +85,7 @@ class BusSink:
                 self._err_sq += float(np.mean(err**2))
                 self._err_max = max(self._err_max, float(np.abs(err).max()))
                 self._n += 1
-            limiter = getattr(self.bus, "limiter", None)  # the goal the driver actually sent
-            self._prev_goal = goal if limiter is None else limiter.last
+            self._prev_goal = self.bus.limiter.last  # the goal the driver actually sent
             if state.fresh:
                 self._measured = np.asarray(state.position, float)
             self.cycles += 1

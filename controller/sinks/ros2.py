@@ -24,7 +24,7 @@ from controller.telemetry import Telemetry
 
 class Ros2Sink:
     name = "ros2"
-    measured = False  # a controller.stages.Sink that publishes; it measures nothing
+    measured = False  # a controller.stages.Sink and Observer that publishes; it measures nothing
 
     def __init__(self, joint_names, options: Ros2Options | None = None, skeleton=None):
         from cyclonedds.pub import DataWriter
@@ -69,6 +69,12 @@ class Ros2Sink:
 
     def idle(self, now: float) -> None:
         pass  # its thread publishes what the observers hand it
+
+    def measured_q(self) -> None:
+        return None  # it publishes what the measuring sinks read
+
+    def event(self, t: float, what: str, info: dict) -> None:
+        pass  # an observer (controller.stages.Observer) that publishes commands only
 
     def torque_off(self, now: float) -> None:
         pass

@@ -46,7 +46,6 @@ class BvhStreamSource(StreamSource):
         self._anchor: tuple[float, int] | None = None  # (arrival, frame number)
         self._n = 0
         self.transport, self.host, self.port = transport, host, port
-        self.sock: socket.socket | None = None
         if transport == "udp":
             self.listen_udp(host, port, lambda data, arrival: self.feed(data, arrival, final=True))
         else:

@@ -61,6 +61,7 @@ class FileSource:
         self.sequencer = Sequencer()
         self.ended = False
         self.estop_requested = False
+        self.fault: str | None = None  # a file has no thread to die (controller.stages.Source)
         self._i = 0
         self._t0: float | None = None
 

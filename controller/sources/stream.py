@@ -6,6 +6,7 @@ cannot be read is dropped and counted by reason in `rejected`."""
 
 from __future__ import annotations
 
+import socket
 import threading
 import time
 from collections import Counter, deque
@@ -36,6 +37,7 @@ class StreamSource:
         self._stop = threading.Event()
         self._resampler = StreamResampler(fps)
         self._thread: threading.Thread | None = None
+        self.sock: socket.socket | None = None  # a UDP listener's (listen_udp) or a TCP client's
 
     def listen_udp(self, host: str, port: int, on_datagram) -> None:
         """Bind a UDP socket and hand each datagram to `on_datagram(data, arrival)` from
@@ -79,7 +81,7 @@ class StreamSource:
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=1.0)
-        if getattr(self, "sock", None) is not None:
+        if self.sock is not None:
             self.sock.close()
 
 
