@@ -77,3 +77,32 @@ def test_skeletons_embedded_in_the_demo_clip_and_absent_elsewhere(tmp_path):
     assert ClipSkeletons(DEMO)("no-such-key") == (None, None)
     np.save(tmp_path / "a.npy", np.zeros((4, 56, 6), np.float32))
     assert ClipSkeletons(tmp_path / "a.npy")("a") == (None, None)
+
+
+def test_the_evaluation_finds_skeletons_with_the_one_finder_and_records_the_same_source(tmp_path):
+    """marrs/eval/protocol.py's FK offsets: the manifest's subjects for every clip of both
+    splits, the default body where a file knows none; the string results files carry
+    ("skeletons") is unchanged: "subjects of manifest.json" / "default skeleton"."""
+    from marrs.data.regennet import read_clips
+    from marrs.eval.protocol import Skeletons
+    from marrs.skeleton import Skeleton
+    from marrs.synth.dataset import load_manifest, subject_skeletons, synthesize
+
+    synthesize(tmp_path, train=4, test=2, seed=3, workers=1, progress=False)
+    manifest = load_manifest(tmp_path)
+    for split in ("train", "test"):
+        path = tmp_path / f"xsub.{split}.h5"
+        skel = Skeletons(path)
+        assert skel.source == "subjects of manifest.json"
+        keys = [c.key for c in read_clips(path)]
+        a_off, r_off = skel.offsets(keys)
+        for k, a, r in zip(keys, a_off, r_off, strict=True):
+            sa, sr = subject_skeletons(manifest, k)
+            np.testing.assert_array_equal(a, sa.offsets)
+            np.testing.assert_array_equal(r, sr.offsets)
+    (tmp_path / "manifest.json").unlink()
+    skel = Skeletons(tmp_path / "xsub.train.h5")
+    assert skel.source == "default skeleton"
+    a_off, r_off = skel.offsets(keys[:1])
+    np.testing.assert_array_equal(a_off[0], Skeleton.default().offsets)
+    np.testing.assert_array_equal(r_off[0], Skeleton.default().offsets)

@@ -96,6 +96,14 @@ class ClipSkeletons:
             return subject_skeletons(self._manifest, key)
         return None, None
 
+    @property
+    def source(self) -> str:
+        """Where the skeletons come from, as results files record it (marrs/eval/protocol.py);
+        "default skeleton" where the file knows none (its callers use the default body)."""
+        if self._embedded:
+            return "skeletons attribute of the file"
+        return "subjects of manifest.json" if self._manifest else "default skeleton"
+
     def action(self, key: str) -> str | None:
         """The clip's class name where the manifest says it."""
         meta = (self._manifest or {}).get("clips", {}).get(key)

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from marrs.data.clips import ClipSkeletons
 from marrs.data.labels import test_path
 from marrs.eval import metrics as M
 from marrs.eval.clipset import ClipSet
@@ -54,31 +55,25 @@ QUICK = Protocol(samples=64, repeats=2, diversity_pairs=32, multimodality_pairs=
 
 
 class Skeletons:
-    """Per-clip rest skeletons: the synthetic subjects' from the manifest beside the data,
-    else the default body (real NTU/Chi3D files carry no body shape)."""
+    """Per-clip rest skeleton offsets for forward kinematics: the clip's subjects as the one
+    finder knows them (marrs.data.clips.ClipSkeletons: the file's attribute, else the
+    synthetic manifest beside it), else the default body (real NTU/Chi3D files carry no
+    body shape)."""
 
     def __init__(self, data: str | Path):
-        from marrs.synth.dataset import load_manifest
-
-        self.manifest = load_manifest(Path(data).parent)
+        self.find = ClipSkeletons(data)
         self.default = Skeleton.default().offsets
         self.cache: dict[str, tuple[np.ndarray, np.ndarray]] = {}
 
     @property
     def source(self) -> str:
-        return "subjects of manifest.json" if self.manifest else "default skeleton"
+        return self.find.source  # written into the results ("subjects of manifest.json", ...)
 
     def offsets(self, keys: list[str]) -> tuple[np.ndarray, np.ndarray]:
-        from marrs.synth.dataset import subject_skeletons
-
         out = []
         for k in keys:
             if k not in self.cache:
-                if self.manifest and k in self.manifest["clips"]:
-                    a, r = subject_skeletons(self.manifest, k)
-                    self.cache[k] = (a.offsets, r.offsets)
-                else:
-                    self.cache[k] = (self.default, self.default)
+                self.cache[k] = tuple(self.default if s is None else s.offsets for s in self.find(k))
             out.append(self.cache[k])
         return np.stack([o[0] for o in out]), np.stack([o[1] for o in out])
 
@@ -97,7 +92,7 @@ def run(protocol: Protocol, evaluator: Evaluator, train_data: str | Path, method
     t_start = time.time()
     window = evaluator.cfg.window
     files = {"train": Path(train_data), "test": test_path(train_data)}
-    skel = Skeletons(train_data)
+    skel = {split: Skeletons(files[split]) for split in protocol.splits}  # each file's own subjects
     acc: dict[str, dict[str, dict[str, list[float]]]] = defaultdict(lambda: defaultdict(lambda: defaultdict(list)))
     pooled: dict = defaultdict(lambda: defaultdict(lambda: {"pred": [], "label": [], "ok": [], "ok_label": []}))
     timing: dict[str, float] = defaultdict(float)
@@ -117,7 +112,7 @@ def run(protocol: Protocol, evaluator: Evaluator, train_data: str | Path, method
             kin = r < protocol.kinematic_repeats
             if kin:
                 t = time.time()
-                a_off, r_off = skel.offsets([clips.keys[i] for i in a.index])
+                a_off, r_off = skel[split].offsets([clips.keys[i] for i in a.index])
                 actor_fk = forward_kinematics(a.actor, a_off)
                 truth_fk = forward_kinematics(a.reactor, r_off)
                 shared["fk_real_s"] += time.time() - t
@@ -164,6 +159,6 @@ def run(protocol: Protocol, evaluator: Evaluator, train_data: str | Path, method
                         "time_s": {"generate": round(timing[f"{m.name}|generate"], 1),
                                    "evaluate": round(timing[f"{m.name}|evaluate"], 1)}}
     return {"protocol": asdict(protocol), "evaluator": {"window": window, "classes": list(evaluator.cfg.class_names)},
-            "data": {k: str(v) for k, v in files.items()}, "skeletons": skel.source,
+            "data": {k: str(v) for k, v in files.items()}, "skeletons": " / ".join(dict.fromkeys(s.source for s in skel.values())),
             "hardware": hardware(), "wall_s": round(time.time() - t_start, 1),
             "shared_time_s": {k: round(v, 1) for k, v in shared.items()}, "rows": rows}
