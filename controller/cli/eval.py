@@ -15,9 +15,10 @@ import argparse
 import json
 from pathlib import Path
 
+from controller.cli import eval_sessions
+from controller.cli.eval_sessions import threads
+
 DEFAULT_DATA = "build/synth/xsub.train.h5"
-DEFAULT_SESSIONS = "build/synth/sessions.test.h5"
-REFERENCE_ROWS = ("real", "nn", "mirror")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -59,28 +60,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--limit", type=int, default=None, help="only the first LIMIT clips per split")
     t.add_argument("--threads", type=int, default=None, help="torch threads")
     t.set_defaults(func=run_train)
-    se = st.add_parser("sessions", help="stream the model through whole test sessions and judge it",
-                       description="The session benchmark: the model streams through every session of "
-                                   "FILE frame by frame as the controller feeds it (re-anchoring on) and is "
-                                   "judged per interaction (class check), on false reactions while the actor "
-                                   "idles, reaction onset, root drift, token-boundary steps and jerk, and "
-                                   "re-anchorings (docs/results.md). Writes OUT.json.")
-    se.add_argument("--data", default=DEFAULT_SESSIONS,
-                    help=f"sessions file (default: {DEFAULT_SESSIONS}; `reactor dataset synth --sessions N`)")
-    se.add_argument("--model", default=None, help="causal MARRS checkpoint folder (default: marrs/weights/nano)")
-    se.add_argument("--limit", type=int, default=None, help="only LIMIT sessions (after --skip)")
-    se.add_argument("--skip", type=int, default=0, help="leave out the first SKIP sessions (to stream in parts)")
-    se.add_argument("--judge", nargs="+", default=None, metavar="STREAMED",
-                    help="stream nothing: judge sessions streamed earlier with --save (parts judged together, "
-                         "one idle threshold over all)")
-    se.add_argument("--seed", type=int, default=0, help="sampling seed (session k uses seed + k)")
-    se.add_argument("--threads", type=int, default=None, help="torch threads")
-    se.add_argument("--save", default=None, help="also write the streamed sessions to this .h5 (to look at)")
-    se.add_argument("--sheet", default=None, metavar="PNG",
-                    help="also render a contact sheet of the first session: one frame per interaction "
-                         "and aborted start and one idle frame; actor blue, generated reactor red, real grey")
-    se.add_argument("--out", default="build/eval/sessions", help="output stem: OUT.json (default: build/eval/sessions)")
-    se.set_defaults(func=run_sessions)
+    eval_sessions.register(st)
     mg = st.add_parser("merge", help="one table from several `reactor eval` JSON files (same protocol)",
                        description="Rows evaluated in separate runs see the same draws when protocol, data "
                                    "and evaluator match (draws depend on the seed, split and repeat only); "
@@ -91,15 +71,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     mg.set_defaults(func=run_merge)
 
 
-def _threads(n: int | None) -> None:
-    if n:
-        import torch
-
-        torch.set_num_threads(n)
-
-
 def run_train(args: argparse.Namespace) -> int:
-    _threads(args.threads)
+    threads(args.threads)
     from marrs.eval.train import EvaluatorTraining, train_evaluator
 
     meta = train_evaluator(EvaluatorTraining(data=args.data, out=args.out, epochs=args.epochs, batch=args.batch,
@@ -125,102 +98,24 @@ def _write(results: dict, out: Path, plots: str | None) -> None:
     print(f"wrote {out.with_suffix('.md')} and {out.with_suffix('.json')}")
 
 
-def run_sessions(args: argparse.Namespace) -> int:
-    _threads(args.threads)
-    from controller.model_stage import SHIPPED
-    from marrs.eval import sessions
-    from marrs.eval.errors import EvalError
-    from marrs.model import checkpoint
-    from marrs.synth.sessions import iter_sessions, session_keys
-
-    if args.limit is not None and args.limit < 1:
-        raise EvalError(f"--limit {args.limit}: must be at least 1")
-    keys = session_keys(args.data)  # a file without sessions fails here, before the model loads
-    if not 0 <= args.skip < len(keys):
-        raise EvalError(f"--skip {args.skip}: {args.data} has {len(keys)} sessions; give 0..{len(keys) - 1}")
-    out = Path(args.out).with_suffix(".json")
-    save = args.save or (str(out.with_suffix(".streamed.h5")) if args.sheet else None)
-    if args.judge:
-        res = sessions.judge(args.data, args.judge)
-        save = args.judge[0]
-    else:
-        path = args.model or str(SHIPPED)
-        model, _ = checkpoint.load(path)
-        if not model.cfg.generator.causal:
-            raise EvalError(f"--model {path}: an offline model cannot stream; give a causal one")
-        res = sessions.run(model, args.data, args.limit, args.seed, save=save, skip=args.skip)
-        res["model"] = path
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(res, indent=1) + "\n")
-    print(json.dumps(res["summary"], indent=1))
-    print(f"wrote {out}" + (f" and {save}" if save and not args.judge else ""))
-    if args.sheet:
-        import imageio.v2 as imageio
-
-        from sim.clip_video import session_sheet
-
-        gen = next(iter_sessions(save))
-        real = next(iter_sessions(args.data, [gen.key]))
-        imageio.imwrite(args.sheet, session_sheet(real, gen.reactor))
-        print(f"wrote {args.sheet}")
-    return 0
-
-
 def run_merge(args: argparse.Namespace) -> int:
-    from marrs.eval.errors import EvalError
+    from marrs.eval.report import merge
 
     docs = [json.loads(Path(f).read_text()) for f in args.json]
-    base = docs[0]
-    for f, d in zip(args.json[1:], docs[1:], strict=True):
-        for key in ("protocol", "data"):
-            if d[key] != base[key]:
-                raise EvalError(f"{f}: {key} {d[key]} differs from {args.json[0]}'s {base[key]}; rows of "
-                                f"different protocols cannot share a table")
-        if d["evaluator"].get("checkpoint") != base["evaluator"].get("checkpoint"):
-            raise EvalError(f"{f}: evaluated with {d['evaluator'].get('checkpoint')}, {args.json[0]} with "
-                            f"{base['evaluator'].get('checkpoint')}")
-    merged = {**base, "rows": {}, "wall_s": round(sum(d["wall_s"] for d in docs), 1),
-              "merged_from": [str(f) for f in args.json]}
-    for d in docs:
-        merged["rows"].update(d["rows"])
-    _write(merged, Path(args.out), args.plots)
+    _write(merge(docs, [str(f) for f in args.json]), Path(args.out), args.plots)
     return 0
-
-
-def _methods(args: argparse.Namespace, train, window: int) -> list:
-    from marrs.eval.errors import EvalError
-    from marrs.eval.methods import MarrsModel, RealReaction
-    from marrs.eval.references import MirrorActor, NearestNeighbour
-
-    rows = [r.strip() for r in args.rows.split(",") if r.strip() and r.strip() != "none"]
-    bad = sorted(set(rows) - set(REFERENCE_ROWS))
-    if bad:
-        raise EvalError(f"--rows: unknown row(s) {bad}; rows are: {', '.join(REFERENCE_ROWS)}, none")
-    made = {"real": lambda: RealReaction(), "mirror": lambda: MirrorActor(train),
-            "nn": lambda: NearestNeighbour(train, window)}
-    methods = [made[r]() for r in REFERENCE_ROWS if r in rows]
-    for spec in args.model:
-        name, _, rest = spec.rpartition("=") if "=" in spec else (None, "", spec)
-        path, _, mode = rest.partition("@")
-        mode = {"": "causal", "online": "causal", "causal": "causal", "offline": "offline"}.get(mode)
-        if mode is None:
-            raise EvalError(f"--model {spec!r}: the suffix must be @offline or @online")
-        methods.append(MarrsModel(path, mode, name or None, batch=args.batch))
-    if not methods:
-        raise EvalError("nothing to evaluate: give --rows and/or --model")
-    return methods
 
 
 def run(args: argparse.Namespace) -> int:
-    _threads(args.threads)
+    threads(args.threads)
     import dataclasses
 
     from marrs.eval import checkpoint, protocol
-    from marrs.eval.clipset import ClipSet
+    from marrs.eval.clipset import ClipSet, fingerprint
     from marrs.eval.errors import EvalError
+    from marrs.eval.methods import methods_for
 
     evaluator, emeta = checkpoint.load(args.evaluator or checkpoint.SHIPPED)
-    from marrs.eval.clipset import fingerprint
 
     want, have = emeta.get("data_fingerprint"), fingerprint(args.data)
     if want and want != have and not args.any_data:
@@ -235,7 +130,7 @@ def run(args: argparse.Namespace) -> int:
         raise EvalError(f"--splits {args.splits!r}: splits are train, test")
     p = dataclasses.replace(p, seed=args.seed, splits=splits, **over)
     train = ClipSet.load(args.data, p.limit)
-    methods = _methods(args, train, evaluator.cfg.window)
+    methods = methods_for(args.rows, args.model, train, evaluator.cfg.window, args.batch)
     results = protocol.run(p, evaluator, args.data, methods)
     results["data"]["fingerprint"] = have
     results["evaluator"].update({"checkpoint": str(args.evaluator or checkpoint.SHIPPED), "data_fingerprint": want,

@@ -14,7 +14,11 @@ from typing import Protocol
 import numpy as np
 import torch
 
-from marrs.eval.clipset import Windows
+from marrs.eval.clipset import ClipSet, Windows
+from marrs.eval.errors import EvalError
+from marrs.eval.references import MirrorActor, NearestNeighbour
+
+REFERENCE_ROWS = ("real", "nn", "mirror")
 
 
 class Method(Protocol):
@@ -64,3 +68,25 @@ class MarrsModel:
         out = [generate(self.model, w.actor[s:s + self.batch], self.mode, generator=g, **self.sampling)
                for s in range(0, len(w.actor), self.batch)]
         return np.concatenate(out).astype(np.float32)
+
+
+def methods_for(rows: str, models: list[str], train: ClipSet, window: int, batch: int) -> list[Method]:
+    """--rows "real,nn,mirror" (or "none") and --model [NAME=]PATH[@offline|@online] specs ->
+    the methods, references first in REFERENCE_ROWS order."""
+    names = [r.strip() for r in rows.split(",") if r.strip() and r.strip() != "none"]
+    bad = sorted(set(names) - set(REFERENCE_ROWS))
+    if bad:
+        raise EvalError(f"--rows: unknown row(s) {bad}; rows are: {', '.join(REFERENCE_ROWS)}, none")
+    made = {"real": lambda: RealReaction(), "mirror": lambda: MirrorActor(train),
+            "nn": lambda: NearestNeighbour(train, window)}
+    methods: list[Method] = [made[r]() for r in REFERENCE_ROWS if r in names]
+    for spec in models:
+        name, _, rest = spec.rpartition("=") if "=" in spec else (None, "", spec)
+        path, _, mode = rest.partition("@")
+        mode = {"": "causal", "online": "causal", "causal": "causal", "offline": "offline"}.get(mode)
+        if mode is None:
+            raise EvalError(f"--model {spec!r}: the suffix must be @offline or @online")
+        methods.append(MarrsModel(path, mode, name or None, batch=batch))
+    if not methods:
+        raise EvalError("nothing to evaluate: give --rows and/or --model")
+    return methods

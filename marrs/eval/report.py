@@ -6,6 +6,8 @@ from __future__ import annotations
 
 from typing import Any
 
+from marrs.eval.errors import EvalError
+
 
 def _cell(s: dict[str, Any] | None, key: str, digits: int, interval: str) -> str:
     if s is None or key not in s:
@@ -82,3 +84,21 @@ def markdown(results: dict[str, Any]) -> str:
         if t:
             out += ["", f"{title}:", "", t]
     return "\n".join(out) + "\n"
+
+
+def merge(docs: list[dict[str, Any]], names: list[str]) -> dict[str, Any]:
+    """One table from results evaluated in separate runs (`reactor eval merge`): they saw
+    the same draws only when protocol, data and evaluator match; rows kept in order."""
+    base = docs[0]
+    for f, d in zip(names[1:], docs[1:], strict=True):
+        for key in ("protocol", "data"):
+            if d[key] != base[key]:
+                raise EvalError(f"{f}: {key} {d[key]} differs from {names[0]}'s {base[key]}; rows of "
+                                f"different protocols cannot share a table")
+        if d["evaluator"].get("checkpoint") != base["evaluator"].get("checkpoint"):
+            raise EvalError(f"{f}: evaluated with {d['evaluator'].get('checkpoint')}, {names[0]} with "
+                            f"{base['evaluator'].get('checkpoint')}")
+    merged = {**base, "rows": {}, "wall_s": round(sum(d["wall_s"] for d in docs), 1), "merged_from": list(names)}
+    for d in docs:
+        merged["rows"].update(d["rows"])
+    return merged
