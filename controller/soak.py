@@ -40,18 +40,11 @@ from pathlib import Path
 
 import numpy as np
 
+from controller import session_options as so
 from controller.bus.wire import chain_goals, wire_report
 from controller.loop_bench import free_port
 from controller.safety import SafetyConfig
 from controller.session import run_session
-from controller.session_options import (
-    ModelOptions,
-    OutputOptions,
-    RunOptions,
-    SessionOptions,
-    SinkOptions,
-    SourceOptions,
-)
 from controller.sinks.bus import VirtualRig
 from controller.sinks.recorder import read_recording
 from controller.sources import fuzz
@@ -219,9 +212,9 @@ def soak(minutes: float, session_s: float = 90.0, seed: int = 0, fuzz_hz: float 
         inj = threading.Thread(target=_inject, args=(box, 0.0, ending, at, faults, traffic, done, injected),
                                daemon=True)
         inj.start()
-        opts = SessionOptions(source=SourceOptions(f"udp://127.0.0.1:{port}"), robot="op3",
-                              model=ModelOptions(seed=k), sinks=SinkOptions(("virtual",)),
-                              outputs=OutputOptions(record=str(record)), run=RunOptions(max_seconds=length))
+        opts = so.SessionOptions(source=so.SourceOptions(f"udp://127.0.0.1:{port}"), robot="op3",
+                                 model=so.ModelOptions(seed=k), sinks=so.SinkOptions(("virtual",)),
+                                 outputs=so.OutputOptions(record=str(record)), run=so.RunOptions(max_seconds=length))
         entry = {"session": k, "ending": ending, "at_s": round(at, 1), "reply_faults": len(faults)}
         try:
             report, rig = run_session(opts, on_loop=on_loop)

@@ -24,22 +24,15 @@ def clip(tmp_path_factory):
 def session(tmp_path, clip, condition):
     import torch
 
+    from controller import session_options as so
     from controller.session import run_session
-    from controller.session_options import (
-        ModelOptions,
-        OutputOptions,
-        RunOptions,
-        SessionOptions,
-        SourceOptions,
-        VideoOptions,
-    )
 
     torch.set_num_threads(1)
     model = random_model(micro_config(condition=condition), dtype=torch.float32)
-    o = SessionOptions(SourceOptions(clip), robot="op3", model=ModelOptions(worker=False),
-                       outputs=OutputOptions(record=str(tmp_path / f"{condition}.jsonl"),
-                                             video=VideoOptions(width=160, height=120, every=4, fast=True)),
-                       run=RunOptions(virtual_time=True))
+    o = so.SessionOptions(so.SourceOptions(clip), robot="op3", model=so.ModelOptions(worker=False),
+                       outputs=so.OutputOptions(record=str(tmp_path / f"{condition}.jsonl"),
+                                             video=so.VideoOptions(width=160, height=120, every=4, fast=True)),
+                       run=so.RunOptions(virtual_time=True))
     rep, _ = run_session(o, given=(model, False))
     assert rep["stopped_by"] == "end of stream" and rep["commands"] >= 56
     return rep

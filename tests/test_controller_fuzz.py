@@ -122,21 +122,12 @@ def model():
 
 
 def _options(source, sinks=("sim",), port=None, fast=False, max_seconds=None, record=None):
-    from controller.session_options import (
-        BusOptions,
-        ModelOptions,
-        OutputOptions,
-        RunOptions,
-        SessionOptions,
-        SinkOptions,
-        SourceOptions,
-        VideoOptions,
-    )
+    from controller import session_options as so
 
-    return SessionOptions(SourceOptions(source), robot="op3", model=ModelOptions(worker=False),
-                          sinks=SinkOptions(sinks, bus=BusOptions(port)),
-                          outputs=OutputOptions(record=record, video=VideoOptions(width=160, height=120)),
-                          run=RunOptions(virtual_time=fast, max_seconds=max_seconds))
+    return so.SessionOptions(so.SourceOptions(source), robot="op3", model=so.ModelOptions(worker=False),
+                          sinks=so.SinkOptions(sinks, bus=so.BusOptions(port)),
+                          outputs=so.OutputOptions(record=record, video=so.VideoOptions(width=160, height=120)),
+                          run=so.RunOptions(virtual_time=fast, max_seconds=max_seconds))
 
 
 def test_a_dead_receiver_thread_stops_the_session_with_a_fault(monkeypatch, model):

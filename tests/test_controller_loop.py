@@ -39,20 +39,12 @@ def clip(tmp_path_factory):
 
 
 def options(source, sinks=("sim",), port=None, fast=False, max_seconds=None, video=None, record=None):
-    from controller.session_options import (
-        BusOptions,
-        OutputOptions,
-        RunOptions,
-        SessionOptions,
-        SinkOptions,
-        SourceOptions,
-        VideoOptions,
-    )
+    from controller import session_options as so
 
-    return SessionOptions(SourceOptions(source), robot="op3", sinks=SinkOptions(sinks, bus=BusOptions(port)),
-                          outputs=OutputOptions(record=record, video=VideoOptions(video, every=4, fast=True,
+    return so.SessionOptions(so.SourceOptions(source), robot="op3", sinks=so.SinkOptions(sinks, bus=so.BusOptions(port)),
+                          outputs=so.OutputOptions(record=record, video=so.VideoOptions(video, every=4, fast=True,
                                                                                   width=160, height=120)),
-                          run=RunOptions(virtual_time=fast, max_seconds=max_seconds))
+                          run=so.RunOptions(virtual_time=fast, max_seconds=max_seconds))
 
 
 def test_end_to_end_in_simulation_writes_video_report_and_recording(tmp_path, model, clip):

@@ -93,21 +93,15 @@ def test_every_demo_clip_gets_the_same_reaction_with_the_worker_and_in_process(t
 
 
 def _same_reaction_both_ways(tmp_path, keys):
+    from controller import session_options as so
     from controller.session import run_session
-    from controller.session_options import (
-        ModelOptions,
-        OutputOptions,
-        RunOptions,
-        SessionOptions,
-        SourceOptions,
-    )
     from controller.sinks.recorder import read_recording
 
     reps, recs = {}, {}
     for mode in (True, False):
         rec = tmp_path / f"{mode}.jsonl"
-        o = SessionOptions(SourceOptions(CLIP, keys=keys), robot="op3", model=ModelOptions(worker=mode),
-                           outputs=OutputOptions(record=str(rec)), run=RunOptions(virtual_time=True))
+        o = so.SessionOptions(so.SourceOptions(CLIP, keys=keys), robot="op3", model=so.ModelOptions(worker=mode),
+                           outputs=so.OutputOptions(record=str(rec)), run=so.RunOptions(virtual_time=True))
         reps[mode], _ = run_session(o)
         recs[mode] = read_recording(rec)
     w, i = reps[True], reps[False]

@@ -67,12 +67,12 @@ def test_without_the_privilege_the_reason_is_reported_and_nothing_changes():
 
 @may_rt
 def test_a_session_runs_its_loop_and_worker_under_fifo_and_gives_it_back():
+    from controller import session_options as so
     from controller.session import run_session
-    from controller.session_options import RunOptions, SessionOptions, SourceOptions
 
     before = os.sched_getscheduler(0)
-    rep, _ = run_session(SessionOptions(SourceOptions(CLIP, keys=[KEY]), robot="op3",
-                                        run=RunOptions(virtual_time=True, max_seconds=2.0, rt_priority=30)))
+    rep, _ = run_session(so.SessionOptions(so.SourceOptions(CLIP, keys=[KEY]), robot="op3",
+                                        run=so.RunOptions(virtual_time=True, max_seconds=2.0, rt_priority=30)))
     assert rep["realtime"] == {"policy": "fifo", "priority": 30}
     assert rep["model_stage"]["realtime"] == {"policy": "fifo", "priority": 29}
     assert rep["stopped_by"] == "time limit" and rep["commands"] > 0

@@ -26,24 +26,17 @@ def session(tmp_path_factory):
     """A short session's recording and the rrd its --rrd wrote."""
     import torch
 
+    from controller import session_options as so
     from controller.session import run_session
-    from controller.session_options import (
-        ModelOptions,
-        OutputOptions,
-        RunOptions,
-        SessionOptions,
-        SourceOptions,
-        VideoOptions,
-    )
 
     torch.set_num_threads(1)
     d = tmp_path_factory.mktemp("rrd")
     actor, _ = load_actor(CLIP, ["S001C001P005R019A058"])
     np.savez(d / "a.npz", actor=actor[:60])
-    rep, _ = run_session(SessionOptions(SourceOptions(str(d / "a.npz")), robot="op3", model=ModelOptions(worker=False),
-                                        outputs=OutputOptions(record=str(d / "s.jsonl"), rrd=str(d / "s.rrd"),
-                                                              video=VideoOptions(width=160, height=120)),
-                                        run=RunOptions(virtual_time=True)),
+    rep, _ = run_session(so.SessionOptions(so.SourceOptions(str(d / "a.npz")), robot="op3", model=so.ModelOptions(worker=False),
+                                        outputs=so.OutputOptions(record=str(d / "s.jsonl"), rrd=str(d / "s.rrd"),
+                                                              video=so.VideoOptions(width=160, height=120)),
+                                        run=so.RunOptions(virtual_time=True)),
                          given=(random_model(micro_config()), False))
     return d, rep
 

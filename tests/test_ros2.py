@@ -132,16 +132,8 @@ def test_bad_topic_names_and_qos_are_refused_naming_them():
 def test_the_sink_publishes_joint_states_and_tf_to_a_dds_subscriber(tmp_path, model, actor):
     from cyclonedds.domain import DomainParticipant
 
+    from controller import session_options as so
     from controller.session import run_session
-    from controller.session_options import (
-        ModelOptions,
-        OutputOptions,
-        RunOptions,
-        SessionOptions,
-        SinkOptions,
-        SourceOptions,
-        VideoOptions,
-    )
     from controller.sinks.recorder import read_recording
     from retarget.robots import load_robot
 
@@ -163,10 +155,10 @@ def test_the_sink_publishes_joint_states_and_tf_to_a_dds_subscriber(tmp_path, mo
     th = threading.Thread(target=collect, daemon=True)
     th.start()
     rec = str(tmp_path / "s.jsonl")
-    rep, _ = run_session(SessionOptions(SourceOptions(str(tmp_path / "a.npz")), robot="op3",
-                                        model=ModelOptions(worker=False), sinks=SinkOptions(("sim", "ros2")),
-                                        outputs=OutputOptions(record=rec, video=VideoOptions(width=160, height=120)),
-                                        run=RunOptions(virtual_time=True), ros2=o), given=(model, False))
+    rep, _ = run_session(so.SessionOptions(so.SourceOptions(str(tmp_path / "a.npz")), robot="op3",
+                                        model=so.ModelOptions(worker=False), sinks=so.SinkOptions(("sim", "ros2")),
+                                        outputs=so.OutputOptions(record=rec, video=so.VideoOptions(width=160, height=120)),
+                                        run=so.RunOptions(virtual_time=True), ros2=o), given=(model, False))
     time.sleep(0.5)
     stop.set()
     th.join()
@@ -215,15 +207,8 @@ def test_the_actor_comes_from_a_ros2_tf_topic(tmp_path, model, actor):
     from cyclonedds.pub import DataWriter
     from cyclonedds.topic import Topic
 
+    from controller import session_options as so
     from controller.session import run_session
-    from controller.session_options import (
-        ModelOptions,
-        OutputOptions,
-        RunOptions,
-        SessionOptions,
-        SourceOptions,
-        VideoOptions,
-    )
     from controller.sinks.recorder import read_recording
 
     o = Ros2Options(domain=DOMAIN, depth=50)
@@ -266,10 +251,10 @@ def test_the_actor_comes_from_a_ros2_tf_topic(tmp_path, model, actor):
     th.start()
     rec = str(tmp_path / "r.jsonl")
     try:
-        rep, _ = run_session(SessionOptions(SourceOptions("ros2:/mocap/tf?prefix=mocap/"), robot="op3",
-                                            model=ModelOptions(worker=False),
-                                            outputs=OutputOptions(record=rec, video=VideoOptions(width=160, height=120)),
-                                            run=RunOptions(max_seconds=4.5), ros2=o), given=(model, False))
+        rep, _ = run_session(so.SessionOptions(so.SourceOptions("ros2:/mocap/tf?prefix=mocap/"), robot="op3",
+                                            model=so.ModelOptions(worker=False),
+                                            outputs=so.OutputOptions(record=rec, video=so.VideoOptions(width=160, height=120)),
+                                            run=so.RunOptions(max_seconds=4.5), ros2=o), given=(model, False))
     finally:
         src.Ros2Source.__init__ = orig
         th.join()

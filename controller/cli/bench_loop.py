@@ -34,21 +34,14 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    from controller import session_options as so
     from controller.cli.report import print_json
     from controller.loop_bench import run_loop_bench
-    from controller.session_options import (
-        ModelOptions,
-        OutputOptions,
-        RunOptions,
-        SessionOptions,
-        SinkOptions,
-        SourceOptions,
-    )
 
-    opts = SessionOptions(source=SourceOptions("udp://"), robot=args.robot,
-                          model=ModelOptions(args.model, worker=args.model_process),
-                          sinks=SinkOptions(loop_options.sink_names(args.sink)),
-                          outputs=OutputOptions(view=args.view), run=RunOptions(rt_priority=args.rt_priority),
-                          ros2=loop_options.ros2_options(args))
+    opts = so.SessionOptions(source=so.SourceOptions("udp://"), robot=args.robot,
+                             model=so.ModelOptions(args.model, worker=args.model_process),
+                             sinks=so.SinkOptions(loop_options.sink_names(args.sink)),
+                             outputs=so.OutputOptions(view=args.view), run=so.RunOptions(rt_priority=args.rt_priority),
+                             ros2=loop_options.ros2_options(args))
     print_json(run_loop_bench(opts, args.minutes), args.out)
     return 0

@@ -50,17 +50,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from controller import session_options as so
     from controller.cli.report import write_json
     from controller.session import run_session
-    from controller.session_options import (
-        ModelOptions,
-        OutputOptions,
-        RunOptions,
-        SessionOptions,
-        SinkOptions,
-        SourceOptions,
-        VideoOptions,
-    )
     from marrs.data.clips import ClipSkeletons
     from marrs.data.regennet import list_keys
     from marrs.hardware import describe
@@ -70,16 +62,16 @@ def run(args: argparse.Namespace) -> int:
     keys = args.keys or (DEMO_KEYS if args.clip == str(DEMO_CLIP) else list_keys(args.clip)[:1])
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    opts = SessionOptions(
-        source=SourceOptions(args.clip, keys=keys, skeleton=ClipSkeletons(args.clip)(keys[0])[0]),
+    opts = so.SessionOptions(
+        source=so.SourceOptions(args.clip, keys=keys, skeleton=ClipSkeletons(args.clip)(keys[0])[0]),
         robot=robot,
-        model=ModelOptions(args.model, seed=args.seed, worker=args.model_process),
-        sinks=SinkOptions(("virtual",) if args.bus else ("sim",)),
-        outputs=OutputOptions(record=str(out.with_suffix(".jsonl")), rrd=args.rrd, view=args.view,
-                              view_linger=args.view_linger,
-                              video=VideoOptions(str(out), every=args.every, fast=True, width=args.width,
-                                                 height=args.height)),
-        run=RunOptions(virtual_time=not (args.realtime or args.bus), rt_priority=args.rt_priority))
+        model=so.ModelOptions(args.model, seed=args.seed, worker=args.model_process),
+        sinks=so.SinkOptions(("virtual",) if args.bus else ("sim",)),
+        outputs=so.OutputOptions(record=str(out.with_suffix(".jsonl")), rrd=args.rrd, view=args.view,
+                                 view_linger=args.view_linger,
+                                 video=so.VideoOptions(str(out), every=args.every, fast=True, width=args.width,
+                                                    height=args.height)),
+        run=so.RunOptions(virtual_time=not (args.realtime or args.bus), rt_priority=args.rt_priority))
     report, _ = run_session(opts)
     report = {"demo": "reactor demo" + (" --bus" if args.bus else ""), "clip": args.clip, "keys": keys,
               "hardware": describe(), **report, "wall_s": round(time.perf_counter() - t0, 2)}

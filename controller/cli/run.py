@@ -81,31 +81,21 @@ def register(subparsers) -> None:
 
 def session_options(args):
     """The session `reactor run` describes (checked as it is built)."""
+    from controller import session_options as so
     from controller.safety import SafetyConfig
-    from controller.session_options import (
-        BusOptions,
-        ModelOptions,
-        OutputOptions,
-        RunOptions,
-        SafetyOptions,
-        SessionOptions,
-        SinkOptions,
-        SourceOptions,
-        VideoOptions,
-    )
     from controller.watchdog import WatchdogConfig
 
-    return SessionOptions(
-        source=SourceOptions(args.source, keys=args.keys, loop=args.loop),
+    return so.SessionOptions(
+        source=so.SourceOptions(args.source, keys=args.keys, loop=args.loop),
         robot=args.robot,
-        model=ModelOptions(args.model, seed=args.seed, worker=args.model_process),
-        sinks=SinkOptions(loop_options.sink_names(args.sink),
-                          bus=BusOptions(args.port, baud=args.baud, hz=args.bus_hz, takeover=args.takeover)),
-        safety=SafetyOptions(SafetyConfig(max_velocity=args.max_velocity, max_acceleration=args.max_acceleration),
-                             WatchdogConfig(timeout=args.watchdog_ms / 1e3), keyboard=args.keyboard),
-        outputs=OutputOptions(record=args.record, video=VideoOptions(args.video), rrd=args.rrd, view=args.view,
-                              view_linger=args.view_linger),
-        run=RunOptions(virtual_time=args.fast, max_seconds=args.seconds, rt_priority=args.rt_priority),
+        model=so.ModelOptions(args.model, seed=args.seed, worker=args.model_process),
+        sinks=so.SinkOptions(loop_options.sink_names(args.sink),
+                             bus=so.BusOptions(args.port, baud=args.baud, hz=args.bus_hz, takeover=args.takeover)),
+        safety=so.SafetyOptions(SafetyConfig(max_velocity=args.max_velocity, max_acceleration=args.max_acceleration),
+                                WatchdogConfig(timeout=args.watchdog_ms / 1e3), keyboard=args.keyboard),
+        outputs=so.OutputOptions(record=args.record, video=so.VideoOptions(args.video), rrd=args.rrd, view=args.view,
+                                 view_linger=args.view_linger),
+        run=so.RunOptions(virtual_time=args.fast, max_seconds=args.seconds, rt_priority=args.rt_priority),
         ros2=loop_options.ros2_options(args))
 
 
