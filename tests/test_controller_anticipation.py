@@ -3,22 +3,7 @@ commanded at the tick actor frame k arrives, a same-time model's r - 1 frames la
 
 from __future__ import annotations
 
-import numpy as np
-import pytest
 from model_util import micro_config, random_model
-
-from controller.sources.replay import load_actor
-
-CLIP = "controller/data/demo_actor.h5"
-KEY = "S001C001P005R019A058"
-
-
-@pytest.fixture(scope="module")
-def clip(tmp_path_factory):
-    actor, _ = load_actor(CLIP, [KEY])
-    p = tmp_path_factory.mktemp("clip") / "actor.npz"
-    np.savez(p, actor=actor[:60])
-    return str(p)
 
 
 def session(tmp_path, clip, condition):

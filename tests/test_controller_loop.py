@@ -30,14 +30,6 @@ def model():
     return random_model(micro_config(), dtype=torch.float32)
 
 
-@pytest.fixture(scope="module")
-def clip(tmp_path_factory):
-    actor, _ = load_actor(CLIP, [KEY])
-    p = tmp_path_factory.mktemp("clip") / "actor.npz"
-    np.savez(p, actor=actor[:60])
-    return str(p)
-
-
 def options(source, sinks=("sim",), port=None, fast=False, max_seconds=None, video=None, record=None):
     from controller import session_options as so
 
