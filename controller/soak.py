@@ -47,6 +47,7 @@ from controller.safety import SafetyConfig
 from controller.session import run_session
 from controller.sinks.bus import VirtualRig
 from controller.sinks.recorder import read_recording
+from controller.sources import frame as wire
 from controller.sources import fuzz
 from controller.sources.replay import load_actor
 from dynamixel.control_table import Reg
@@ -79,8 +80,6 @@ class _Traffic:
         return self
 
     def _stream(self):
-        from controller.sources import frame as wire
-
         tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         t0 = time.perf_counter()
         while not self.stop.is_set():
@@ -101,8 +100,6 @@ class _Traffic:
         tx.close()
 
     def estop(self):
-        from controller.sources import frame as wire
-
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
             tx.sendto(wire.encode_command(wire.KIND_ESTOP, self.seq, time.perf_counter()), self.addr)
 

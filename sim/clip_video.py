@@ -15,6 +15,7 @@ from marrs.data.labels import key_style, label_name, parse_label
 from marrs.data.regennet import Clip, list_keys, read_clip
 from marrs.kinematics import forward_kinematics
 from marrs.skeleton import Skeleton
+from marrs.synth.session import idle_spans
 from retarget.frames import positions_to_mujoco
 from sim.people import ACTOR_RGBA, REACTOR_RGBA, render_people, view_angles
 from sim.render import tile, write_video
@@ -81,7 +82,6 @@ def session_sheet(rec, generated: np.ndarray, width: int = 400, height: int = 30
     Recording; the real reactor's furthest move from where the segment began), plus the
     middle of the longest idle span: actor blue, the generated reactor red, the real
     reactor grey; (H, W, 3)."""
-    from marrs.synth.session import idle_spans
 
     skr = rec.reactor_subject.skeleton()
     pa = forward_kinematics(rec.actor, rec.actor_subject.skeleton()).positions

@@ -12,6 +12,7 @@ from collections.abc import Iterator
 import imageio.v2 as imageio
 import mujoco
 import numpy as np
+from PIL import Image, ImageDraw
 
 from sim.errors import SimError
 from sim.physics import Physics
@@ -94,7 +95,6 @@ def write_video(path: str | os.PathLike, images, fps: float = 30.0) -> str:
 def contact_sheet(tiles: list[np.ndarray], labels: list[str], cols: int = 4) -> np.ndarray:
     """Equal-sized RGB tiles (H, W, 3) in a grid of `cols` columns, each labelled at its
     top left; returns the sheet (rows * H, cols * W, 3) uint8."""
-    from PIL import Image, ImageDraw
 
     if not tiles or len(tiles) != len(labels):
         raise SimError(f"a contact sheet needs one label per tile, got {len(tiles)} tiles "

@@ -58,6 +58,7 @@ from controller.bus.errors import (
 from controller.bus.port import SDK_LATENCY_MS, PortThread
 from controller.bus.safety import ErrorBudget, StepLimiter, stop_on_signals
 from controller.bus.usb_latency import check
+from controller.bus.wire import cycle_bytes
 from controller.safety import RateLimiter, SafetyConfig
 from dynamixel.control_table import ControlTable, Reg, Register, load_control_table
 from dynamixel.packet import FAST_BLOCK_EXTRA, split_fast_status
@@ -224,7 +225,6 @@ class DynamixelBus(AbstractContextManager):
     def _check_usb_latency(self) -> None:
         """Read the USB adapter's latency timer: warn with the fix when it is long, arm the
         reply timeouts for it, and keep the cycle rate it allows (`usb`, and in stats)."""
-        from controller.bus.wire import cycle_bytes
 
         _, span = self._state_span
         b = cycle_bytes(len(self.ids), self.reg(Reg.GOAL_POSITION).size, span)

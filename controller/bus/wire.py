@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from controller.bus.conversion import Converter
 from dynamixel.packet import FAST_BLOCK_EXTRA
 from dynamixel.protocol import INSTRUCTION_OVERHEAD, STATUS_OVERHEAD
 
@@ -78,7 +79,6 @@ def stalls(t: np.ndarray, max_gap: float) -> int:
 def chain_goals(chain, table) -> tuple[np.ndarray, np.ndarray]:
     """(times [s], goals [rad] (N, n)) of the sync writes the chain received, one row per
     write that reached every servo of the table (the rows the driver sent together)."""
-    from controller.bus.conversion import Converter
 
     logs = [list(chain.servos[r.id].goal_log) for r in table]
     n = min(len(x) for x in logs)

@@ -19,6 +19,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from controller.errors import ControllerError
+from marrs.rotations import (
+    axis_angle_to_matrix,
+    matrix_to_axis_angle,
+    matrix_to_quaternion,
+    quaternion_to_matrix,
+)
 from marrs.skeleton import JOINT_NAMES, N_JOINTS, N_ROWS, PARENTS, TRANSL_ROW, Skeleton
 
 MAX_DOMAIN = 232  # the highest id whose RTPS ports fit in 16 bits (ROS 2 advises 0..101)
@@ -96,7 +102,6 @@ def participant(domain: int):
 def persons_tf(pose: np.ndarray, prefix: str, skeleton: Skeleton | None = None):
     """(frame, parent, translation (3,), quaternion (x, y, z, w)) per joint of one pose
     (56, 3); the first is the pelvis under the world ('' parent)."""
-    from marrs.rotations import axis_angle_to_matrix, matrix_to_quaternion
 
     pose = np.asarray(pose, float)
     off = (skeleton or Skeleton.default()).offsets
@@ -113,7 +118,6 @@ def pose_from_tf(frames: dict[str, tuple[np.ndarray, np.ndarray]], prefix: str) 
     """The pose (56, 3) from {frame: (translation, quaternion x y z w)} holding every joint
     of `prefix` (the bone translations are the sender's; only rotations and the pelvis
     position are taken). A missing joint raises, naming it."""
-    from marrs.rotations import matrix_to_axis_angle, quaternion_to_matrix
 
     missing = [n for n in JOINT_NAMES if prefix + n not in frames]
     if missing:

@@ -20,6 +20,7 @@ import numpy as np
 from controller.bus import DynamixelBus
 from controller.bus.errors import BusError
 from controller.errors import ControllerError
+from controller.safety import SafetyConfig
 from dynamixel.servo_table import ServoTable
 from sim.dxl import VirtualBus, VirtualChain
 from sim.dxl.backend import JointMount, MujocoBackend
@@ -129,7 +130,6 @@ class BusSink:
 def bus_caps(safety, rate_hz: float) -> dict:
     """The driver's goal caps from the session's safety config (None: its defaults); one
     write may use up to 2.5 bus periods of motion (a late cycle catches up, a stall does not)."""
-    from controller.safety import SafetyConfig
 
     c = safety or SafetyConfig()
     return {"max_velocity": c.max_velocity, "max_acceleration": c.max_acceleration, "max_dt": 2.5 / rate_hz}

@@ -20,10 +20,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import mujoco
 import numpy as np
 
 from controller.errors import ControllerError
 from controller.telemetry import CLAMPS, mode_of
+from marrs.skeleton import BONES
+from retarget.robots import load_robot
+from sim.scene import build_scene, place_actor
 
 ACTOR_RGB = (60, 110, 230)
 REACTOR_RGB = (220, 60, 50)
@@ -31,7 +35,6 @@ REACTOR_RGB = (220, 60, 50)
 
 def robot_meshes(model) -> list[tuple[int, str, object]]:
     """(body id, name, trimesh in the body's frame) for every body with visible geoms."""
-    import mujoco
     from mjviser.conversions import merge_geoms
 
     out = []
@@ -45,8 +48,6 @@ def robot_meshes(model) -> list[tuple[int, str, object]]:
 
 
 def _bones():
-    from marrs.skeleton import BONES
-
     return np.array(BONES)
 
 
@@ -70,11 +71,7 @@ def blueprint():
 def write_rrd(recording, out: str | Path, every: int = 1) -> dict:
     """Write `recording` (a controller.sinks.recorder.Recording) to `out`; every n-th
     command's scene (the plots keep every command). Returns what was written."""
-    import mujoco
     import rerun as rr
-
-    from retarget.robots import load_robot
-    from sim.scene import build_scene, place_actor
 
     rec = recording
     if not len(rec.q):

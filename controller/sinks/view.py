@@ -14,16 +14,22 @@ at most 30 times a second. It binds 127.0.0.1 unless another address is named.
 
 from __future__ import annotations
 
+import multiprocessing as mp
 import os
 import queue
 import socket
 import time
 from collections import deque
 
+import mujoco
 import numpy as np
 
 from controller.errors import ControllerError
-from controller.telemetry import CLAMPS, Telemetry
+from controller.realtime import leave
+from controller.telemetry import CLAMPS, Telemetry, mode_of
+from marrs.skeleton import BONES, Skeleton
+from retarget.robots import load_robot
+from sim.scene import build_scene, place_actor
 
 DEFAULT_HOST = "127.0.0.1"
 QUEUE_SIZE = 16  # records waiting for the view process; more are dropped
@@ -102,8 +108,6 @@ class LiveView:
 
     def __init__(self, address: str, robot: str, scale: float = 1.0, actor_offsets=None,
                  linger: float = 0.0, timeout: float = 120.0):
-        import multiprocessing as mp
-
         host, port = parse_address(address)
         check_port(host, port)
         ctx = mp.get_context("spawn")
@@ -190,8 +194,6 @@ def payload(rec: Telemetry) -> dict:
 
 # -- the view process --------------------------------------------------------------------------
 def serve(conn, q, host: str, port: int, robot_name: str, scale: float, actor_offsets) -> None:
-    from controller.realtime import leave
-
     leave()  # spawned by a SCHED_FIFO thread maybe: the view runs at normal priority
     try:
         page = ViewPage(host, port, robot_name, scale, actor_offsets)
@@ -205,13 +207,8 @@ def serve(conn, q, host: str, port: int, robot_name: str, scale: float, actor_of
 
 class ViewPage:
     def __init__(self, host, port, robot_name, scale, actor_offsets):
-        import mujoco
         import viser
         from mjviser import ViserMujocoScene
-
-        from marrs.skeleton import BONES, Skeleton
-        from retarget.robots import load_robot
-        from sim.scene import build_scene
 
         self.robot = load_robot(robot_name)
         self.scale = scale
@@ -332,10 +329,6 @@ class ViewPage:
             self.events.append(f"{t:7.2f} s  {what}" + (f" ({info.get('reason')})" if "reason" in info else ""))
 
     def _scene(self, r: dict) -> None:
-        import mujoco
-
-        from sim.scene import place_actor
-
         d, m = self.data, self.model
         d.qpos[:] = m.qpos0
         d.qpos[0:3], d.qpos[3:7] = r["root"][:3], r["root"][3:]
@@ -381,8 +374,6 @@ def play_recording(recording, view: LiveView, speed: float = 1.0, clock=time.mon
                    sleep=time.sleep) -> int:
     """Feed a session recording to the view at the pace it was recorded (`speed` times
     faster); returns the commands shown."""
-    from controller.telemetry import mode_of
-    from sim.scene import place_actor
 
     rec = recording
     scale = float(rec.header.get("root_scale", 1.0))

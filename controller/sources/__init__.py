@@ -4,9 +4,14 @@ TF; `open_source(spec)` picks one."""
 from __future__ import annotations
 
 from controller.errors import ControllerError
+from controller.sources import bvh_stream, vmc
+from controller.sources.capture import CaptureSource
 from controller.sources.replay import FileSource, load_actor
+from controller.sources.ros2 import Ros2Source, parse_spec
 from controller.sources.sequencer import ActorFrame, Sequencer
+from controller.sources.stream import split_spec
 from controller.sources.udp import UdpSource, parse_address
+from marrs.mocap.files import parse_options
 
 __all__ = ["ActorFrame", "FileSource", "Sequencer", "UdpSource", "load_actor", "open_source"]
 
@@ -18,8 +23,6 @@ def open_source(spec: str, clock, keys: list[str] | None = None, fps: float = 30
     'camera:N', 'video:FILE' (through the capture process) or a clip path (.h5 / .npz /
     .npy / recording .jsonl / .bvh / AMASS .npz)."""
     if spec.startswith("ros2:"):
-        from controller.sources.ros2 import Ros2Source, parse_spec
-
         if clock.virtual:
             raise ControllerError("a ROS 2 stream runs in real time; drop --fast")
         topic, prefix, rate = parse_spec(spec)
@@ -28,7 +31,6 @@ def open_source(spec: str, clock, keys: list[str] | None = None, fps: float = 30
         if spec.startswith(kind + ":"):
             if clock.virtual:
                 raise ControllerError(f"a {kind} runs in real time; drop --fast")
-            from controller.sources.capture import CaptureSource
 
             what = spec[len(kind) + 1:]
             if kind == "camera" and not what.isdigit():
@@ -50,22 +52,16 @@ def open_source(spec: str, clock, keys: list[str] | None = None, fps: float = 30
 
 
 def _mocap_stream(spec: str, scheme: str, clock):
-    from controller.sources.stream import split_spec
-
     if clock.virtual:
         raise ControllerError("a network stream runs in real time; drop --fast")
     address, options = split_spec(spec, scheme)
     if scheme == "vmc":
-        from controller.sources.vmc import DEFAULT_PORT, VmcSource
-
         if options:
             raise ControllerError(f"source {spec!r}: vmc:// takes no options")
-        host, port = parse_address(address or f":{DEFAULT_PORT}")
-        return VmcSource(host, port, clock=clock)
-    from controller.sources.bvh_stream import DEFAULT_PORT, BvhStreamSource
-    from marrs.mocap.files import parse_options
+        host, port = parse_address(address or f":{vmc.DEFAULT_PORT}")
+        return vmc.VmcSource(host, port, clock=clock)
 
-    host, port = parse_address(address or f":{DEFAULT_PORT}")
+    host, port = parse_address(address or f":{bvh_stream.DEFAULT_PORT}")
     skeleton = options.pop("skeleton", None)
     transport = options.pop("transport", "tcp")
     if not skeleton:
@@ -82,4 +78,4 @@ def _mocap_stream(spec: str, scheme: str, clock):
             raise ControllerError(f"source {spec!r}: fps={fps} outside 1..1000")
     if "ground" in opts:
         raise ControllerError(f"source {spec!r}: ground= applies to files only")
-    return BvhStreamSource(host, port, skeleton, transport, clock=clock, **opts)
+    return bvh_stream.BvhStreamSource(host, port, skeleton, transport, clock=clock, **opts)

@@ -4,6 +4,7 @@ of this process's own; what it says (status lines) goes to stderr as it comes.""
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 import threading
@@ -81,8 +82,6 @@ class CaptureSource(UdpSource):
     _closing = False
 
     def stats(self) -> dict:
-        import json
-
         out = super().stats()
         if self.ended and self.proc.poll() is None:  # the video is done: its report follows
             try:

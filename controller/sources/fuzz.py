@@ -12,12 +12,15 @@ booleans, nulls, ragged or long lists), broken UTF-8 and truncated text.
 from __future__ import annotations
 
 import json
+import socket
 import struct
+import time
 from collections.abc import Iterator
 
 import numpy as np
 
 from controller.sources import frame as wire
+from controller.sources.udp import UdpSource
 from marrs.skeleton import N_ROWS
 
 # Values of the wrong type or an absurd size, for any JSON field.
@@ -154,10 +157,6 @@ def through_receiver(datagrams, pace_every: int = 100) -> dict:
     """Send datagrams (e-stops left out) to a fresh `UdpSource` on 127.0.0.1, then one
     binary e-stop: every datagram must be counted (accepted or rejected by reason), the
     receiver alive, and the e-stop obeyed."""
-    import socket
-    import time
-
-    from controller.sources.udp import UdpSource
 
     src = UdpSource("127.0.0.1", 0)
     tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)

@@ -14,7 +14,9 @@ from controller.errors import ControllerError
 from controller.sinks.recorder import read_recording
 from controller.sources.frame import Packet
 from controller.sources.sequencer import ActorFrame, Sequencer
+from marrs.data.clips import SUFFIXES, load_motion
 from marrs.data.regennet import check_motion
+from marrs.mocap.files import is_mocap, load_mocap, parse_options
 
 
 def load_actor(path: str | Path, keys: list[str] | None = None) -> tuple[np.ndarray, list[tuple[str, int]]]:
@@ -24,8 +26,6 @@ def load_actor(path: str | Path, keys: list[str] | None = None) -> tuple[np.ndar
     (marrs.mocap.files.OPTIONS)."""
     # Imported here: the camera's capture process imports controller.sources (for the wire
     # format) in its own environment, which has neither h5py (clips) nor the mocap readers' needs.
-    from marrs.data.clips import SUFFIXES, load_motion
-    from marrs.mocap.files import is_mocap, load_mocap, parse_options
 
     path, _, query = str(path).partition("?")
     p = Path(path)

@@ -25,6 +25,7 @@ from controller.ros2 import Ros2Options, dds_topic, participant, pose_from_tf
 from controller.sources.frame import BadPacket, Packet, check_pose
 from controller.sources.receiver import start_receiver, take_frames
 from controller.sources.sequencer import ActorFrame, Sequencer
+from marrs.skeleton import JOINT_NAMES
 
 
 def parse_spec(spec: str) -> tuple[str, str, float]:
@@ -100,8 +101,6 @@ class Ros2Source:
                 self._take_complete(arrival)
 
     def _take_complete(self, arrival: float) -> None:
-        from marrs.skeleton import JOINT_NAMES
-
         if len(self._partial) < len(JOINT_NAMES):
             return
         frames, st = self._partial, self._partial_stamp

@@ -17,6 +17,8 @@ import torch
 from marrs.eval.clipset import ClipSet, Windows
 from marrs.eval.errors import EvalError
 from marrs.eval.references import MirrorActor, NearestNeighbour
+from marrs.model import checkpoint
+from marrs.model.sampling import generate
 
 REFERENCE_ROWS = ("real", "nn", "mirror")
 
@@ -44,8 +46,6 @@ class MarrsModel:
 
     def __init__(self, path: str | Path, mode: str = "causal", name: str | None = None,
                  batch: int = 500, device: str = "cpu", **sampling):
-        from marrs.model import checkpoint
-
         self.path, self.mode, self.batch, self.sampling = str(path), mode, batch, sampling
         self.model, self.meta = checkpoint.load(path, device=device)
         self.name = name or f"MARRS-{self.model.cfg.name}" + (" (offline)" if mode == "offline" else "")
@@ -62,8 +62,6 @@ class MarrsModel:
                                                                     **self.sampling}}
 
     def react(self, w: Windows, split: str, seed: int) -> np.ndarray:
-        from marrs.model.sampling import generate
-
         g = torch.Generator().manual_seed(seed)
         out = [generate(self.model, w.actor[s:s + self.batch], self.mode, generator=g, **self.sampling)
                for s in range(0, len(w.actor), self.batch)]

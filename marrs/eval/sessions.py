@@ -25,10 +25,13 @@ from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
+import h5py
 import numpy as np
+from tqdm import tqdm
 
 from marrs.errors import DataError
 from marrs.kinematics import forward_kinematics
+from marrs.model.streaming import StreamingReactor
 from marrs.skeleton import JOINT_INDEX as J
 from marrs.synth.checks import check
 from marrs.synth.curves import FPS
@@ -46,7 +49,6 @@ def stream(model, actor: np.ndarray, seed: int = 0, reanchor_distance: float | N
            ) -> tuple[np.ndarray, int]:
     """The reactor a StreamingReactor gives for `actor` (T, 56, 3) pushed one frame at a
     time, as the controller does (re-anchoring on); (T, 56, 3) and its re-anchorings."""
-    from marrs.model.streaming import StreamingReactor
 
     s = StreamingReactor(model, seed=seed, reanchor_distance=reanchor_distance)
     out = [s.push(f) for f in actor]
@@ -198,8 +200,6 @@ def run(model, path: str | Path, limit: int | None = None, seed: int = 0, progre
     streamed session is written there as soon as it is done (the real actor beside the
     generated reactor, with segments, subjects, re-anchorings and token size), to look at
     or to `judge`: a run cut short keeps what it finished."""
-    import h5py
-    from tqdm import tqdm
 
     keys = session_keys(path)
     chosen = keys[skip:][:limit]
@@ -226,7 +226,6 @@ def run(model, path: str | Path, limit: int | None = None, seed: int = 0, progre
 def judge(path: str | Path, streamed: list[str | Path]) -> dict[str, Any]:
     """The report for sessions streamed earlier (`run(..., save=...)`, maybe in parts),
     judged together against the real sessions of `path`: one idle threshold over all."""
-    import h5py
 
     real = {r.key: r for r in iter_sessions(path)}
     per = []

@@ -9,6 +9,7 @@ import numpy as np
 from marrs.errors import MocapError
 from marrs.mocap.amass import is_amass, read_amass
 from marrs.mocap.clip import MocapClip, ground_shift
+from marrs.mocap.retarget import load_bvh
 from marrs.skeleton import TRANSL_ROW
 
 # Options a mocap file takes (as `PATH?name=value&...` in a source spec), and their types.
@@ -45,8 +46,6 @@ def load_mocap(path: str | Path, **options) -> MocapClip:
     if not p.exists():
         raise MocapError(f"{p}: no such file")
     if p.suffix.lower() == ".bvh":
-        from marrs.mocap.retarget import load_bvh
-
         return load_bvh(p, **options)
     bvh_only = sorted(set(options) - {"ground"})
     if bvh_only:

@@ -11,6 +11,7 @@ import numpy as np
 
 from marrs.rotations import axis_angle_to_matrix, matrix_to_axis_angle
 from marrs.skeleton import JOINT_INDEX
+from marrs.synth.curves import track
 
 FOUR = ("index", "middle", "ring", "pinky")
 # Full-curl angles of the three joints of a finger [rad].
@@ -62,7 +63,6 @@ def finger_rotations(shape: np.ndarray, side: str) -> dict[int, np.ndarray]:
 
 def blend(t: np.ndarray, keys: list[tuple[float, str]], transition: float = 0.25) -> np.ndarray:
     """Shape vectors (T, 7) moving through named shapes at the given times [s]."""
-    from marrs.synth.curves import track
 
     pts: list[tuple[float, np.ndarray]] = []
     for i, (time, name) in enumerate(keys):

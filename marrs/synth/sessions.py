@@ -19,6 +19,7 @@ from pathlib import Path
 
 import h5py
 import numpy as np
+from tqdm import tqdm
 
 from marrs.data.regennet import validate_clip, write_clips
 from marrs.errors import DataError
@@ -68,7 +69,6 @@ def synthesize_sessions(out: str | Path, count: int, seed: int = 0, subjects: in
                         workers: int | None = None, progress: bool = True,
                         splits: tuple[str, ...] = ("train", "test")) -> dict:
     """Write `count` sessions per split; returns the sessions manifest."""
-    from tqdm import tqdm
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

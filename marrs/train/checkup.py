@@ -11,11 +11,14 @@ from typing import Any
 import numpy as np
 import torch
 
+from marrs.data.clips import ClipSkeletons
 from marrs.data.labels import parse_label
 from marrs.data.regennet import iter_clips, list_keys
 from marrs.model.model import MARRS
 from marrs.model.streaming import StreamingReactor
 from marrs.skeleton import TRANSL_ROW
+from marrs.synth.checks import check
+from marrs.synth.dataset import load_manifest
 
 
 def stream_clip(model: MARRS, actor: np.ndarray, seed: int) -> np.ndarray:
@@ -46,9 +49,6 @@ def class_checks(model: MARRS, test_file: str | Path, per_class: int = 5, seed: 
     check, how many real ones do, how many of the VAE's reconstructions of the real ones,
     and how many a frozen reactor does (the real reactor's first frame held still: what a
     check grants for doing nothing)."""
-    from marrs.data.clips import ClipSkeletons
-    from marrs.synth.checks import check
-    from marrs.synth.dataset import load_manifest
 
     test_file = Path(test_file)
     manifest = load_manifest(test_file.parent)

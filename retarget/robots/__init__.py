@@ -20,6 +20,7 @@ driver takes `Robot.servos` as it is.
 
 from __future__ import annotations
 
+import importlib.resources
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -44,7 +45,6 @@ def known_robots() -> tuple[str, ...]:
 
 def menagerie_dir() -> Path:
     """The Menagerie folders inside the installed assets package."""
-    import importlib.resources
 
     try:
         root = importlib.resources.files(MENAGERIE_PACKAGE)
