@@ -17,11 +17,12 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from marrs.model.ablations import ConcatFuse, L2Head
 from marrs.model.acf import ACF
-from marrs.model.acf_stream import StepLayout, StreamCache, stacked_acf
+from marrs.model.acf_stream import StreamCache, apply_stacked, stack_linears, stacked_acf
 from marrs.model.aum import AUM
 from marrs.model.config import UNITS, GeneratorConfig
 from marrs.model.diffloss import DiffusionHead
@@ -119,7 +120,43 @@ class Generator(nn.Module):
     def new_cache(self) -> StreamCache:
         """A stream's caches, holding the weights as they are now (a stream started before
         the weights change keeps the old ones; start a new cache to see the new)."""
-        return self._stacked().new_cache()
+        return self._stacked().new_cache(self._stacked_embed())
+
+    def _stacked_embed(self) -> StreamEmbed:
+        with torch.no_grad():
+            return StreamEmbed(stack_linears([self.actor_in[u] for u in self.units]),
+                               stack_linears([self.reactor_in[u] for u in self.units]),
+                               torch.stack([self.mask_token[u] for u in self.units])[:, None, None],
+                               torch.stack([self.actor_start[u] for u in self.units])[:, None, None]
+                               if self.lead else None, self._stacked_aum())
+
+    def whole_clip(self, actor: Tokens) -> WholeClip | None:
+        """The stacked (all units in lockstep, folded) fuse for sampling whole clips of these
+        actor tokens (B, L, d), the actor branch run once; None for the concatenate fuse
+        (sample it with `fuse`)."""
+        return WholeClip(self, actor) if self.cfg.fuse == "acf" else None
+
+    def _modulate_stacked(self, fused: torch.Tensor, e: StreamEmbed) -> Tokens:
+        """AUM on the units' fusion embeddings (G, ..., w)."""
+        if e.aum is None:
+            return self._modulate(dict(zip(self.units, fused.unbind(0), strict=True)))
+        w, b, eps = e.aum
+        src = fused.flip(0).reshape(fused.shape[0], -1, fused.shape[-1])  # unit g from unit 1 - g
+        scale, shift = torch.baddbmm(b, src, w).view(*fused.shape[:-1], -1).chunk(2, -1)
+        out = torch.addcmul(shift, F.layer_norm(fused, fused.shape[-1:], eps=eps), scale)
+        return dict(zip(self.units, out.unbind(0), strict=True))
+
+    def _stacked_aum(self) -> tuple[torch.Tensor, torch.Tensor, float] | None:
+        """AUM "both" as one matmul for both units: unit g is modulated by the other one,
+        (1 + scale) * LN(x) + shift with the 1 folded into the scale's bias. None for the
+        other modes (they run as modules)."""
+        if self.units != UNITS or self.cfg.aum != "both":
+            return None
+        mods = [self.aum.hands_to_body.to_scale_shift, self.aum.body_to_hands.to_scale_shift]  # per target
+        w, b = stack_linears(mods)
+        b = b.clone()
+        b[..., : b.shape[-1] // 2] += 1.0  # the scale half (chunk order: scale, shift)
+        return w, b, self.aum.norm_body.eps
 
     def step(self, cache: StreamCache, actor: Tokens | None, pos: int, reactor_prev: Tokens | None,
              batch: int = 1) -> Tokens:
@@ -127,19 +164,51 @@ class Generator(nn.Module):
         conditions it, (B, d): the actor's token at pos, or with anticipation at pos - 1
         (None at pos 0: the start embedding, for `batch` streams); and the reactor's
         now-known token at pos - 1 (B, d) or None."""
-        acf = cache.acf
-        y_pos = torch.tensor([pos], device=self.mask_token[self.units[0]].device)
-        x_pos = torch.arange(pos - (reactor_prev is not None), pos + 1, device=y_pos.device)
-        layout = StepLayout.of(cache[0], y_pos, x_pos, self.cfg.context_tokens, self.cfg.causal)
+        e: StreamEmbed = cache.embed
         if actor is None:
             if not self.lead or pos != 0:
                 raise ValueError(f"an actor token is needed at position {pos} "
                                  f"(condition {self.cfg.condition!r})")
-            y = torch.stack([self.actor_start[u].expand(batch, 1, -1) for u in self.units])
+            y = e.start.expand(-1, batch, -1, -1)
         else:
-            y = torch.stack([self.actor_in[u](actor[u][:, None]) for u in self.units])  # (G, B, 1, w)
-        m = torch.stack([self.mask_token[u].to(y.dtype).expand(y.shape[1], 1, -1) for u in self.units])
+            y = apply_stacked(e.actor_in, torch.stack([actor[u] for u in self.units])[:, :, None])  # (G, B, 1, w)
+        m = e.mask.to(y.dtype).expand(-1, y.shape[1], -1, -1)
         x = m if reactor_prev is None else torch.cat(
-            [torch.stack([self.reactor_in[u](reactor_prev[u][:, None]) for u in self.units]), m], 2)
-        fused = acf.step(y, x, x.shape[2] - 1, cache, layout)[:, :, -1]  # (G, B, w)
-        return self._modulate(dict(zip(self.units, fused.unbind(0), strict=True)))
+            [apply_stacked(e.reactor_in, torch.stack([reactor_prev[u] for u in self.units])[:, :, None]), m], 2)
+        x_pos = tuple(range(pos - (reactor_prev is not None), pos + 1))
+        fused = cache.acf.step(y, x, x.shape[2] - 1, cache, (pos,), x_pos)[:, :, -1]  # (G, B, w)
+        return self._modulate_stacked(fused, e)
+
+
+class StreamEmbed(NamedTuple):
+    """A stream's token embeddings, all units stacked (G first)."""
+
+    actor_in: tuple[torch.Tensor, torch.Tensor]
+    reactor_in: tuple[torch.Tensor, torch.Tensor]
+    mask: torch.Tensor  # (G, 1, 1, w)
+    start: torch.Tensor | None  # (G, 1, 1, w): anticipation's start embedding
+    aum: tuple[torch.Tensor, torch.Tensor, float] | None  # `Generator._stacked_aum`
+
+
+class WholeClip:
+    """`Generator.fuse` for sampling whole clips with the stacked, folded weights of the
+    streaming step (`acf_stream`): the actor branch once per clip, then per call the
+    reactor branch of all units in lockstep. Weights as they are at construction."""
+
+    def __init__(self, gen: Generator, actor: Tokens):
+        self.gen, self.acf, self.e = gen, gen._stacked(), gen._stacked_embed()
+        y = apply_stacked(self.e.actor_in, torch.stack([actor[u] for u in gen.units]))  # (G, B, L, w)
+        if gen.lead:  # anticipation: position t holds the actor's token t - 1
+            y = torch.cat([self.e.start.expand(-1, y.shape[1], -1, -1).to(y.dtype), y[:, :, :-1]], 2)
+        self.ckvs = self.acf.actor_whole(y)
+
+    def fuse(self, reactor: Tokens, mask: torch.Tensor) -> Tokens:
+        """Conditions z (B, L', w) for reactor positions 0..L'-1 (L' = mask's length, at
+        most the clip's; a causal model's first L' positions need nothing later)."""
+        n = mask.shape[1]
+        if n < self.ckvs[0].shape[-2] and not self.gen.cfg.causal:
+            raise ValueError("a non-causal model's positions depend on the whole clip: fuse all of it")
+        x = apply_stacked(self.e.reactor_in, torch.stack([reactor[u][:, :n] for u in self.gen.units]))
+        x = torch.where(mask[None, ..., None], self.e.mask.to(x.dtype), x)
+        fused = self.acf.reactor_whole(x, [c[..., :n, :] for c in self.ckvs])
+        return self.gen._modulate_stacked(fused, self.e)
