@@ -57,6 +57,22 @@ def test_only_the_command_line_imports_the_command_line():
     assert not bad, f"modules importing controller.cli: {bad}"
 
 
+def test_the_loop_and_the_session_probe_no_stage():
+    # the stages' members are declared (controller/stages.py): no getattr/hasattr on them
+    for name in ("loop.py", "session.py", "session_options.py", "stages.py"):
+        tree = ast.parse((ROOT / "controller" / name).read_text())
+        probes = [n.lineno for n in ast.walk(tree) if isinstance(n, ast.Call) and isinstance(n.func, ast.Name)
+                  and n.func.id in ("getattr", "hasattr")]
+        assert not probes, f"controller/{name} probes members at lines {probes}"
+
+
+def test_commands_stay_thin():
+    # a command module parses, calls a package and prints: over 200 lines, logic has crept in
+    long = {str(p.relative_to(ROOT)): n for p in sorted((ROOT / "controller" / "cli").glob("*.py"))
+            if (n := len(p.read_text().splitlines())) > 200}
+    assert not long, f"command modules over 200 lines (move the logic to its package): {long}"
+
+
 def _modules(path: Path) -> set[str]:
     out = set()
     for node in ast.walk(ast.parse(path.read_text())):
