@@ -121,11 +121,13 @@ def model():
     return random_model(micro_config(), dtype=torch.float32)
 
 
-def _options(source, **kw):
-    from controller.session import SessionOptions
+def _options(source, sinks=("sim",), port=None, fast=False, max_seconds=None, record=None):
+    from controller import session_options as so
 
-    kw.setdefault("robot", "op3")
-    return SessionOptions(source=source, width=160, height=120, model_process=False, **kw)
+    return so.SessionOptions(so.SourceOptions(source), robot="op3", model=so.ModelOptions(worker=False),
+                          sinks=so.SinkOptions(sinks, bus=so.BusOptions(port)),
+                          outputs=so.OutputOptions(record=record, video=so.VideoOptions(width=160, height=120)),
+                          run=so.RunOptions(virtual_time=fast, max_seconds=max_seconds))
 
 
 def test_a_dead_receiver_thread_stops_the_session_with_a_fault(monkeypatch, model):

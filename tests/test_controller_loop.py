@@ -9,6 +9,7 @@ import signal
 import socket
 import threading
 import time
+import types
 
 import numpy as np
 import pytest
@@ -29,19 +30,13 @@ def model():
     return random_model(micro_config(), dtype=torch.float32)
 
 
-@pytest.fixture(scope="module")
-def clip(tmp_path_factory):
-    actor, _ = load_actor(CLIP, [KEY])
-    p = tmp_path_factory.mktemp("clip") / "actor.npz"
-    np.savez(p, actor=actor[:60])
-    return str(p)
+def options(source, sinks=("sim",), port=None, fast=False, max_seconds=None, video=None, record=None):
+    from controller import session_options as so
 
-
-def options(source, **kw):
-    from controller.session import SessionOptions
-
-    kw.setdefault("robot", "op3")
-    return SessionOptions(source=source, width=160, height=120, video_every=4, video_fast=True, **kw)
+    return so.SessionOptions(so.SourceOptions(source), robot="op3", sinks=so.SinkOptions(sinks, bus=so.BusOptions(port)),
+                          outputs=so.OutputOptions(record=record, video=so.VideoOptions(video, every=4, fast=True,
+                                                                                  width=160, height=120)),
+                          run=so.RunOptions(virtual_time=fast, max_seconds=max_seconds))
 
 
 def test_end_to_end_in_simulation_writes_video_report_and_recording(tmp_path, model, clip):
@@ -87,6 +82,7 @@ class FakeBus:
         self.n = len(table)
         self.goals, self.times, self.torque, self.stats = [], [], None, {"cycles": 0}
         self.q = np.zeros(self.n)
+        self.limiter = types.SimpleNamespace(last=None)  # the goal last sent, as the driver's StepLimiter
 
     def open(self):
         return self
@@ -109,6 +105,7 @@ class FakeBus:
     def cycle(self, q):
         assert self.torque
         self.goals.append(np.asarray(q, float).copy())
+        self.limiter.last = self.goals[-1]
         self.times.append(time.perf_counter())  # the sink samples its ramps just before
         self.q = 0.5 * self.q + 0.5 * np.asarray(q)
         self.stats["cycles"] += 1
@@ -152,6 +149,7 @@ class StallingSource:
         self.seq, self.i, self.start = Sequencer(), 0, None
         self.name = "stalling"
         self.ended = self.estop_requested = False
+        self.fault = None
 
     def poll(self, timeout):
         from controller.sources.frame import Packet
@@ -322,6 +320,9 @@ class ProbeSink:
     name = "probe"
     measured = False
     fault = None
+
+    def measured_q(self):
+        return None
 
     def __init__(self):
         self.frozen = []
