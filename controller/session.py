@@ -73,6 +73,7 @@ class SessionOptions:
     view_linger: float = 0.0  # keep serving the final state this long after the loop [s]
     rrd: str | None = None  # write a rerun recording here after the loop (controller/sinks/rerun.py)
     on_loop: object = None  # called with the ReactionLoop just before it runs (the soak injects faults)
+    progress: bool = False  # a bar of the actor frames answered on stderr (controller/progress.py)
 
 
 def run_session(o: SessionOptions, given: tuple | None = None,
@@ -230,6 +231,12 @@ def _run_loop(o: SessionOptions, open_given, clock, robot, reactor, info, estop:
                                            "model_trained": info.trained, "sinks": list(o.sinks),
                                            "root_scale": retarget.root_scale, "started": wall_clock_stamp(),
                                            "virtual_time": o.fast})
+        progress = None
+        if o.progress:
+            from controller.progress import RunProgress
+
+            progress = RunProgress(len(source.actor) if isinstance(source, FileSource) and not o.loop_clip else None)
+            observers = [*observers, progress]
         loop = ReactionLoop(source, reactor, retarget, sinks,
                             SafetyFilter(robot.joint_limits, 1.0 / 30.0, o.safety),
                             Watchdog(rest.q, o.watchdog), clock, rest, estop=estop,
@@ -240,6 +247,8 @@ def _run_loop(o: SessionOptions, open_given, clock, robot, reactor, info, estop:
         try:
             report = loop.run()
         finally:
+            if progress is not None:
+                progress.close()
             if recorder is not None:
                 recorder.close({"stopped_by": loop.stopped_by, "exit_status": exit_status(loop.stopped_by),
                                 "commands": loop.commands})

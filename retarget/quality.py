@@ -42,12 +42,18 @@ def frame_positions(robot: Robot, qpos: np.ndarray) -> np.ndarray:
 
 def keypoint_error(robot: Robot, traj: Trajectory) -> tuple[float, float]:
     """Mean keypoint distance (normalised by robot height, and in [m])."""
+    total, n = _keypoint_sums(robot, traj)
+    m = total / n if n else float("nan")
+    return m / robot.height, m
+
+
+def _keypoint_sums(robot: Robot, traj: Trajectory) -> tuple[float, int]:
+    """(sum of the keypoint distances [m], how many) over a trajectory's frames."""
     frames = robot.body_map.frames
     sel = [i for i, f in enumerate(frames) if f.human in KEYPOINTS]
     pos = frame_positions(robot, traj.qpos(robot))
     err = np.linalg.norm(pos[:, sel] - traj.targets[:, sel], axis=-1)
-    m = float(err.mean())
-    return m / robot.height, m
+    return float(err.sum()), err.size
 
 
 def jitter(q: np.ndarray, fps: float) -> float:
@@ -65,5 +71,36 @@ def limit_violations(robot: Robot, q: np.ndarray) -> int:
 
 
 def evaluate(robot: Robot, traj: Trajectory) -> Quality:
-    rel, m = keypoint_error(robot, traj)
-    return Quality(rel, m, jitter(traj.q, traj.fps), limit_violations(robot, traj.q))
+    acc = QualityAccumulator(robot, traj.fps)
+    acc.add(traj)
+    return acc.result()
+
+
+class QualityAccumulator:
+    """`evaluate` over a trajectory that comes in consecutive chunks (`add` each, then
+    `result()`), in memory that does not grow with its length: the same figures as
+    `evaluate` of the chunks joined."""
+
+    def __init__(self, robot: Robot, fps: float):
+        self.robot, self.fps = robot, fps
+        self._err, self._n_err = 0.0, 0
+        self._acc2, self._n_acc = 0.0, 0
+        self._violations = 0
+        self._tail = np.zeros((0, robot.n_joints))  # the last two frames, for the accelerations
+
+    def add(self, traj: Trajectory) -> None:
+        total, n = _keypoint_sums(self.robot, traj)
+        self._err += total
+        self._n_err += n
+        q = np.concatenate([self._tail, np.asarray(traj.q, dtype=np.float64)])
+        if len(q) >= 3:
+            acc = np.diff(q, n=2, axis=0) * self.fps**2
+            self._acc2 += float(np.sum(acc**2))
+            self._n_acc += acc.size
+        self._tail = q[-2:]
+        self._violations += limit_violations(self.robot, traj.q)
+
+    def result(self) -> Quality:
+        m = self._err / self._n_err if self._n_err else float("nan")
+        jit = float(np.sqrt(self._acc2 / self._n_acc)) if self._n_acc else 0.0
+        return Quality(m / self.robot.height, m, jit, self._violations)

@@ -29,6 +29,8 @@ from retarget.validate import check_pose, check_positions
 
 METHODS = ("ik", "direct")
 ROBOT_FILTER = "robot"  # RetargetConfig.filter: the robot's own tuned filter (body_map.json)
+CHUNK = 1800  # frames per chunk of `Retargeter.stream` (a minute at 30 fps)
+MARGIN = 90  # frames of overlap either side of an offline chunk's smoothing window
 
 
 @dataclass(frozen=True)
@@ -176,30 +178,89 @@ class Retargeter:
         offline=False: frame by frame as a stream would (`step`, the causal filter).
         offline=True: per-frame IK without the causal filter, then the zero-phase
         trajectory smoother over the whole clip (no lag; joints clipped to the ranges).
+        The result is `stream`'s chunks joined.
         """
-        clip = np.asarray(clip)
-        if offline:
-            causal, self._filter = self._filter, None
-            try:
-                traj = self.run(clip)
-            finally:
-                self._filter = causal
-                self.reset()
-            if self._smoother is None:
-                return traj
-            lim = self.ik.collision_limit if self.ik is not None else None
-            collisions = ((lim.geom_id_pairs, self.ik.min_collision_distance)
-                          if lim is not None else None)
-            return smooth_trajectory(self.robot, traj, self._smoother, collisions)
+        return join(list(self.stream(clip, offline)), self.config.fps, self._n)
+
+    def stream(self, clip, offline: bool = False, chunk: int = CHUNK, margin: int = MARGIN,
+               progress=None):
+        """`run`'s trajectory as consecutive `Trajectory` chunks of at most `chunk` frames,
+        in bounded memory whatever the clip's length (a long clip may be an h5py dataset or
+        a memory map: it is read `chunk` frames at a time). `progress(n)` is called with
+        the frames retargeted since its last call.
+
+        offline=True smooths overlapping windows, each chunk with `margin` frames of the
+        per-frame IK either side: the smoother's influence decays within a few frames
+        (its acceleration cost against the anchor, retarget/smoothing.py), so the chunks
+        equal the whole-clip solve to well under a micro-radian (tested).
+        """
+        if chunk < 1 or margin < 0:
+            raise RetargetError(f"stream needs chunk >= 1 and margin >= 0 frames; got {chunk}, {margin}")
+        if not offline:
+            self.reset()
+            for start in range(0, len(clip), chunk):
+                frames = [self.step(x) for x in np.asarray(clip[start:start + chunk])]
+                if progress is not None:
+                    progress(len(frames))
+                yield _frames_to_trajectory(frames, self.config.fps, self._n)
+            return
+        causal, self._filter = self._filter, None
+        try:
+            yield from self._stream_offline(clip, chunk, margin, progress)
+        finally:
+            self._filter = causal
+            self.reset()
+
+    def _stream_offline(self, clip, chunk: int, margin: int, progress):
+        """Per-frame IK ahead of the smoother: window [s - margin, e + margin) smoothed,
+        frames [s, e) kept."""
         self.reset()
-        frames = [self.step(x) for x in clip]
-        return Trajectory(
-            q=np.array([f.q for f in frames]).reshape(len(frames), self._n),
-            root_pos=np.array([f.root_pos for f in frames]).reshape(-1, 3),
-            root_quat=np.array([f.root_quat for f in frames]).reshape(-1, 4),
-            targets=np.array([f.targets for f in frames]),
-            fps=self.config.fps,
-        )
+        T = len(clip)
+        smoother = self._smoother
+        if smoother is None:
+            margin = 0
+        lim = self.ik.collision_limit if self.ik is not None else None
+        collisions = (lim.geom_id_pairs, self.ik.min_collision_distance) if lim is not None else None
+        buf: list[RobotFrame] = []  # per-frame IK of frames [buf0, buf0 + len(buf))
+        buf0 = done = 0
+        for s in range(0, T, chunk):
+            e = min(s + chunk, T)
+            need = min(e + margin, T)
+            for x in np.asarray(clip[buf0 + len(buf):need]):
+                buf.append(self.step(x))
+            w0 = max(0, s - margin)
+            window = _frames_to_trajectory(buf[w0 - buf0:need - buf0], self.config.fps, self._n)
+            if smoother is not None:
+                window = smooth_trajectory(self.robot, window, smoother, collisions)
+            yield _slice(window, s - w0, e - w0)
+            if progress is not None:
+                progress(e - done)
+                done = e
+            drop = max(0, e - margin) - buf0  # frames no later window reaches
+            del buf[:drop]
+            buf0 += drop
+
+
+def _frames_to_trajectory(frames: list[RobotFrame], fps: float, n: int) -> Trajectory:
+    return Trajectory(
+        q=np.array([f.q for f in frames]).reshape(len(frames), n),
+        root_pos=np.array([f.root_pos for f in frames]).reshape(-1, 3),
+        root_quat=np.array([f.root_quat for f in frames]).reshape(-1, 4),
+        targets=np.array([f.targets for f in frames]),
+        fps=fps,
+    )
+
+
+def _slice(traj: Trajectory, a: int, b: int) -> Trajectory:
+    return Trajectory(traj.q[a:b], traj.root_pos[a:b], traj.root_quat[a:b], traj.targets[a:b], traj.fps)
+
+
+def join(chunks: list[Trajectory], fps: float, n: int) -> Trajectory:
+    """Consecutive chunks as one trajectory (an empty one for none)."""
+    if not chunks:
+        return _frames_to_trajectory([], fps, n)
+    return Trajectory(*(np.concatenate([getattr(c, f) for c in chunks]) for f in ("q", "root_pos", "root_quat",
+                                                                                  "targets")), fps)
 
 
 def _quat(r: np.ndarray) -> np.ndarray:

@@ -60,8 +60,9 @@ def resample(traj: Trajectory, hz: float) -> tuple[np.ndarray, np.ndarray, np.nd
 
 
 def simulate(scene: Scene, traj: Trajectory, actor: np.ndarray | None = None,
-             config: SimConfig | None = None) -> SimResult:
-    """Run `traj` in `scene`. `actor`: (T, 55, 3) joint positions, MuJoCo world, placed."""
+             config: SimConfig | None = None, progress=None) -> SimResult:
+    """Run `traj` in `scene`. `actor`: (T, 55, 3) joint positions, MuJoCo world, placed.
+    `progress(n)`: called now and then with the motion frames simulated since its last call."""
     config = config or SimConfig()
     if config.mode not in MODES:
         raise SimError(f"unknown simulation mode {config.mode!r}; modes are: {', '.join(MODES)}")
@@ -80,6 +81,7 @@ def simulate(scene: Scene, traj: Trajectory, actor: np.ndarray | None = None,
     frame_tick = np.round(np.arange(len(traj.q)) / traj.fps * config.control_hz).astype(int)
     frame_tick = np.minimum(frame_tick, len(q_cmd) - 1)
     states, actual = [], []
+    reported = 0
     for k in range(len(q_cmd)):
         physics.set_controls(q_cmd[k])
         if free:
@@ -93,6 +95,11 @@ def simulate(scene: Scene, traj: Trajectory, actor: np.ndarray | None = None,
         rec.update(q_cmd[k], n_sub * physics.timestep)
         states.append(physics.qpos())
         actual.append(physics.joint_positions())
+        if progress is not None and (k % 250 == 0 or k == len(q_cmd) - 1):
+            done = len(traj.q) if k == len(q_cmd) - 1 else min(int(k / config.control_hz * traj.fps) + 1,
+                                                                len(traj.q))
+            progress(done - reported)
+            reported = done
     qpos = np.array(states)[frame_tick]
     return SimResult(qpos=qpos, q_actual=np.array(actual), q_command=q_cmd,
                      metrics=rec.result())

@@ -89,3 +89,17 @@ def test_run_refuses_a_clip_shorter_than_the_models_lookahead(tmp_path):
     np.save(tmp_path / "short.npy", motion(3))
     r = run_cli("run", "--source", str(tmp_path / "short.npy"), "--fast", "--rt-priority", "0")
     assert r.returncode == 2 and "3 frame(s)" in r.stderr and "at least 4 frames" in r.stderr, r.stderr[-1500:]
+
+
+def test_generate_says_a_clip_is_shorter_than_the_models_lookahead(tmp_path):
+    np.save(tmp_path / "short.npy", motion(3))
+    r = run_cli("generate", "--actor", str(tmp_path / "short.npy"), "--out", str(tmp_path / "g.h5"))
+    assert r.returncode == 0, r.stderr[-1500:]
+    assert "3 frame(s), fewer than the model's lookahead (4 frames" in r.stderr, r.stderr[-1500:]
+
+
+def test_run_shows_progress_on_a_clip(tmp_path):
+    np.save(tmp_path / "clip.npy", motion(120))
+    r = run_cli("run", "--source", str(tmp_path / "clip.npy"), "--fast", "--rt-priority", "0", "--robot", "op3")
+    assert r.returncode == 0, r.stderr[-1500:]
+    assert "run: " in r.stderr and "/120 [" in r.stderr, r.stderr[-1500:]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 DEFAULT_MODEL = str(Path(__file__).resolve().parents[2] / "marrs" / "weights" / "nano")
@@ -44,6 +45,12 @@ def run(args: argparse.Namespace) -> int:
 
     key, actor, _ = load_motion(args.actor, args.key, args.index)
     model, _ = checkpoint.load(args.model, device=args.device)
+    from controller.model_stage import lag_frames
+
+    if len(actor) <= lag_frames(model):
+        print(f"generate: {args.actor}: {len(actor)} frame(s), fewer than the model's lookahead "
+              f"({lag_frames(model) + 1} frames, one token): the reactor is completed by repeating the "
+              f"last actor frame (`reactor run` refuses such a clip)", file=sys.stderr)
     over = dict(method=args.method, steps=args.steps, temperature=args.temperature)
     if args.mode == "stream":
         from tqdm import tqdm

@@ -48,12 +48,13 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
+    from tqdm import tqdm
+
     from marrs.data.clips import ClipSkeletons, load_motion
     from retarget.ik import IKConfig
-    from retarget.quality import evaluate
     from retarget.retargeter import ROBOT_FILTER, RetargetConfig, Retargeter
     from retarget.robots import load_robot
-    from retarget.trajectory import write_trajectory
+    from retarget.trajectory import retarget_to_files
     from sim import render
     from sim.scene import build_scene, place_actor
     from sim.simulate import SimConfig, simulate
@@ -75,17 +76,17 @@ def run(args) -> int:
                             smoother=None if args.no_filter else ROBOT_FILTER)
     rt = Retargeter(robot, config, skeleton=skel_p)
     smoothing = "none" if args.no_filter else "causal" if args.causal else "offline"
-    traj = rt.run(person, offline=smoothing == "offline")
-    quality = evaluate(robot, traj)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     stem = out / f"{name}.{robot.name}"
-    npz, csv = write_trajectory(stem, robot, traj)
+    with tqdm(total=len(person), desc="retarget", unit="frame", mininterval=2.0) as bar:
+        traj, quality, npz, csv = retarget_to_files(rt, person, stem, smoothing == "offline", bar.update)
     scale = rt.scaled.root_scale
     scene = build_scene(robot, actor=other is not None, actor_scale=scale, skeleton=skel_o,
                         width=args.width, height=args.height)
     actor_pos = place_actor(other, scale, skel_o) if other is not None else None
-    sim = simulate(scene, traj, actor_pos, SimConfig(mode=args.mode))
+    with tqdm(total=len(traj.q), desc="simulate", unit="frame", mininterval=2.0) as bar:
+        sim = simulate(scene, traj, actor_pos, SimConfig(mode=args.mode), progress=bar.update)
     summary = {"clip": name, "robot": robot.name, "frames": len(traj.q),
                "subject_height_m": rt.skeleton.height, "subject_known": skel_p is not None,
                "smoothing": smoothing,
@@ -94,8 +95,9 @@ def run(args) -> int:
                "quality": quality.as_dict(), "sim": sim.metrics.as_dict()}
     if not args.no_video:
         video = Path(f"{stem}.mp4")
-        render.write_video(video, render.frames(scene, sim.qpos, actor_pos, args.width,
-                                                args.height), fps=args.fps)
+        images = tqdm(render.frames(scene, sim.qpos, actor_pos, args.width, args.height),
+                      total=len(sim.qpos), desc="video", unit="frame", mininterval=2.0)
+        render.write_video(video, images, fps=args.fps)
         summary["video"] = str(video)
     print(json.dumps(summary, indent=1, default=float))
     return 0

@@ -92,7 +92,7 @@ def run(args) -> int:
         seed=args.seed, model_process=args.model_process, ros2=loop_options.ros2_options(args), rt_priority=args.rt_priority, fast=args.fast,
         keys=args.keys, loop_clip=args.loop, max_seconds=args.seconds,
         record=args.record, video=args.video, keyboard=args.keyboard, view=args.view,
-        view_linger=args.view_linger, rrd=args.rrd,
+        view_linger=args.view_linger, rrd=args.rrd, progress=True,
         safety=SafetyConfig(max_velocity=args.max_velocity, max_acceleration=args.max_acceleration),
         watchdog=WatchdogConfig(timeout=args.watchdog_ms / 1e3))
     report, _ = run_session(opts)
