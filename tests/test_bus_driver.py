@@ -182,3 +182,31 @@ def test_port_is_exclusive_and_busy_flag_is_cleared(robot):
     bus._port.call(lambda p, ph: ph.syncReadTx(p, address, 1, [1], 1, False))
     assert not bus._port.port.is_using
     assert bus.ping(1) == 1020  # the stale LED reply is refused by its shape, the ping retried
+
+
+def test_a_bus_left_open_turns_torque_off_at_exit_without_an_error():
+    """A program (or a failed test) that never closes its bus: the atexit close runs after
+    concurrent.futures has shut its threads down; it must still turn torque off, quietly."""
+    import subprocess
+    import sys
+
+    script = """
+import atexit
+from controller.bus import DynamixelBus
+from dynamixel.control_table import Reg
+from dynamixel.servo_table import demo_table
+from sim.dxl import VirtualBus, VirtualChain
+
+chain = VirtualChain([1, 2, 3])
+# registered first, so it runs last: after the bus's own atexit close
+atexit.register(lambda: print("torque at exit:", [s.get(Reg.TORQUE_ENABLE) for s in chain.servos.values()]))
+link = VirtualBus(chain).__enter__()
+bus = DynamixelBus(link.path, 2_000_000, demo_table([1, 2, 3]), latency_ms=5.0).open()
+bus.configure()
+bus.torque_on()
+print("torque on:", [s.get(Reg.TORQUE_ENABLE) for s in chain.servos.values()], flush=True)
+"""
+    r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "torque on: [1, 1, 1]" in r.stdout and "torque at exit: [0, 0, 0]" in r.stdout, (r.stdout, r.stderr)
+    assert "Traceback" not in r.stderr and "cannot schedule new futures" not in r.stderr, r.stderr[-2000:]

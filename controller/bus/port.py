@@ -145,7 +145,18 @@ class PortThread:
             raise PortLostError(what, self.path, "port is not open")
         if self.lost is not None:
             raise PortLostError(what, self.path, f"lost earlier ({self.lost})")
-        return self._pool.submit(self._run, job, what).result()
+        return self._on_port_thread(self._pool, self._run, job, what)
+
+    @staticmethod
+    def _on_port_thread(pool: ThreadPoolExecutor, fn, *args):
+        """fn(*args) on the port thread; on the calling thread once the interpreter is
+        shutting down (atexit: concurrent.futures has already stopped its threads and
+        refuses new work, and the torque must still go off)."""
+        try:
+            future = pool.submit(fn, *args)
+        except RuntimeError:  # "cannot schedule new futures after (interpreter) shutdown"
+            return fn(*args)
+        return future.result()
 
     def _run(self, job, what):
         try:
@@ -170,6 +181,6 @@ class PortThread:
                 pass
 
         try:
-            pool.submit(_close, self.port, self.packet).result()
+            self._on_port_thread(pool, _close, self.port, self.packet)
         finally:
             pool.shutdown(wait=True)
