@@ -181,5 +181,13 @@ def place_actor(poses: np.ndarray, scale: float = 1.0,
                 skeleton: Skeleton | None = None) -> np.ndarray:
     """Actor poses (T, 56, 3), human y-up world -> joint positions (T, 55, 3) in MuJoCo's
     world, scaled about the origin by `scale` (the robot's root scale keeps the two
-    persons' relative placement consistent with the scaled reactor)."""
-    return positions_to_mujoco(forward_kinematics(poses, skeleton).positions) * scale
+    persons' relative placement consistent with the scaled reactor). Computed
+    PLACE_CHUNK frames at a time: the kinematics' rotation matrices of a long clip
+    would otherwise take ten times the output's memory."""
+    poses = np.asarray(poses)
+    parts = [positions_to_mujoco(forward_kinematics(poses[a:a + PLACE_CHUNK], skeleton).positions) * scale
+             for a in range(0, len(poses), PLACE_CHUNK)]
+    return np.concatenate(parts) if parts else positions_to_mujoco(forward_kinematics(poses, skeleton).positions)
+
+
+PLACE_CHUNK = 1800  # frames of the actor placed at once

@@ -112,3 +112,13 @@ def test_quality_over_chunks_is_the_quality_of_the_whole(op3, tmp_path):
     np.testing.assert_array_equal(got.traj.q, ref.q)
     assert got.traj.targets.shape == (150, 0, 3)
     assert np.load(got.npz)["q"].shape == (150, op3.n_joints) and got.csv.exists()
+
+
+def test_the_actor_is_placed_in_chunks_as_at_once(monkeypatch):
+    import sim.scene as scene
+
+    poses = demo_motion(100)
+    whole = scene.place_actor(poses, 0.6)
+    monkeypatch.setattr(scene, "PLACE_CHUNK", 30)
+    np.testing.assert_array_equal(scene.place_actor(poses, 0.6), whole)
+    assert whole.shape == (100, 55, 3) and scene.place_actor(poses[:0], 0.6).shape == (0, 55, 3)
