@@ -24,7 +24,11 @@ Counted over every session, each of which must be 0:
 Reported beside them: sessions that ended other than scheduled (a safe fault stop the
 machine caused, e.g. a model worker starved of CPU past its 5 s answer timeout) and
 sessions that could not start (a documented error before the loop: e.g. a servo that
-did not answer the start-up check in time), each with its reason.
+did not answer the start-up check in time), each with its reason; sessions started,
+commands per started session, the start-up time (the model worker loading, the servos
+checked and configured) and the load average at each session's start. The stream starts
+with the loop, not before. `passed` needs every total 0 and at least half the sessions
+started.
 """
 
 from __future__ import annotations
@@ -96,7 +100,8 @@ class _Traffic:
     def close(self):
         self.stop.set()
         for t in self._threads:
-            t.join(timeout=2.0)
+            if t.ident is not None:
+                t.join(timeout=2.0)
 
 
 def _schedule(rng: np.random.Generator, session_s: float) -> tuple[str, float, list[tuple[float, str, int]]]:
@@ -204,34 +209,44 @@ def soak(minutes: float, session_s: float = 90.0, seed: int = 0, fuzz_hz: float 
         ending, at, faults = _schedule(rng, length)
         port = free_port()
         record = work / f"session{k:03d}.jsonl"
-        traffic = _Traffic(port, actor, seed * 1000 + k, fuzz_hz).start()
+        # the stream starts with the loop: frames sent while the session starts (the model
+        # worker loading, the servos being configured) would only fill the socket's buffer
+        traffic = _Traffic(port, actor, seed * 1000 + k, fuzz_hz)
         box: dict = {}
         done = threading.Event()
+        t_call = time.perf_counter()
 
-        def on_loop(loop, box=box):
+        def on_loop(loop, box=box, traffic=traffic):
             box["t0"] = time.perf_counter()
             box["loop"] = loop
+            traffic.start()
         inj = threading.Thread(target=_inject, args=(box, 0.0, ending, at, faults, traffic, done, injected),
                                daemon=True)
         inj.start()
         opts = SessionOptions(source=f"udp://127.0.0.1:{port}", robot="op3", sinks=("virtual",),
                               max_seconds=length, record=str(record), seed=k, on_loop=on_loop)
-        entry = {"session": k, "ending": ending, "at_s": round(at, 1), "reply_faults": len(faults)}
+        entry = {"session": k, "ending": ending, "at_s": round(at, 1), "reply_faults": len(faults),
+                 "load_1min": round(os.getloadavg()[0], 2)}
         try:
             report, rig = run_session(opts)
         except Exception as e:  # noqa: BLE001 - a crash is what the soak counts
             done.set()
             traffic.close()
+            entry["start_s"] = round(time.perf_counter() - t_call, 2)  # until it failed
             if isinstance(e, ReactorError):  # documented: an error before the loop ran (exit 2)
                 entry["start_failure"] = f"{type(e).__name__}: {e}"[:300]
             else:
                 totals["crashes"] += 1
                 entry["crash"] = f"{type(e).__name__}: {e}"[:300]
             sessions.append(entry)
+            if progress is not None:
+                progress(k, entry, totals)
             continue
         done.set()
         traffic.close()
         inj.join(timeout=2.0)
+        if "t0" in box:
+            entry["start_s"] = round(box["t0"] - t_call, 2)
         figures = _check_session(report, rig, record, ending)
         for key in totals:
             totals[key] += figures[key]
@@ -253,9 +268,27 @@ def soak(minutes: float, session_s: float = 90.0, seed: int = 0, fuzz_hz: float 
         if progress is not None:
             progress(k, entry, totals)
     return {"hardware": describe(threads=1), "minutes": round((time.perf_counter() - t_start) / 60, 2),
-            "sessions": len(sessions), "seed": seed, "fuzz_hz": fuzz_hz, "session_s": session_s,
+            "seed": seed, "fuzz_hz": fuzz_hz, "session_s": session_s, "injected": injected,
+            **summarize(sessions, counts, totals)}
+
+
+def summarize(sessions: list[dict], counts: dict, totals: dict) -> dict:
+    """The soak's figures over its sessions. A session that did not start (a documented
+    error before its loop ran) is counted with its reason; `passed` needs every total 0
+    and at least half the sessions started (a soak whose sessions mostly never ran
+    proves nothing, whatever its totals)."""
+    started = [s for s in sessions if "start_failure" not in s and "crash" not in s]
+    start_s = sorted(s["start_s"] for s in started if "start_s" in s)
+    loads = sorted(s["load_1min"] for s in sessions if "load_1min" in s)
+    all_zero = not any(totals.values())
+    return {"sessions": len(sessions), "sessions_started": len(started),
+            "sessions_not_started": len(sessions) - len(started),
+            "commands_per_started_session": round(counts["commands"] / len(started), 1) if started else 0.0,
+            "start_s_median_max": [start_s[len(start_s) // 2], start_s[-1]] if start_s else None,
+            "load_1min_min_median_max": [loads[0], loads[len(loads) // 2], loads[-1]] if loads else None,
             "endings": {e: sum(s["ending"] == e for s in sessions) for e in ENDINGS},
-            "injected": injected, **counts, "totals": totals, "all_zero": not any(totals.values()),
+            **counts, "totals": totals, "all_zero": all_zero,
+            "passed": all_zero and 2 * len(started) >= len(sessions) > 0,
             "unscheduled_stops": [s["unscheduled_stop"] for s in sessions if "unscheduled_stop" in s],
             "start_failures": [s["start_failure"] for s in sessions if "start_failure" in s],
             "per_session": sessions}

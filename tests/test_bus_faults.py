@@ -130,3 +130,30 @@ def test_paused_host_rearms_the_watchdog(live):
             break
     assert not any(s.watchdog_expired for s in chain.servos.values())
     assert np.allclose(state.position[:3], GOAL[:3], atol=0.01)
+
+
+@pytest.mark.parametrize("patience, starts", [(0.0, False), (1.0, True)])
+def test_start_up_waits_out_a_host_too_busy_to_read_replies_in_time(patience, starts):
+    """Replies lost for longer than `retries` tries during start-up (a starved host reads
+    them after their timeout): the servo check, configuration and torque on retry for the
+    set-up patience instead of failing the start; a servo really missing is still named."""
+    from controller.bus import BusConfigError
+
+    table = demo_table(range(1, 5))
+    with virtual_robot(table, setup_patience_s=patience) as (chain, link, bus):
+        chain.faults.drop(2, 6)  # twice the three tries
+        chain.faults.drop(3, 5)
+        if not starts:
+            with pytest.raises(BusConfigError, match=r"not answering: servo 2 \(j2\), servo 3 \(j3\)$"):
+                bus.check_models()
+            return
+        bus.check_models()
+        bus.configure()
+        chain.faults.drop(4, 5)
+        bus.torque_on()
+        assert torque(chain) == [True] * 4
+        chain.faults.set_offline(1)
+        t = time.monotonic()
+        with pytest.raises(BusConfigError, match="not answering"):
+            bus.check_models()
+        assert 1.0 <= time.monotonic() - t < 3.0  # the patience, then the missing servo named

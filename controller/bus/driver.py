@@ -31,7 +31,7 @@ import atexit
 import sys
 import time
 from collections.abc import Iterable, Sequence
-from contextlib import AbstractContextManager
+from contextlib import AbstractContextManager, contextmanager
 from typing import NamedTuple
 
 import numpy as np
@@ -171,6 +171,7 @@ class DynamixelBus(AbstractContextManager):
         profile_acceleration: int = 0,  # Profile Acceleration register (0 = unlimited)
         latency_ms: float = SDK_LATENCY_MS,  # the adapter's latency timer; arms reply timeouts
         fast_read: bool | None = None,  # FAST_SYNC_READ: None = where the servos answer it
+        setup_patience_s: float = 1.0,  # [s] start-up transactions retry this long past `retries`
         log=None,
     ):
         if retries < 1:
@@ -182,6 +183,10 @@ class DynamixelBus(AbstractContextManager):
         self.ct: ControlTable = load_control_table(table[0].model)
         self.conv = Converter(table)
         self.retries = retries
+        if setup_patience_s < 0:
+            raise BusConfigError(f"setup_patience_s must be >= 0 s, got {setup_patience_s}")
+        self.setup_patience_s = setup_patience_s
+        self._patience = 0.0  # [s] the retry time of the transaction now: setup_patience_s while setting up
         self.budget = ErrorBudget(error_budget_s)
         self.limiter = StepLimiter(max_step)
         self.rate = None if max_velocity is None else RateLimiter(self.conv.lower, self.conv.upper, max_velocity,
@@ -271,7 +276,8 @@ class DynamixelBus(AbstractContextManager):
         tries = tries or self.retries
         regname = reg.name.value if reg else "-"
         detail = ""
-        for attempt in range(1, tries + 1):
+        attempt = 0
+        for attempt in self._attempts(tries):
             data, result, error = self._port.call(op, f"{what} {regname} of {self._label(dxl_id)}")
             if result != COMM_SUCCESS:
                 detail = self._port.packet.getTxRxResult(result)
@@ -283,7 +289,31 @@ class DynamixelBus(AbstractContextManager):
                 if attempt > 1:
                     self.stats["retries"] += attempt - 1
                 return _Reply(data, result, error)
-        raise CommunicationError(what, self._label(dxl_id), regname, tries, detail)
+        raise CommunicationError(what, self._label(dxl_id), regname, attempt, detail)
+
+    def _attempts(self, tries: int):
+        """Attempt numbers 1, 2, ...: `tries` of them, and more while the transaction is
+        younger than the set-up patience. A late reply of an earlier try is flushed before
+        each transmission (the SDK clears the port), so a retry is never answered by it."""
+        end = time.monotonic() + self._patience
+        attempt = 0
+        while True:
+            attempt += 1
+            yield attempt
+            if attempt >= tries and time.monotonic() >= end:
+                return
+
+    @contextmanager
+    def _setting_up(self):
+        """Start-up (servo check, configuration, torque on) is not real time: its
+        transactions retry for `setup_patience_s` before a servo counts as not answering,
+        so a host too busy to read a reply within its timeout is not taken for a broken bus
+        (the cycle keeps `retries` and the error budget)."""
+        old, self._patience = self._patience, self.setup_patience_s
+        try:
+            yield
+        finally:
+            self._patience = old
 
     def read_register(self, dxl_id: int, name: Reg) -> int:
         reg = self.reg(name)
@@ -369,7 +399,8 @@ class DynamixelBus(AbstractContextManager):
         The first try is a FAST_SYNC_READ where the servos answer it; retries are plain
         SYNC_READs of the servos still missing."""
         todo, got, alerts, detail = list(ids), {}, set(), {}
-        for attempt in range(1, self.retries + 1):
+        attempt = 0
+        for attempt in self._attempts(self.retries):
             read = self._fast_sync_read_raw if attempt == 1 and self.fast_read else self._sync_read_raw
             replies = read(address, length, todo, before if attempt == 1 else None)
             failed = []
@@ -391,7 +422,7 @@ class DynamixelBus(AbstractContextManager):
                 return got, alerts
             todo = failed
         names = ", ".join(self._label(i) for i in todo)
-        raise CommunicationError(what, names, regname, self.retries, detail[todo[0]])
+        raise CommunicationError(what, names, regname, attempt, detail[todo[0]])
 
     def _read_all(self, name: Reg, ids: Sequence[int] | None = None) -> dict[int, int]:
         reg = self.reg(name)
@@ -424,6 +455,10 @@ class DynamixelBus(AbstractContextManager):
 
     def check_models(self) -> dict[int, int]:
         """Ping every servo of the table; error listing the missing or wrong ones."""
+        with self._setting_up():
+            return self._check_models()
+
+    def _check_models(self) -> dict[int, int]:
         missing, wrong, found = [], [], {}
         for r in self.table:
             try:
@@ -444,6 +479,10 @@ class DynamixelBus(AbstractContextManager):
     def configure(self, takeover: bool = False) -> None:
         """Position mode, return delay, Min/Max Position Limit from the joint limits, bus
         watchdog and profile. Refuses when a servo already has torque on, unless `takeover`."""
+        with self._setting_up():
+            self._configure(takeover)
+
+    def _configure(self, takeover: bool) -> None:
         torque = self._read_all(Reg.TORQUE_ENABLE)
         live = [self._label(i) for i, v in torque.items() if v]
         if live and not takeover:
@@ -486,6 +525,10 @@ class DynamixelBus(AbstractContextManager):
     # -- torque -------------------------------------------------------------------------------
     def torque_on(self) -> BusState:
         """Hold the present pose (goal = present), then torque on, servo by servo."""
+        with self._setting_up():
+            return self._torque_on()
+
+    def _torque_on(self) -> BusState:
         self._check_running()
         state = self.read_state()
         ticks = self.conv.to_ticks(state.position)

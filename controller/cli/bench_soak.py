@@ -6,8 +6,9 @@ chain backed by MuJoCo), with hostile datagrams throughout, bus reply faults on 
 schedule, and each session ending by its time limit, an e-stop packet, a killed model
 worker or a servo hardware error. Prints the totals that must all be 0: crashes (or a
 session ending other than scheduled), silent thread deaths, goals outside limits,
-rate-limit breaches at the wire, lost recording frames, torque left on. See
-controller/soak.py.
+rate-limit breaches at the wire, lost recording frames, torque left on; and sessions
+started / not started (each with its reason) and commands per started session. Exit 0
+when every total is 0 and at least half the sessions started. See controller/soak.py.
 """
 
 from __future__ import annotations
@@ -33,7 +34,8 @@ def run(args) -> int:
     from controller.soak import soak
 
     def progress(k, entry, totals):
-        print(f"soak: session {k}: {entry['ending']} -> {entry.get('stopped_by')} "
+        ended = entry.get("stopped_by") or f"did not start: {entry.get('start_failure') or entry.get('crash')}"
+        print(f"soak: session {k}: {entry['ending']} -> {ended} "
               f"({entry.get('seconds')} s, {entry.get('commands')} commands); totals {totals}",
               file=sys.stderr, flush=True)
 
@@ -43,4 +45,4 @@ def run(args) -> int:
     if args.out:
         with open(args.out, "w") as f:
             f.write(text + "\n")
-    return 0 if report["all_zero"] else 1
+    return 0 if report["passed"] else 1
