@@ -152,6 +152,9 @@ def test_start_up_waits_out_a_host_too_busy_to_read_replies_in_time(patience, st
         chain.faults.drop(4, 5)
         bus.torque_on()
         assert torque(chain) == [True] * 4
+        chain.faults.drop(3, 5)
+        bus.torque_off()  # each servo's confirmation as patient
+        assert torque(chain) == [False] * 4
         chain.faults.set_offline(1)
         t = time.monotonic()
         with pytest.raises(BusConfigError, match="not answering"):

@@ -548,11 +548,13 @@ class DynamixelBus(AbstractContextManager):
         return state
 
     def torque_off(self) -> None:
-        """Torque off everywhere: broadcast, then each servo confirms (errors raised)."""
+        """Torque off everywhere: broadcast, then each servo confirms (errors raised; each
+        confirmation retried for the set-up patience, the broadcast having gone first)."""
         self._broadcast_torque_off()
         self.torque_is_on = False
-        for i in self.ids:
-            self.write_register(i, Reg.TORQUE_ENABLE, 0)
+        with self._setting_up():
+            for i in self.ids:
+                self.write_register(i, Reg.TORQUE_ENABLE, 0)
 
     def _broadcast_torque_off(self) -> None:
         reg = self.reg(Reg.TORQUE_ENABLE)
