@@ -18,12 +18,13 @@ from marrs.skeleton import Skeleton
 from retarget.frames import positions_to_mujoco
 from sim.people import ACTOR_RGBA, REACTOR_RGBA, render_people, view_angles
 from sim.render import tile, write_video
+from sim.scene import place_actor
 
 
 def _pair(clip: Clip, actor_skeleton: Skeleton | None, reactor_skeleton: Skeleton | None):
-    """Joint positions (T, 55, 3) of both persons in MuJoCo's z-up world."""
-    return (positions_to_mujoco(forward_kinematics(clip.actor, actor_skeleton).positions),
-            positions_to_mujoco(forward_kinematics(clip.reactor, reactor_skeleton).positions))
+    """Joint positions (T, 55, 3) of both persons in MuJoCo's z-up world (placed a chunk of
+    frames at a time: a long clip's kinematics would otherwise take GBs)."""
+    return place_actor(clip.actor, 1.0, actor_skeleton), place_actor(clip.reactor, 1.0, reactor_skeleton)
 
 
 def render_clips(clips: list[tuple[Clip, Skeleton | None, Skeleton | None]], out: Path, view: str = "side",
