@@ -37,6 +37,7 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
     import torch
 
+    from controller.model_stage import lag_frames
     from marrs.data.clips import ClipSkeletons, load_motion
     from marrs.data.regennet import Clip, write_clips
     from marrs.model import checkpoint
@@ -45,8 +46,6 @@ def run(args: argparse.Namespace) -> int:
 
     key, actor, _ = load_motion(args.actor, args.key, args.index)
     model, _ = checkpoint.load(args.model, device=args.device)
-    from controller.model_stage import lag_frames
-
     if len(actor) <= lag_frames(model):
         print(f"generate: {args.actor}: {len(actor)} frame(s), fewer than the model's lookahead "
               f"({lag_frames(model) + 1} frames, one token): the reactor is completed by repeating the "
