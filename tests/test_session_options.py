@@ -59,7 +59,7 @@ def test_reactor_run_maps_every_flag_onto_its_group():
     assert (s.caps.max_velocity, s.caps.max_acceleration, s.watchdog.timeout, s.keyboard) == (3.0, 30.0, 0.15, True)
     assert o.outputs == so.OutputOptions(record="r.jsonl", video=so.VideoOptions("v.mp4"), rrd="s.rrd", view="8080",
                                       view_linger=2.0)
-    assert o.run == so.RunOptions(virtual_time=False, max_seconds=12.0, rt_priority=20)
+    assert o.run == so.RunOptions(virtual_time=False, max_seconds=12.0, rt_priority=20, progress=True)
     assert o.ros2.domain == 5
 
 
