@@ -25,6 +25,7 @@ from controller.estop import EStop
 from controller.loop import LoopConfig, ReactionLoop, wall_clock_stamp
 from controller.model_process import ModelProcess
 from controller.model_stage import InProcessModel, ModelInfo, given_model, load_model
+from controller.progress import RunProgress
 from controller.realtime import realtime
 from controller.retarget_stage import ActorPlacer, RetargetStage, rest_frame
 from controller.safety import SafetyFilter
@@ -213,6 +214,10 @@ def _run_loop(o: SessionOptions, hooks: _Hooks, clock, robot, reactor, info, est
                 "model": info.path, "model_trained": info.trained, "sinks": list(o.sinks.names),
                 "root_scale": retarget.root_scale, "started": wall_clock_stamp(),
                 "virtual_time": o.run.virtual_time})
+        progress = None
+        if o.run.progress:
+            progress = RunProgress(len(source.actor) if isinstance(source, FileSource) and not src.loop else None)
+            observers = [*observers, progress]
         loop = ReactionLoop(source, reactor, retarget, sinks,
                             SafetyFilter(robot.joint_limits, 1.0 / 30.0, o.safety.caps),
                             Watchdog(rest.q, o.safety.watchdog), clock, rest, estop=estop,
@@ -223,6 +228,8 @@ def _run_loop(o: SessionOptions, hooks: _Hooks, clock, robot, reactor, info, est
         try:
             report = loop.run()
         finally:
+            if progress is not None:
+                progress.close()
             if recorder is not None:
                 recorder.close({"stopped_by": loop.stopped_by, "exit_status": exit_status(loop.stopped_by),
                                 "commands": loop.commands})
