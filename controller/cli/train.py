@@ -40,6 +40,14 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--pos-weight", type=float, default=None,
                    help="VAE stage: weight of the joint-position loss (default: the size's, 0.05; "
                         "0 turns it off)")
+    p.add_argument("--sessions", action="append", default=[], metavar="FILE",
+                   help="also train on the windows of these long recordings (repeatable; e.g. "
+                        "build/synth/sessions.train.h5 from `reactor dataset synth --sessions N`): "
+                        "each contributes windows in proportion to its length, normalised with the "
+                        "clips' statistics")
+    p.add_argument("--session-share", type=float, default=None, metavar="F",
+                   help="with --sessions: the fraction of each epoch's windows that come from the "
+                        "sessions, 0 < F < 1 (default: as many as fit end to end, length // window)")
     p.add_argument("--resume", action="store_true", help="continue from OUT/<stage>/last exactly")
 
 
@@ -56,6 +64,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         _common(s)
         s.add_argument("--steps", type=int, default=steps, help=f"steps (default: {steps})")
         s.add_argument("--batch", type=int, default=batch, help=f"batch per process (default: {batch})")
+        if name == "generator":
+            s.add_argument("--vae", default=None, metavar="CKPT",
+                           help="the UD-VAE to train on: a VAE checkpoint folder, or shipped weights "
+                                "(e.g. marrs/weights/nano: their UD-VAE is kept) (default: OUT/vae/best)")
         s.set_defaults(func=run)
     a = st.add_parser("all", help="both stages, one after the other")
     _common(a)
@@ -86,13 +98,17 @@ def _config(args: argparse.Namespace, steps: int, batch: int):
     from marrs.train.config import TrainConfig
 
     model_config(args.size)  # unknown sizes fail here, listing the known ones
+    if args.session_share is not None and not args.sessions:
+        raise SystemExit("reactor train: --session-share needs --sessions FILE")
     return TrainConfig(data=args.data, out=args.out, size=args.size, steps=steps, batch=batch,
                        lr=args.lr, warmup=args.warmup, ema=args.ema, seed=args.seed,
                        threads=args.threads, workers=args.workers, device=args.device,
                        log_every=args.log_every, val_every=args.val_every,
                        ckpt_every=args.ckpt_every, aum=args.aum,
                        causal=False if args.offline else None, head=args.head, fuse=args.fuse,
-                       condition=args.condition, units=args.units, pos_weight=args.pos_weight)
+                       condition=args.condition, units=args.units, pos_weight=args.pos_weight,
+                       sessions=tuple(args.sessions), session_share=args.session_share,
+                       vae=getattr(args, "vae", None))
 
 
 def run(args: argparse.Namespace) -> int:

@@ -37,6 +37,9 @@ class TrainConfig:
     condition: str | None = None  # generator: "past" = anticipation (actor tokens < t)
     units: str | None = None  # ablation: "whole" = no unit division (VAE and generator)
     pos_weight: float | None = None  # VAE: override the joint-position loss weight (0 = off)
+    sessions: tuple[str, ...] = ()  # long recordings (sessions) trained on beside the clips
+    session_share: float | None = None  # their share of an epoch's windows; None = natural count
+    vae: str | None = None  # generator: the UD-VAE checkpoint (default: OUT/vae/best, else last)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)

@@ -23,7 +23,7 @@ from marrs.data.labels import test_path
 from marrs.data.stats import STATS_NAME, FeatureStats
 from marrs.hardware import describe
 from marrs.model import checkpoint
-from marrs.model.data import StepBatches, WindowDataset
+from marrs.model.data import StepBatches, StreamWindows, WindowDataset, training_windows
 from marrs.model.model import MARRS
 from marrs.train.config import TrainConfig
 from marrs.train.dist import DistEnv
@@ -37,11 +37,21 @@ def load_stats(data: str | Path) -> FeatureStats:
     return FeatureStats.load(Path(data).with_name(STATS_NAME))
 
 
-def datasets(cfg: TrainConfig, stats: FeatureStats, window: int) -> tuple[WindowDataset, WindowDataset]:
-    train = WindowDataset(cfg.data, stats, window, seed=cfg.seed)
+def datasets(cfg: TrainConfig, stats: FeatureStats, window: int
+             ) -> tuple[torch.utils.data.Dataset, WindowDataset]:
+    """The training windows (clips, plus sessions when given) and the validation windows
+    (the test clips from frame 0: comparable with runs trained on clips alone)."""
+    train = training_windows(cfg.data, list(cfg.sessions), stats, window, seed=cfg.seed,
+                             share=cfg.session_share)
     tp = test_path(cfg.data)
     val = WindowDataset(tp if tp.exists() else cfg.data, stats, window, random_crop=False)
     return train, val
+
+
+def window_counts(ds: torch.utils.data.Dataset) -> dict[str, int]:
+    """Training windows per epoch by kind (clips, sessions)."""
+    parts = getattr(ds, "parts", [ds])
+    return {("sessions" if isinstance(p, StreamWindows) else "clips"): len(p) for p in parts}
 
 
 def step_seed(seed: int, rank: int, step: int) -> int:
@@ -56,9 +66,12 @@ def small_manifest(m: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def data_meta(data: str | Path) -> dict[str, Any]:
+def data_meta(data: str | Path, sessions: tuple[str, ...] = (), share: float | None = None
+              ) -> dict[str, Any]:
     manifest = Path(data).with_name("manifest.json")
     out: dict[str, Any] = {"train_file": str(data)}
+    if sessions:
+        out["session_files"], out["session_share"] = list(sessions), share
     if manifest.exists():
         try:
             m = json.loads(manifest.read_text())
@@ -103,7 +116,8 @@ def train_stage(cfg: TrainConfig, env: DistEnv, model: MARRS, stage: str, module
     loader = torch.utils.data.DataLoader(train_set, batch_sampler=sampler, num_workers=cfg.workers,
                                          pin_memory=env.device.type == "cuda")
     log = RunLog(out / "log.jsonl", cfg.steps, step, f"train {stage}", env.main)
-    log.write(event="start", stage=stage, step=step, config=cfg.to_dict(), world=env.world)
+    log.write(event="start", stage=stage, step=step, config=cfg.to_dict(), world=env.world,
+              windows_per_epoch=window_counts(train_set))
     gen = torch.Generator(device=env.device)
     t0 = time.time()
     summary: dict[str, Any] = {}
@@ -118,7 +132,7 @@ def train_stage(cfg: TrainConfig, env: DistEnv, model: MARRS, stage: str, module
         sd.update({prefix + k: v for k, v in ema.state_dict().items()})
         m = {**(meta or {}), "stage": stage, "step": step, "val_loss": val, "train_loss": last_loss,
              "wall_s": round(wall(), 1), "hardware": hardware(env), "train": cfg.to_dict(),
-             "data": data_meta(cfg.data)}
+             "data": data_meta(cfg.data, cfg.sessions, cfg.session_share)}
         ts = {"step": step, "module": module.state_dict(), "optim": opt.state_dict(),
               "ema": ema.state_dict(), "best": best, "wall_s": wall()}
         checkpoint.save(out / kind, model, m, state_dict=sd, train_state=ts if kind == "last" else None)

@@ -29,7 +29,7 @@ loaded as float32.
 
 ## Data
 - Training file: `{train_file}` (the bundled synthetic interactions, `reactor dataset synth`;
-  manifest: {manifest}).
+  manifest: {manifest}).{sessions_line}
 - Windows of {window} frames at {fps} fps; translation relative to the actor's root at the
   window's first frame; features normalised with the file's `feature_stats.npz`.
 
@@ -39,7 +39,7 @@ loaded as float32.
 | UD-VAE | {vae_step} | {vae_batch} | {vae_lr} | {vae_wall} | {vae_train} | {vae_val} |
 | generator | {gen_step} | {gen_batch} | {gen_lr} | {gen_wall} | {gen_train} | {gen_val} |
 
-Hardware: {hardware}. Seed {seed}. AdamW (beta 0.5 / 0.99), linear warm-up, EMA {ema}.
+{vae_note}Hardware: {hardware}. Seed {seed}. AdamW (beta 0.5 / 0.99), linear warm-up, EMA {ema}.
 
 Reconstruction error of the UD-VAE on the test split (joint positions through forward
 kinematics, both persons, mean over joints and frames): body joints {rec_body} mm,
@@ -82,7 +82,25 @@ reactions of the same kind.
 
 
 def _fmt(v: Any, nd: int = 4) -> str:
-    return f"{v:.{nd}f}" if isinstance(v, float) else str(v)
+    return f"{v:.{nd}f}" if isinstance(v, float) else "—" if v is None else str(v)
+
+
+def _sessions_line(data: dict[str, Any]) -> str:
+    files = data.get("session_files")
+    if not files:
+        return ""
+    share = data.get("session_share")
+    part = f"{share:.0%} of each epoch's windows" if share else "windows end to end, in proportion to their length"
+    return ("\n- Sessions trained on beside the clips (`--sessions`): "
+            + ", ".join(f"`{f}`" for f in files) + f" ({part}).")
+
+
+def _plain(v: Any) -> str:
+    return "—" if v is None else str(v)
+
+
+def _minutes(seconds: float | None) -> str:
+    return "—" if seconds is None else f"{seconds / 60:.1f} min"
 
 
 def _checks_table(res: dict[str, Any]) -> str:
@@ -104,7 +122,10 @@ def ship(run: str | Path, out: str | Path, command: str = "", per_class: int = 5
     model, gmeta = checkpoint.load(best)
     if model.cfg.name in SIZES:  # inference defaults are the code's, not the run's
         model.cfg = model.cfg.replace(sampling=dict(SIZES[model.cfg.name]().sampling.__dict__))
-    _, vmeta = checkpoint.read_config(run / "vae" / "best")
+    if (run / "vae" / "best").exists():
+        _, vmeta = checkpoint.read_config(run / "vae" / "best")
+    else:  # trained with --vae: the record the generator's checkpoint keeps of its VAE
+        vmeta = gmeta.get("vae") or {}
     for meta in (gmeta, vmeta):  # runs before small_manifest kept the per-clip table
         if isinstance(meta.get("data", {}).get("manifest"), dict):
             meta["data"]["manifest"] = small_manifest(meta["data"]["manifest"])
@@ -121,11 +142,11 @@ def ship(run: str | Path, out: str | Path, command: str = "", per_class: int = 5
         train_file=gmeta.get("data", {}).get("train_file"),
         manifest=json.dumps(gmeta.get("data", {}).get("manifest", {})),
         window=c.window, fps=c.fps,
-        vae_step=vmeta.get("step"), vae_batch=vt.get("batch"), vae_lr=vt.get("lr"),
-        vae_wall=f"{vmeta.get('wall_s', 0) / 60:.1f} min", vae_train=_fmt(vmeta.get("train_loss")),
+        vae_step=_plain(vmeta.get("step")), vae_batch=_plain(vt.get("batch")), vae_lr=_plain(vt.get("lr")),
+        vae_wall=_minutes(vmeta.get("wall_s")), vae_train=_fmt(vmeta.get("train_loss")),
         vae_val=_fmt(vmeta.get("val_loss")),
         gen_step=gmeta.get("step"), gen_batch=gt.get("batch"), gen_lr=gt.get("lr"),
-        gen_wall=f"{gmeta.get('wall_s', 0) / 60:.1f} min", gen_train=_fmt(gmeta.get("train_loss")),
+        gen_wall=_minutes(gmeta.get("wall_s")), gen_train=_fmt(gmeta.get("train_loss")),
         gen_val=_fmt(gmeta.get("val_loss")),
         hardware=f"{hw.get('cpu')} ({hw.get('cpus_usable', hw.get('cpus'))} CPUs, shared), "
                  f"{hw.get('threads')} torch threads, {hw.get('device')}, torch {hw.get('torch')}",
@@ -134,7 +155,11 @@ def ship(run: str | Path, out: str | Path, command: str = "", per_class: int = 5
         temperature=s.temperature, iterations=s.iterations, blend="on" if s.blend else "off",
         latency_ms=1000.0 * c.frames_per_token / c.fps, run=run,
         command=command or f"reactor train all --out {run} --size {c.name}",
-        per_class=per_class, checks="{checks_table}")
+        per_class=per_class, checks="{checks_table}",
+        sessions_line=_sessions_line(gmeta.get("data", {})),
+        vae_note=(f"The UD-VAE was taken from `{vmeta['taken_from']}` (`reactor train generator --vae`); "
+                  f"its row is the record that checkpoint kept of its training.\n\n"
+                  if vmeta.get("taken_from") else ""))
     train_file = Path(gmeta.get("data", {}).get("train_file", ""))
     test = test_path(train_file) if "train" in train_file.name else None
     res = class_checks(model, test, per_class) if test is not None and test.exists() else {}
