@@ -227,3 +227,31 @@ def test_cli_refuses_a_share_without_sessions(data, tmp_path):
     r = subprocess.run([sys.executable, "-m", "controller.cli", "train", "generator", "--data", str(data),
                         "--out", str(tmp_path), "--session-share", "0.3"], capture_output=True, text=True)
     assert r.returncode != 0 and "--session-share needs --sessions" in r.stderr
+
+
+def test_fine_tuning_starts_from_the_given_generator(data, vae_run, tmp_path):
+    base = tmp_path / "base"
+    shutil.copytree(vae_run / "vae", base / "vae")
+    train_generator(cfg(data, base, steps=6))
+    start, _ = checkpoint.load(base / "generator" / "best")
+    sess = (str(data.with_name("sessions.train.h5")),)
+    c = cfg(data, tmp_path / "ft", steps=2, val_every=2, ckpt_every=2, sessions=sess, session_share=0.5,
+            init=str(base / "generator" / "best"), lr=1e-9, warmup=1, ema=0.0)
+    train_generator(c)
+    ft, meta = checkpoint.load(tmp_path / "ft" / "generator" / "best")
+    a, b = start.generator.state_dict(), ft.generator.state_dict()
+    assert all(torch.allclose(a[k], b[k], atol=1e-5) for k in a)  # lr ~0: still the start's weights
+    for u in ft.units:  # and its token scale, not one measured anew on the mixture
+        assert torch.equal(getattr(ft, f"latent_std_{u}"), getattr(start, f"latent_std_{u}"))
+    assert meta["init"]["checkpoint"] == str(base / "generator" / "best") and meta["init"]["step"] == 6
+    ship(tmp_path / "ft", tmp_path / "shipped")
+    card = (tmp_path / "shipped" / "MODEL_CARD.md").read_text()
+    assert f"fine-tuned (`reactor train generator --init`) from `{base / 'generator' / 'best'}` (6 steps" in card
+    assert "| generator | 2 | 4 |" in card
+    with pytest.raises(CheckpointError, match="a VAE checkpoint; --init takes a trained generator"):
+        train_generator(c.replace(out=str(tmp_path / "x"), init=str(vae_run / "vae" / "best"),
+                                  vae=str(vae_run / "vae" / "best")))
+    other = tmp_path / "other"
+    train_vae(cfg(data, other, steps=3, seed=1))
+    with pytest.raises(CheckpointError, match="trained on another UD-VAE than --vae's"):
+        train_generator(c.replace(out=str(tmp_path / "y"), vae=str(other / "vae" / "best")))

@@ -67,7 +67,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         if name == "generator":
             s.add_argument("--vae", default=None, metavar="CKPT",
                            help="the UD-VAE to train on: a VAE checkpoint folder, or shipped weights "
-                                "(e.g. marrs/weights/nano: their UD-VAE is kept) (default: OUT/vae/best)")
+                                "(e.g. marrs/weights/nano: their UD-VAE is kept) (default: OUT/vae/best, "
+                                "or --init's)")
+            s.add_argument("--init", default=None, metavar="CKPT",
+                           help="fine-tune: start from this trained generator (weights and latent "
+                                "statistics; e.g. marrs/weights/nano) instead of a fresh one; its UD-VAE "
+                                "is used unless --vae gives the same one")
         s.set_defaults(func=run)
     a = st.add_parser("all", help="both stages, one after the other")
     _common(a)
@@ -108,7 +113,7 @@ def _config(args: argparse.Namespace, steps: int, batch: int):
                        causal=False if args.offline else None, head=args.head, fuse=args.fuse,
                        condition=args.condition, units=args.units, pos_weight=args.pos_weight,
                        sessions=tuple(args.sessions), session_share=args.session_share,
-                       vae=getattr(args, "vae", None))
+                       vae=getattr(args, "vae", None), init=getattr(args, "init", None))
 
 
 def run(args: argparse.Namespace) -> int:

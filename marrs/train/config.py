@@ -40,6 +40,7 @@ class TrainConfig:
     sessions: tuple[str, ...] = ()  # long recordings (sessions) trained on beside the clips
     session_share: float | None = None  # their share of an epoch's windows; None = natural count
     vae: str | None = None  # generator: the UD-VAE checkpoint (default: OUT/vae/best, else last)
+    init: str | None = None  # generator: start from this checkpoint's generator (fine-tuning)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)

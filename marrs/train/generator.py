@@ -113,6 +113,30 @@ def vae_record(path: Path, meta: dict[str, Any]) -> dict[str, Any]:
             "wall_s": meta.get("wall_s"), "train": {k: t.get(k) for k in ("batch", "lr", "data")}}
 
 
+def start_from(model: MARRS, path: Path, device: torch.device) -> dict[str, Any]:
+    """Fine-tuning: the generator weights and the latent statistics (its token scale) of the
+    generator checkpoint at `path`, whose UD-VAE must be the model's; returns its record."""
+    if not (path / checkpoint.CONFIG).exists() and not path.with_name(path.name + ".old").exists():
+        raise CheckpointError(f"{path}: no checkpoint here (--init takes a generator checkpoint such "
+                              f"as runs/NAME/generator/best or marrs/weights/nano)")
+    init, meta = checkpoint.load(path, device=device)
+    if meta.get("stage") == "vae":
+        raise CheckpointError(f"{path}: a VAE checkpoint; --init takes a trained generator")
+    diff = checkpoint.config_diff(init.cfg.generator.__dict__, model.cfg.generator.__dict__)
+    if diff:
+        raise CheckpointError(f"{path}: generator config differs from this run's: " + "; ".join(diff))
+    have, theirs = model.vae.state_dict(), init.vae.state_dict()
+    if any(not torch.equal(have[k], theirs[k].to(have[k].dtype)) for k in have):
+        raise CheckpointError(f"{path}: its generator was trained on another UD-VAE than --vae's; "
+                              f"leave --vae out to take its own")
+    model.generator.load_state_dict(init.generator.state_dict())
+    model.set_latent_stats({u: getattr(init, f"latent_mean_{u}") for u in model.units},
+                           {u: getattr(init, f"latent_std_{u}") for u in model.units})
+    t = meta.get("train") or {}
+    return {"checkpoint": str(path), "step": meta.get("step"), "wall_s": meta.get("wall_s"),
+            "val_loss": meta.get("val_loss"), "train": {k: t.get(k) for k in ("steps", "lr", "data")}}
+
+
 def make_generator_loss(model: MARRS):
     def loss(gen_module, batch, g):
         with torch.no_grad():
@@ -128,7 +152,7 @@ def train_generator(cfg: TrainConfig, resume: bool = False, env: DistEnv | None 
     env = env or setup(cfg.device)
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
-    vae_path = vae_checkpoint(cfg)
+    vae_path = vae_checkpoint(cfg) if cfg.vae or not cfg.init else Path(cfg.init)
     trained, vae_meta = checkpoint.load(vae_path, device=env.device)
     model = build_model(cfg, vae_losses=trained.cfg.vae)
     vae_part = checkpoint.config_diff(trained.cfg.vae.__dict__, model.cfg.vae.__dict__)
@@ -140,8 +164,11 @@ def train_generator(cfg: TrainConfig, resume: bool = False, env: DistEnv | None 
     model.set_feature_stats(load_stats(cfg.data))  # the file's exact ones (shipped weights round them)
     model.to(env.device)
     model.vae.eval()
-    model.set_latent_stats(*latent_stats(model, stats_windows(
-        model, cfg.data, model.cfg.window, sessions=cfg.sessions, share=cfg.session_share)))
     meta = {"vae": vae_record(vae_path, vae_meta)}
+    if cfg.init:
+        meta["init"] = start_from(model, Path(cfg.init), env.device)
+    else:
+        model.set_latent_stats(*latent_stats(model, stats_windows(
+            model, cfg.data, model.cfg.window, sessions=cfg.sessions, share=cfg.session_share)))
     return train_stage(cfg, env, model, "generator", model.generator, make_generator_loss(model),
                        resume, meta)

@@ -85,6 +85,15 @@ def _fmt(v: Any, nd: int = 4) -> str:
     return f"{v:.{nd}f}" if isinstance(v, float) else "—" if v is None else str(v)
 
 
+def _init_note(init: dict[str, Any] | None) -> str:
+    if not init:
+        return ""
+    wall = init.get("wall_s")
+    return (f"The generator was fine-tuned (`reactor train generator --init`) from `{init['checkpoint']}` "
+            f"({init.get('step')} steps before" + (f", {wall / 60:.1f} min" if wall else "")
+            + "); its row is the fine-tuning's.\n\n")
+
+
 def _sessions_line(data: dict[str, Any]) -> str:
     files = data.get("session_files")
     if not files:
@@ -159,7 +168,7 @@ def ship(run: str | Path, out: str | Path, command: str = "", per_class: int = 5
         sessions_line=_sessions_line(gmeta.get("data", {})),
         vae_note=(f"The UD-VAE was taken from `{vmeta['taken_from']}` (`reactor train generator --vae`); "
                   f"its row is the record that checkpoint kept of its training.\n\n"
-                  if vmeta.get("taken_from") else ""))
+                  if vmeta.get("taken_from") else "") + _init_note(gmeta.get("init")))
     train_file = Path(gmeta.get("data", {}).get("train_file", ""))
     test = test_path(train_file) if "train" in train_file.name else None
     res = class_checks(model, test, per_class) if test is not None and test.exists() else {}
