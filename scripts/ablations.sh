@@ -1,21 +1,30 @@
 #!/usr/bin/env bash
-# The ablation rows of docs/results.md: each row retrains stage 2 (the generator) with one
-# budget and seed on the shipped UD-VAE (runs/nano-v3/vae: the VAE inside
-# marrs/weights/nano); "whole" (no unit division) first trains its own whole-body VAE
-# with the shipped VAE's budget. The table in docs/results.md was measured with the VAE
-# shipped before the linear path and the position loss (commit 604e82c, runs/nano-v2). Finished rows are skipped, interrupted ones resumed.
-# Usage: scripts/ablations.sh [ROW ...]        train (default: every row)
-#        scripts/ablations.sh eval [ROW ...]   evaluate trained rows not yet evaluated, and
-#                                              merge every evaluated row into one table
+# The ablation rows of docs/results.md, three training seeds each: every row retrains stage
+# 2 (the generator) with one budget on the shipped UD-VAE (marrs/weights/nano, taken with
+# `reactor train generator --vae`); "whole" (no unit division) first trains its own
+# whole-body VAE with the shipped VAE's budget (1200 steps), per seed. Finished runs are
+# skipped, interrupted ones resumed. Runs: runs/ablation/ROW/sSEED.
+# Usage: scripts/ablations.sh [ROW ...]        train (default: every row, every seed)
+#        scripts/ablations.sh eval [ROW ...]   evaluate trained runs not yet evaluated, merge
+#                                              them into runs/ablation/table.{md,json} (one row
+#                                              per run) and runs/ablation/seeds.{md,json} (one
+#                                              row per ablation: mean over seeds, intervals over
+#                                              seeds and over sampling)
+# Environment: SEEDS (default "0 1 2"), STEPS (generator steps, default 2800: the shipped
+# recipe's), VAE (default marrs/weights/nano), REACTOR, DATA.
 # Evaluation: 1000 samples x 5 repeats per split (2 with APE/AVE and success), seed 0,
-# the same draws for every row (they depend only on seed, split and repeat).
+# the same draws for every run (they depend only on seed, split and repeat).
+# Cost (docs/results.md, "Ablations"): about 38 min per run on one quiet core at 2800 steps
+# (0.69 s per generator step + ~6 min of evaluation), 24 runs: ~16 h of one core.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 R=${REACTOR:-.venv/bin/reactor}
+PY=${PYTHON:-.venv/bin/python}
 DATA=${DATA:-build/synth/xsub.train.h5}
-VAE=${VAE:-runs/nano-v3/vae}
-STEPS=${STEPS:-1000}
-COMMON=(--data "$DATA" --size nano --lr 5e-4 --warmup 200 --seed 0 --threads 1)
+VAE=${VAE:-marrs/weights/nano}
+STEPS=${STEPS:-2800}
+read -r -a SEED_LIST <<< "${SEEDS:-0 1 2}"
+COMMON=(--data "$DATA" --size nano --lr 5e-4 --warmup 200 --threads 1)
 
 declare -A ARGS=(
   [marrs]=""
@@ -35,6 +44,7 @@ ALL=(marrs aum_none aum_body_to_hands aum_hands_to_body offline l2 concat whole)
 PROTOCOL=(--samples 1000 --repeats 5 --kinematic-repeats 2 --seed 0 --threads 1)
 
 if [ "$MODE" = eval ]; then
+  mkdir -p runs/ablation
   ref=runs/ablation/real
   [ -e "$ref.json" ] || $R eval --rows real "${PROTOCOL[@]}" --out "$ref" > "$ref.log" 2>&1
   done_rows=("$ref.json")
@@ -43,17 +53,20 @@ if [ "$MODE" = eval ]; then
     --out "$shipped" > "$shipped.log" 2>&1
   done_rows+=("$shipped.json")
   for row in "${ROWS[@]}"; do
-    out=runs/ablation/$row
-    grep -qs '"wall_s"' "$out/generator.json" || { echo "== $row: not trained yet"; continue; }
-    at=""; [ "$row" = offline ] && at=@offline
-    if [ ! -e "$out/eval.json" ]; then
-      echo "== $row: evaluating ($(date +%T))"
-      $R eval --rows none --model "$row=$out/generator/best$at" "${PROTOCOL[@]}" --out "$out/eval" \
-        > "$out/eval.log" 2>&1
-    fi
-    done_rows+=("$out/eval.json")
+    for seed in "${SEED_LIST[@]}"; do
+      out=runs/ablation/$row/s$seed
+      grep -qs '"wall_s"' "$out/generator.json" || { echo "== $row seed $seed: not trained yet"; continue; }
+      at=""; [ "$row" = offline ] && at=@offline
+      if [ ! -e "$out/eval.json" ]; then
+        echo "== $row seed $seed: evaluating ($(date +%T))"
+        $R eval --rows none --model "$row/s$seed=$out/generator/best$at" "${PROTOCOL[@]}" --out "$out/eval" \
+          > "$out/eval.log" 2>&1
+      fi
+      done_rows+=("$out/eval.json")
+    done
   done
   $R eval merge "${done_rows[@]}" --out runs/ablation/table
+  $PY -m marrs.eval.seeds runs/ablation/table.json --out runs/ablation/seeds
   exit 0
 fi
 
@@ -70,14 +83,17 @@ stage() {
 
 for row in "${ROWS[@]}"; do
   [ -n "${ARGS[$row]+x}" ] || { echo "unknown row $row; rows: ${!ARGS[*]}" >&2; exit 2; }
-  out=runs/ablation/$row
-  mkdir -p "$out"
-  # shellcheck disable=SC2086
-  if [ "$row" = whole ]; then
-    stage vae "$out" --steps 1200 --batch 64 --lr 2e-3 ${ARGS[$row]}
-  elif [ ! -e "$out/vae" ]; then
-    cp -r "$VAE" "$out/vae"
-  fi
-  # shellcheck disable=SC2086
-  stage generator "$out" --steps "$STEPS" --batch 64 ${ARGS[$row]}
+  for seed in "${SEED_LIST[@]}"; do
+    out=runs/ablation/$row/s$seed
+    mkdir -p "$out"
+    # shellcheck disable=SC2086
+    if [ "$row" = whole ]; then
+      stage vae "$out" --seed "$seed" --steps 1200 --batch 64 --lr 2e-3 ${ARGS[$row]}
+      vae=()
+    else
+      vae=(--vae "$VAE")
+    fi
+    # shellcheck disable=SC2086
+    stage generator "$out" --seed "$seed" --steps "$STEPS" --batch 64 "${vae[@]}" ${ARGS[$row]}
+  done
 done
