@@ -125,6 +125,7 @@ class RunOptions:
     virtual_time: bool = False  # --fast: waits skipped (replays only)
     max_seconds: float | None = None  # stop after this much loop time
     rt_priority: int = 0  # SCHED_FIFO priority of the loop's threads (the worker's is one less); 0 = off
+    progress: bool = False  # a bar of the actor frames answered on stderr (controller/progress.py)
 
     def __post_init__(self):
         if not (isinstance(self.rt_priority, int) and 0 <= self.rt_priority <= MAX_PRIORITY):

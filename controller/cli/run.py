@@ -95,7 +95,8 @@ def session_options(args):
                                 WatchdogConfig(timeout=args.watchdog_ms / 1e3), keyboard=args.keyboard),
         outputs=so.OutputOptions(record=args.record, video=so.VideoOptions(args.video), rrd=args.rrd, view=args.view,
                                  view_linger=args.view_linger),
-        run=so.RunOptions(virtual_time=args.fast, max_seconds=args.seconds, rt_priority=args.rt_priority),
+        run=so.RunOptions(virtual_time=args.fast, max_seconds=args.seconds, rt_priority=args.rt_priority,
+                             progress=True),
         ros2=loop_options.ros2_options(args))
 
 
