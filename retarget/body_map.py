@@ -103,6 +103,7 @@ class BodyMap:
     position_actuators: PositionActuators | None = None
     calibration: dict[str, float] = field(default_factory=dict)  # T-pose joint angles [rad]
     joint_order: tuple[str, ...] = ()  # the robot's joint order (default: its actuators')
+    legs: str = "stand"  # the balanced IK's default legs mode (retarget/balance.py)
 
 
 def _human(name: str, where: str) -> str:
@@ -222,9 +223,12 @@ def read_body_map(path: Path) -> BodyMap:
             sites=sites, joint_ranges=ranges, position_actuators=actuators,
             calibration={str(k): float(v) for k, v in raw.get("calibration", {}).items()},
             joint_order=tuple(str(j) for j in raw.get("joint_order", ())),
+            legs=str(raw.get("legs", "stand")),
         )
     except (KeyError, TypeError, ValueError, AttributeError) as e:
         raise RetargetError(f"{where}: malformed body map ({type(e).__name__}: {e})") from None
+    if bmap.legs not in ("follow", "stand"):
+        raise RetargetError(f"{where}: legs {bmap.legs!r} is not follow or stand")
     for j, (lo, hi) in bmap.joint_ranges.items():
         if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
             raise RetargetError(f"{where}: joint_ranges {j!r} [{lo}, {hi}] is not a range")

@@ -15,6 +15,7 @@ import mink
 import mujoco
 import numpy as np
 
+from retarget.balance import BalanceConfig, Balancer
 from retarget.errors import RetargetError
 from retarget.robots import Robot
 
@@ -32,6 +33,10 @@ class IKConfig:
     min_collision_distance: float | None = None  # [m]
     collision_detection_distance: float = 0.05  # [m] pairs closer than this are constrained
     collision_gain: float = 0.85  # fraction of a pair's gap it may close per QP step
+    # Balance (retarget/balance.py): None = free legs, the root wherever the pelvis goes
+    # (pinned simulation); "follow" = balanced whole body; "stand" = fixed stance.
+    legs: str | None = None
+    balance: BalanceConfig = BalanceConfig()
 
 
 HELD_VELOCITY = 1e-6  # [rad/s] velocity limit of a joint the solver must not move
@@ -55,9 +60,23 @@ class IKSolver:
                            orientation_cost=f.rotation_weight, lm_damping=self.config.lm_damping)
             for f in bmap.frames
         ]
-        self.posture = mink.PostureTask(model, cost=bmap.posture_cost)
-        self.posture.set_target(model.qpos0)
-        self.tasks = [*self.frame_tasks, self.posture]
+        self.balancer = (Balancer(robot, self.config.legs, self.config.balance)
+                         if self.config.legs is not None else None)
+        cost = np.full(model.nv, bmap.posture_cost)
+        if self.balancer is not None:
+            # Legs near the standing pose: a position servo holds a straight leg with
+            # little torque, a crouch sags under the robot's weight (docs/retarget.md).
+            legs = [robot.dof_index[robot.joint_index(j)] for j in self.balancer.leg_joints]
+            cost[legs] = max(self.config.balance.leg_posture, bmap.posture_cost)
+        self.posture = mink.PostureTask(model, cost=cost)
+        rest = model.qpos0.copy()
+        if self.balancer is not None:
+            rest[self.balancer.leg_qpos] = robot.q_calibration[self.balancer.leg_qpos]
+        self.posture.set_target(rest)
+        skip = self.balancer.skip_frames() if self.balancer else set()
+        self.tasks = [*(t for i, t in enumerate(self.frame_tasks) if i not in skip),
+                      self.posture]
+        self._base_tasks = list(self.tasks)
         # With collision avoidance the fingers are held where the hand mapping puts them
         # (`hold`), so the solver sees the hand's real shape and cannot dodge a contact by
         # opening a finger that is then overwritten; it has to move the arm.
@@ -67,6 +86,9 @@ class IKSolver:
         min_dist = self.config.min_collision_distance
         self.min_collision_distance = bmap.collision_distance if min_dist is None else min_dist
         held = {f.joint for f in bmap.fingers} if avoid else set()
+        held_first = set(held)  # the stand's first frame solves its stance with the legs
+        if self.balancer is not None and self.balancer.legs == "stand":
+            held |= set(self.balancer.leg_joints)  # the stance's legs do not move
         vmax = {j: (HELD_VELOCITY if j in held else bmap.velocity_limit)
                 for j in robot.joint_names}
         self.limits: list[mink.Limit] = [
@@ -78,10 +100,10 @@ class IKSolver:
         # stay held and, with collision avoidance, no joint moves more than
         # FIRST_STEP per QP: the collision limit is a linearisation and only a small
         # step keeps a limb swinging down from the T-pose out of the body.
-        first_v = {j: HELD_VELOCITY for j in held}
+        first_v = {j: HELD_VELOCITY for j in held_first}
         if avoid:
             first_v |= {j: FIRST_STEP * self.config.first_iterations * 30.0
-                        for j in robot.joint_names if j not in held}
+                        for j in robot.joint_names if j not in held_first}
         self._first_limits = self.limits[:1] + (
             [mink.VelocityLimit(model, first_v)] if first_v else [])
         self._held: tuple[np.ndarray, np.ndarray] | None = None
@@ -96,6 +118,10 @@ class IKSolver:
                 collision_detection_distance=self.config.collision_detection_distance)
             self.limits.append(self.collision_limit)
             self._first_limits.append(self.collision_limit)
+        self.balance_fallbacks = 0  # QPs where the CoM limit had to be relaxed
+        if self.balancer is not None:
+            self.limits.append(self.balancer.com_limit)
+            self._first_limits.append(self.balancer.com_limit)
         self._lo = robot.joint_limits[:, 0]
         self._hi = robot.joint_limits[:, 1]
         # The frame that follows the human pelvis on the root body: its target places the
@@ -109,6 +135,9 @@ class IKSolver:
         """Start again from `q` (nq,) or the model's qpos0."""
         q = self.robot.model.qpos0 if q is None else np.asarray(q, dtype=float)
         self.configuration.update(q.copy())
+        self._pending: tuple[np.ndarray, np.ndarray | None] | None = None
+        if self.balancer is not None:
+            self.balancer.reset()
 
     def hold(self, qpos_index: np.ndarray, values: np.ndarray) -> None:
         """Put these joints (qpos indices) at `values` before the next solve."""
@@ -121,8 +150,16 @@ class IKSolver:
     def set_targets(self, positions: np.ndarray, rotations: np.ndarray | None) -> None:
         """Targets (F, 3) [m] and (F, 3, 3) in MuJoCo's world, in body-map frame order.
 
-        Without rotations a frame keeps its current orientation as target.
+        Without rotations a frame keeps its current orientation as target. With a
+        balancer the feet's and pelvis' targets are rewritten in `solve` first.
         """
+        if self.balancer is not None:
+            self._pending = (np.array(positions, dtype=float),
+                             None if rotations is None else np.array(rotations, dtype=float))
+            return
+        self._assign_targets(positions, rotations)
+
+    def _assign_targets(self, positions: np.ndarray, rotations: np.ndarray | None) -> None:
         t = np.empty((len(self.frame_tasks), 7))  # fresh each frame: the tasks keep views
         t[:, 4:] = positions
         for i, task in enumerate(self.frame_tasks):
@@ -150,6 +187,12 @@ class IKSolver:
             q0[self._held[0]] = self._held[1]
             cfg.update(q0)
             self._held = None
+        if self._pending is not None:
+            pos, rot = self._pending
+            self._pending = None
+            self.tasks = self._base_tasks + self.balancer.update(pos, rot, cfg, first,
+                                                                frame_dt)
+            self._assign_targets(pos, rot)
         if first and self._root_task is not None:
             # Start the root at its target: a subject facing away from the robot's zero
             # heading (a reactor facing the actor) otherwise makes the solver turn the
@@ -160,6 +203,8 @@ class IKSolver:
                 q0[0:3] = t.translation()
                 q0[3:7] = t.rotation().wxyz
                 cfg.update(q0)
+        if first and self.balancer is not None and self.balancer.legs == "stand":
+            self.balancer.place_stance(cfg)
         if first:
             # Converge from the zero pose without the frame-rate velocity limit (see
             # _first_limits: with collision avoidance, in steps of FIRST_STEP).
@@ -175,6 +220,8 @@ class IKSolver:
         idx = self.robot.qpos_index
         q[idx] = np.clip(q[idx], self._lo, self._hi)
         cfg.update()
+        if self.balancer is not None:
+            self.balancer.after_solve(cfg)
         self.solve_seconds = time.perf_counter() - t0
         return cfg.q.copy()
 
@@ -186,9 +233,20 @@ class IKSolver:
             return mink.solve_ik(self.configuration, self.tasks, dt, limits=limits, **kw)
         except mink.NoSolutionFound:
             if self.collision_limit is None or self.collision_limit not in limits:
-                raise
-        self.collision_fallbacks += 1
-        rest = [lim for lim in limits if lim is not self.collision_limit]
+                if self.balancer is None:
+                    raise
+        if self.collision_limit is not None and self.collision_limit in limits:
+            self.collision_fallbacks += 1
+            limits = [lim for lim in limits if lim is not self.collision_limit]
+            try:
+                return mink.solve_ik(self.configuration, self.tasks, dt, limits=limits, **kw)
+            except mink.NoSolutionFound:
+                if self.balancer is None:
+                    raise
+        # The CoM limit cannot be met with the joint and velocity limits this step: its
+        # correction is spread over the next ones.
+        self.balance_fallbacks += 1
+        rest = [lim for lim in limits if lim is not self.balancer.com_limit]
         return mink.solve_ik(self.configuration, self.tasks, dt, limits=rest, **kw)
 
     def frame_errors(self) -> np.ndarray:

@@ -190,7 +190,16 @@ class Retargeter:
             lim = self.ik.collision_limit if self.ik is not None else None
             collisions = ((lim.geom_id_pairs, self.ik.min_collision_distance)
                           if lim is not None else None)
-            return smooth_trajectory(self.robot, traj, self._smoother, collisions)
+            out = smooth_trajectory(self.robot, traj, self._smoother, collisions)
+            balancer = self.ik.balancer if self.ik is not None else None
+            if balancer is not None:
+                # The balanced legs and root stay as the IK planted them: the smoother
+                # knows neither the stance nor the CoM (it would let the feet slide).
+                legs = [self.robot.joint_index(j) for j in balancer.leg_joints]
+                q = out.q.copy()
+                q[:, legs] = traj.q[:, legs]
+                out = out._replace(q=q, root_pos=traj.root_pos, root_quat=traj.root_quat)
+            return out
         self.reset()
         frames = [self.step(x) for x in clip]
         return Trajectory(

@@ -1,5 +1,12 @@
 """Simulation metrics, accumulated tick by tick: joint tracking error, foot sliding,
-self-collisions, limit hits, and (free base) falls."""
+self-collisions, limit hits, and (free base) falls, their time and cause, and the centre
+of mass's margin in the support polygon of the feet on the floor.
+
+Foot slide, two ways: `foot_slide` is the path length of every foot geom while it touches
+the floor (it counts a foot's rocking too); `stance_slide` is, per foot, the horizontal
+distance its body moved from where each stance began (the foot touching the floor
+without a break of more than STANCE_GAP), summed over the stances: a planted foot that
+does not slip scores 0 however it rocks."""
 
 from __future__ import annotations
 
@@ -8,12 +15,15 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from retarget.balance import find_feet, hull, margin
+from retarget.errors import RetargetError
 from sim.physics import Physics
 from sim.scene import Scene
 
 LIMIT_FORCE = 0.01  # [N m] a joint pressing its range end this hard counts as a limit hit
 FALL_HEIGHT = 0.5  # a fall: the root below this fraction of its starting height
 FALL_TILT = np.cos(np.radians(60))  # or the root's up axis tilted more than 60 deg
+STANCE_GAP = 0.1  # [s] a foot off the floor this long ends its stance
 
 
 @dataclass(frozen=True)
@@ -30,6 +40,10 @@ class SimMetrics:
     limit_hit_joints: tuple[str, ...]
     fell: bool
     fall_time: float | None  # [s]
+    fall_reason: str | None = None  # why it counts as a fall
+    stance_slide: float = 0.0  # [m] summed over stances: each one's drift from its start
+    com_margin_min: float | None = None  # [m] CoM to the support polygon's edge (< 0: out)
+    com_margin_p5: float | None = None  # [m]
 
     def as_dict(self) -> dict:
         return dict(self.__dict__)
@@ -56,6 +70,19 @@ class MetricsRecorder:
         self._limit_joints: set[str] = set()
         self._z0 = physics.root_pose()[0][2]
         self.fall_time: float | None = None
+        self.fall_reason: str | None = None
+        try:
+            self._foot = find_feet(scene.robot)
+        except RetargetError:
+            self._foot = ()
+        self._foot_body = [m.body(f.body).id for f in self._foot]  # in the scene's model
+        self._foot_geoms = [
+            [m.geom(g).id for g in scene.robot.body_map.feet
+             if m.geom_bodyid[m.geom(g).id] == b] for b in self._foot_body]
+        self._stance: list[tuple[np.ndarray, float, float] | None] = [None] * len(self._foot)
+        self._stance_slide = 0.0
+        self._margins: list[float] = []
+        self._root_body = m.body(scene.robot.body_map.root).id
 
     def update(self, q_cmd: np.ndarray, dt: float) -> None:
         p = self.physics
@@ -89,10 +116,42 @@ class MetricsRecorder:
                 self._prev_feet[f] = pos
             else:
                 self._prev_feet.pop(f, None)
+        self._feet_update(on_floor, p)
         if self.free and self.fall_time is None:
             z = p.root_pose()[0][2]
-            if z < FALL_HEIGHT * self._z0 or p.root_up()[2] < FALL_TILT:
+            up = p.root_up()[2]
+            if z < FALL_HEIGHT * self._z0:
                 self.fall_time = p.time
+                self.fall_reason = (f"root at {z / self._z0:.2f} of its starting height "
+                                    f"(a fall: under {FALL_HEIGHT})")
+            elif up < FALL_TILT:
+                self.fall_time = p.time
+                self.fall_reason = (f"root tilted {np.degrees(np.arccos(np.clip(up, -1, 1))):.0f}"
+                                    f" deg (a fall: over 60)")
+
+    def _feet_update(self, on_floor: set, p: Physics) -> None:
+        """Stance slide and the CoM's support margin, per foot body."""
+        d = p.data
+        sole = []
+        for i, f in enumerate(self._foot):
+            b = self._foot_body[i]
+            x = d.xpos[b, :2]
+            down = any(g in on_floor for g in self._foot_geoms[i])
+            st = self._stance[i]
+            if down:
+                if st is None:
+                    self._stance[i] = (x.copy(), 0.0, p.time)
+                else:
+                    self._stance[i] = (st[0], max(st[1], float(np.linalg.norm(x - st[0]))),
+                                       p.time)
+                r = d.xmat[b].reshape(3, 3)
+                sole.append((d.xpos[b] + f.sole @ r.T)[:, :2])
+            elif st is not None and p.time - st[2] > STANCE_GAP:
+                self._stance_slide += st[1]
+                self._stance[i] = None
+        if sole:
+            self._margins.append(margin(d.subtree_com[self._root_body, :2],
+                                        hull(np.concatenate(sole))))
 
     def result(self) -> SimMetrics:
         n = max(self._n, 1)
@@ -104,4 +163,8 @@ class MetricsRecorder:
             self_collision_ticks=self._collide, self_collision_pairs=tuple(sorted(self._pairs)),
             limit_hit_ticks=self._limit, limit_hit_joints=tuple(sorted(self._limit_joints)),
             fell=self.fall_time is not None, fall_time=self.fall_time,
+            fall_reason=self.fall_reason,
+            stance_slide=self._stance_slide + sum(st[1] for st in self._stance if st),
+            com_margin_min=float(np.min(self._margins)) if self._margins else None,
+            com_margin_p5=float(np.percentile(self._margins, 5)) if self._margins else None,
         )

@@ -8,7 +8,8 @@ from __future__ import annotations
 import importlib
 
 BENCHES = ["controller.cli.bench_retarget", "controller.cli.bench_model", "controller.cli.bench_loop",
-           "controller.cli.bench_capture", "controller.cli.bench_fuzz", "controller.cli.bench_soak"]
+           "controller.cli.bench_capture", "controller.cli.bench_fuzz", "controller.cli.bench_soak",
+           "controller.cli.bench_balance"]
 
 
 def register(subparsers) -> None:

@@ -39,7 +39,13 @@ def register(subparsers) -> None:
                    help="self-collision avoidance in the IK (default: the robot's, on for "
                         "the humanoid)")
     p.add_argument("--mode", choices=("pinned", "free"), default="pinned",
-                   help="pinned: root follows the retargeted root; free: balance is the robot's")
+                   help="pinned: root follows the retargeted root; free: free root under "
+                        "gravity, balance is the robot's (falls reported)")
+    p.add_argument("--legs", choices=("follow", "stand"),
+                   help="balanced IK (retarget/balance.py): follow = whole body, feet planted, "
+                        "a foot lifts only when the person's does and the CoM is over the "
+                        "other; stand = fixed stance, only the upper body follows (default: "
+                        "the robot's own with --mode free, none with --mode pinned)")
     p.add_argument("--no-video", action="store_true")
     p.add_argument("--width", type=int, default=960)
     p.add_argument("--height", type=int, default=540)
@@ -49,6 +55,8 @@ def register(subparsers) -> None:
 
 def run(args) -> int:
     from marrs.data.clips import ClipSkeletons, load_motion
+    from retarget.balance import ROBOT_LEGS, no_feet_error, resolve_legs
+    from retarget.errors import RetargetError
     from retarget.ik import IKConfig
     from retarget.quality import evaluate
     from retarget.retargeter import ROBOT_FILTER, RetargetConfig, Retargeter
@@ -69,8 +77,15 @@ def run(args) -> int:
     else:
         person, other, skel_p, skel_o = actor, reactor, skel_a, skel_r
     robot = load_robot(args.robot)
+    legs = None
+    if args.method == "ik":
+        legs = resolve_legs(robot, args.legs or (ROBOT_LEGS if args.mode == "free" else None))
+        if args.mode == "free" and legs is None:
+            raise no_feet_error(robot)
+    elif args.legs:
+        raise RetargetError(f"--legs {args.legs} balances the IK; it needs --method ik")
     config = RetargetConfig(method=args.method, fps=args.fps,
-                            ik=IKConfig(collision_avoidance=args.collisions),
+                            ik=IKConfig(collision_avoidance=args.collisions, legs=legs),
                             filter=ROBOT_FILTER if args.causal else None,
                             smoother=None if args.no_filter else ROBOT_FILTER)
     rt = Retargeter(robot, config, skeleton=skel_p)
@@ -88,7 +103,7 @@ def run(args) -> int:
     sim = simulate(scene, traj, actor_pos, SimConfig(mode=args.mode))
     summary = {"clip": name, "robot": robot.name, "frames": len(traj.q),
                "subject_height_m": rt.skeleton.height, "subject_known": skel_p is not None,
-               "smoothing": smoothing,
+               "smoothing": smoothing, "mode": args.mode, "legs": legs,
                "collision_avoidance": rt.ik is not None and rt.ik.collision_limit is not None,
                "npz": str(npz), "csv": str(csv),
                "quality": quality.as_dict(), "sim": sim.metrics.as_dict()}

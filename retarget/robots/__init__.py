@@ -158,7 +158,10 @@ def robot_spec(mjcf_path: Path, bmap: BodyMap, where: str) -> mujoco.MjSpec:
             if gains is None:
                 raise RetargetError(f"{where} position_actuators: no kp for joint {jname!r}")
             kp, kv = gains
-            torque = list(act.ctrlrange) if act.ctrllimited else [0.0, 0.0]
+            # A motor's control range is its torque limit; a file's position servo keeps
+            # its own force range (its ctrlrange is an angle).
+            motor = act.biastype == mujoco.mjtBias.mjBIAS_NONE
+            torque = list(act.ctrlrange) if act.ctrllimited and motor else [0.0, 0.0]
             act.set_to_position(kp=kp, kv=kv)
             if torque[1] > torque[0]:
                 act.forcerange = torque

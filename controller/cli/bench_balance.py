@@ -1,0 +1,57 @@
+"""`reactor bench balance`: balanced retargeting in free-root physics, per robot and legs mode.
+
+For each robot, the reactors of a ReGenNet file (`--per-class` clips of each class, each on
+its subject's skeleton) are streamed through the retargeter as the controller does
+(`Retargeter.step`, causal filter) with `--legs` follow and stand, and played in free-root
+physics: falls (when and why), stance slide per clip (median, p95, max), the CoM's margin
+in the support polygon (min, 5th percentile), feet lifted; against today's unbalanced IK
+(`pinned_ik`, what the pinned simulation gets) on the same clips: keypoint error of hands
+and head and CPU time per frame (thread time of `step`; pinned to one core unless
+`--all-cores`). JSON with "hardware" (CPU, the one thread, load before and after).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+
+from controller.cli.report import print_json
+from controller.cli.robot_option import ROBOT_HELP
+
+
+def register(bench_subparsers) -> None:
+    p = bench_subparsers.add_parser(
+        "balance", help="balanced retargeting in free-root physics: falls, foot slide, CoM margin",
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--data", required=True,
+                   help="ReGenNet HDF5 file whose reactors to use (e.g. the synthetic xsub.test.h5)")
+    p.add_argument("--robot", "--robots", dest="robots", nargs="+",
+                   default=["op3", "g1", "h1", "t1", "humanoid"], help=f"one or more: {ROBOT_HELP}")
+    p.add_argument("--per-class", type=int, default=20,
+                   help="the first N clips of each class (0: every clip)")
+    p.add_argument("--clips", type=int, default=0, help="use only the first N clips (0: all)")
+    p.add_argument("--legs", nargs="+", choices=("follow", "stand"), default=["follow", "stand"])
+    p.add_argument("--all-cores", action="store_true", help="do not pin to one core")
+    p.add_argument("--out", help="also write the JSON here")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from tqdm import tqdm
+
+    from retarget.bench import machine, pick_clips
+    from retarget.robots import load_robot
+    from sim.balance_bench import balance_figures
+
+    if not args.all_cores and hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
+    clips = pick_clips(args.data, args.per_class, args.clips)
+    report = {"data": args.data, "per_class": args.per_class, "one_core": not args.all_cores,
+              "hardware": machine(), "robots": {}}
+    for name in args.robots:
+        robot = load_robot(name)
+        with tqdm(total=len(clips), desc=f"balance {name}", unit="clip") as bar:
+            report["robots"][name] = balance_figures(robot, clips, tuple(args.legs), bar.update)
+    report["hardware"]["load_average_after"] = [round(x, 2) for x in os.getloadavg()]
+    print_json(report, args.out)
+    return 0

@@ -1,0 +1,549 @@
+"""Balance-aware whole-body IK: planted feet and the centre of mass over the support.
+
+`Balancer` sits inside `IKSolver` (retarget/ik.py) when `IKConfig.legs` is "follow" or
+"stand". Per frame it rewrites the targets of the feet and the pelvis and gives the solver
+its extra tasks and one extra limit:
+
+- Feet (`body_map.json` "feet": geoms or bodies; grouped by body, one foot per body) are
+  *planted*: a high-cost frame task holds each stance foot's body flat on the floor (roll
+  and pitch of its standing pose, only its heading free) where it landed, and the body
+  map's own frames on that foot (ankle, toe sites) get the same pose as target, so
+  nothing pulls it off. A planted foot does not slide in the IK.
+- The centre of mass: `ComPolygonLimit`, a hard linear constraint of the QP, keeps the
+  CoM's ground projection inside the support polygon (the convex hull of the planted
+  soles) shrunk by `margin`; where it is outside (the first frame), each QP moves it back
+  by `com_gain` of the distance.
+- `follow`: a foot lifts only when the person's does (its targets rise `lift` above the
+  other foot's, with hysteresis), and only once the CoM is inside the *other* foot's
+  shrunk sole: until then a CoM task draws the CoM over the stance foot and the foot
+  stays down. While it swings it follows the person's foot (never under the floor) and
+  the CoM limit is the stance sole alone; it lands flat where it touches the floor. The
+  pelvis and the legs' targets are moved by the drift between the robot's planted feet
+  and the person's (so the body keeps its pose over its own feet); hands and head keep
+  their world targets (what the reaction is about: the actor's hand, the hug).
+- `stand`: the feet stay where the first frame put them, legs at the robot's standing
+  pose (`q_calibration`), the root above them, held; only the upper body follows, within
+  the CoM limit.
+
+A robot whose body map names no feet gets "no foot frames in <map>; pinned mode only".
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import mink
+import mujoco
+import numpy as np
+
+from retarget.errors import RetargetError
+from retarget.robots import Robot
+
+LEGS = ("follow", "stand")
+
+
+@dataclass(frozen=True)
+class BalanceConfig:
+    margin: float = 0.4  # CoM safety margin, a fraction of the smallest sole half-width
+    com_gain: float = 0.5  # fraction of a CoM violation corrected per QP
+    foot_cost: float = 1000.0  # planted-foot frame task, position [per m^2]
+    foot_rot_cost: float = 300.0  # and orientation [per rad^2]
+    shift_cost: float = 20.0  # CoM task drawing the CoM over the stance foot before a lift
+    shift_speed: float = 0.15  # how fast it draws it [robot heights per second]
+    pelvis_speed: float = 0.3  # the pelvis target leads the pelvis by at most this [h/s]
+    centre_cost: float = 0.0  # CoM task towards the support's centre, always on
+    leg_posture: float = 1.0  # posture cost of the leg joints towards the standing pose
+    lift: float = 0.03  # the person's foot is lifted this high above the other [robot heights]
+    land: float = 0.0015  # a swinging foot this near the floor lands [robot heights]
+    root_cost: float = 200.0  # stand: the held root's task
+    # The pelvis stands this far below its straight-legged height when the person stands
+    # as in their first frame [robot heights]: position servos hold a near-straight leg
+    # with little torque, a crouch sags and falls (docs/retarget.md).
+    knee_room: float = 0.002
+
+
+class Foot(NamedTuple):
+    body: str
+    body_id: int
+    sole: np.ndarray  # (k, 3) sole points in the foot body's frame [m]
+    rest_rot: np.ndarray  # (3, 3) the body's world rotation standing (heading 0)
+    height: float  # the body origin's height above the floor when flat [m]
+    half_width: float  # half the sole's smaller extent [m]
+    frames: tuple[int, ...]  # body-map frames rigidly on this foot
+    offsets: np.ndarray  # (len(frames), 3) their origins in the foot frame
+    rel_rot: np.ndarray  # (len(frames), 3, 3) their rotation in the foot frame
+
+
+def no_feet_error(robot: Robot) -> RetargetError:
+    return RetargetError(f"no foot frames in {robot.map_path}; pinned mode only")
+
+
+ROBOT_LEGS = "robot"  # resolve_legs: the body map's default
+
+
+def resolve_legs(robot: Robot, legs: str | None) -> str | None:
+    """None (unbalanced IK), "follow" or "stand" for `legs` (ROBOT_LEGS: the body map's
+    `legs`, None for a robot whose map names no feet); follow/stand on a robot without
+    feet is the error "no foot frames in <map>; pinned mode only"."""
+    if legs is None:
+        return None
+    if legs == ROBOT_LEGS:
+        return robot.body_map.legs if robot.body_map.feet else None
+    if legs not in LEGS:
+        raise RetargetError(f"unknown legs mode {legs!r}; modes are: {', '.join(LEGS)}")
+    if not robot.body_map.feet:
+        raise no_feet_error(robot)
+    return legs
+
+
+def _standing(robot: Robot) -> mujoco.MjData:
+    """Kinematics at the standing pose (the calibration), root upright at heading 0."""
+    m = robot.model
+    d = mujoco.MjData(m)
+    d.qpos[:] = robot.q_calibration
+    d.qpos[3:7] = (1, 0, 0, 0)
+    mujoco.mj_kinematics(m, d)
+    return d
+
+
+def find_feet(robot: Robot) -> tuple[Foot, ...]:
+    """The robot's feet from its body map's foot geoms, in body-map order."""
+    m = robot.model
+    bmap = robot.body_map
+    bodies: list[int] = []
+    for g in bmap.feet:
+        b = int(m.geom_bodyid[m.geom(g).id])
+        if b not in bodies:
+            bodies.append(b)
+    if not bodies:
+        raise no_feet_error(robot)
+    d = _standing(robot)
+    feet = []
+    corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+    for b in bodies:
+        pts = []
+        for g in bmap.feet:
+            gid = m.geom(g).id
+            if m.geom_bodyid[gid] != b:
+                continue
+            c, h = m.geom_aabb[gid, :3], m.geom_aabb[gid, 3:]
+            local = c + corners * h
+            pts.append(d.geom_xpos[gid] + local @ d.geom_xmat[gid].reshape(3, 3).T)
+        pts = np.concatenate(pts)
+        low = pts[:, 2] < pts[:, 2].min() + 0.003
+        xb, rb = d.xpos[b], d.xmat[b].reshape(3, 3)
+        sole = (pts[low] - xb) @ rb  # into the foot frame
+        ext = pts[low, :2].max(0) - pts[low, :2].min(0)
+        frames, offsets, rel = [], [], []
+        for i, f in enumerate(bmap.frames):
+            fid = (m.body(f.frame).id if f.type == "body" else m.site(f.frame).id)
+            fb = fid if f.type == "body" else int(m.site_bodyid[fid])
+            if fb != b:
+                continue
+            xf = d.xpos[fid] if f.type == "body" else d.site_xpos[fid]
+            rf = (d.xmat[fid] if f.type == "body" else d.site_xmat[fid]).reshape(3, 3)
+            frames.append(i)
+            offsets.append((xf - xb) @ rb)
+            rel.append(rb.T @ rf)
+        if not frames:
+            raise RetargetError(f"{robot.map_path}: foot body {m.body(b).name!r} has no "
+                                "body-map frame on it to follow the person's foot")
+        feet.append(Foot(m.body(b).name, b, sole, rb.copy(), float(xb[2] - pts[:, 2].min()),
+                         float(ext.min() / 2), tuple(frames), np.array(offsets),
+                         np.array(rel)))
+    return tuple(feet)
+
+
+def leg_joints(robot: Robot, feet: tuple[Foot, ...]) -> list[str]:
+    """The hinge joints between the root and the feet (robot joint names)."""
+    m = robot.model
+    root = m.body(robot.body_map.root).id
+    names = set()
+    for f in feet:
+        b = f.body_id
+        while b not in (root, 0):
+            for j in range(m.body_jntadr[b], m.body_jntadr[b] + m.body_jntnum[b]):
+                names.add(m.joint(j).name)
+            b = int(m.body_parentid[b])
+    return [j for j in robot.joint_names if j in names]
+
+
+def _rz(yaw: float) -> np.ndarray:
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _yaw(r: np.ndarray) -> float:
+    return float(np.arctan2(r[1, 0], r[0, 0]))
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> float:
+    return float(a[0] * b[1] - a[1] * b[0])
+
+
+def hull(points: np.ndarray) -> np.ndarray:
+    """Convex hull (k, 2) of 2-D points, counter-clockwise (monotone chain)."""
+    p = np.unique(np.round(np.asarray(points, dtype=float), 9), axis=0)
+    if len(p) < 3:
+        return p
+    p = p[np.lexsort((p[:, 1], p[:, 0]))]
+
+    def half(pts):
+        out: list[np.ndarray] = []
+        for q in pts:
+            while len(out) >= 2 and _cross(out[-1] - out[-2], q - out[-2]) <= 0:
+                out.pop()
+            out.append(q)
+        return out
+
+    lower, upper = half(p), half(p[::-1])
+    return np.array(lower[:-1] + upper[:-1])
+
+
+def halfplanes(poly: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Outward unit normals N (k, 2) and offsets b (k,): inside is N x <= b."""
+    e = np.roll(poly, -1, axis=0) - poly
+    n = np.stack([e[:, 1], -e[:, 0]], axis=1)
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    return n, np.einsum("kj,kj->k", n, poly)
+
+
+def margin(point: np.ndarray, poly: np.ndarray) -> float:
+    """Signed distance [m] of a 2-D point inside a convex polygon (negative: outside)."""
+    if len(poly) < 3:
+        return -float(np.min(np.linalg.norm(poly - point, axis=1))) if len(poly) else -np.inf
+    n, b = halfplanes(poly)
+    return float(np.min(b - n @ point))
+
+
+class ComPolygonLimit(mink.Limit):
+    """The CoM's ground projection inside a convex polygon: N (c + Jc dq)_xy <= b."""
+
+    def __init__(self, model: mujoco.MjModel, body: int, gain: float):
+        self.model, self.body, self.gain = model, body, gain
+        self.N: np.ndarray | None = None
+        self.b: np.ndarray | None = None
+        self._jac = np.zeros((3, model.nv))
+
+    def set_polygon(self, n: np.ndarray | None, b: np.ndarray | None) -> None:
+        self.N, self.b = n, b
+
+    def compute_qp_inequalities(self, configuration, dt):
+        if self.N is None:
+            return mink.Constraint()
+        data = configuration.data
+        mujoco.mj_jacSubtreeCom(self.model, data, self._jac, self.body)
+        c = data.subtree_com[self.body, :2]
+        return mink.Constraint(G=self.N @ self._jac[:2],
+                               h=self.gain * (self.b - self.N @ c))
+
+
+class Balancer:
+    """Stance state and the balance tasks of one IKSolver (see the module doc)."""
+
+    def __init__(self, robot: Robot, legs: str, config: BalanceConfig | None = None):
+        if legs not in LEGS:
+            raise RetargetError(f"unknown legs mode {legs!r}; modes are: {', '.join(LEGS)}")
+        self.robot, self.legs = robot, legs
+        self.config = c = config or BalanceConfig()
+        self.feet = find_feet(robot)
+        if len(self.feet) < 2 and legs == "follow":
+            raise RetargetError(f"{robot.map_path}: follow needs two feet, the map names "
+                                f"{len(self.feet)}")
+        m = robot.model
+        self.root_body = m.body(robot.body_map.root).id
+        self.margin = c.margin * min(f.half_width for f in self.feet)
+        self.leg_joints = leg_joints(robot, self.feet)
+        self.leg_qpos = np.array([robot.qpos_index[robot.joint_index(j)]
+                                  for j in self.leg_joints], dtype=int)
+        self.plant_tasks = [mink.FrameTask(f.body, "body", position_cost=c.foot_cost,
+                                           orientation_cost=c.foot_rot_cost, lm_damping=0.0)
+                            for f in self.feet]
+        self.com_task = mink.ComTask(cost=np.array([c.shift_cost, c.shift_cost, 0.0]))
+        self.com_limit = ComPolygonLimit(m, self.root_body, c.com_gain)
+        frames = robot.body_map.frames
+        self._pelvis = next((i for i, f in enumerate(frames) if f.frame == robot.body_map.root),
+                            None)
+        leg_set = set(self.leg_joints)
+        self._leg_frames = self._frames_below(leg_set)
+        self.root_task = mink.FrameTask(robot.body_map.root, "body", position_cost=c.root_cost,
+                                        orientation_cost=c.root_cost, lm_damping=0.0)
+        self.upright_task = mink.FrameTask(robot.body_map.root, "body",
+                                           position_cost=[0.0, 0.0, 0.1 * c.root_cost],
+                                           orientation_cost=c.root_cost, lm_damping=0.0)
+        d = _standing(robot)
+        self.stand_z = float(d.xpos[self.root_body, 2] - min(
+            d.xpos[f.body_id, 2] - f.height for f in self.feet)) - c.knee_room * robot.height
+        self.reset()
+
+    def _frames_below(self, leg_set: set[str]) -> set[int]:
+        """Body-map frames moved by a leg joint."""
+        m = self.robot.model
+        out = set()
+        for i, f in enumerate(self.robot.body_map.frames):
+            b = m.body(f.frame).id if f.type == "body" else int(m.site_bodyid[m.site(f.frame).id])
+            while b not in (self.root_body, 0):
+                if any(m.joint(j).name in leg_set for j in
+                       range(m.body_jntadr[b], m.body_jntadr[b] + m.body_jntnum[b])):
+                    out.add(i)
+                    break
+                b = int(m.body_parentid[b])
+        return out
+
+    def reset(self) -> None:
+        n = len(self.feet)
+        self.plant: list[tuple[np.ndarray, float] | None] = [None] * n  # (xy, yaw) or swing
+        self.lifted = [False] * n  # the person's foot
+        self.shift: int | None = None  # the foot the CoM is drawn over
+        self.offset = np.zeros(2)
+        self.z_offset = 0.0  # the person's first pelvis height -> the robot's stand_z
+        self._com_target: np.ndarray | None = None  # the shift's moving CoM target (xy)
+        self.stance_q: np.ndarray | None = None  # stand: the held configuration
+        self.lifts = 0  # feet lifted since the reset
+        self._hulls: dict = {}
+        self._planes: dict = {}
+        self.com_margin: float | None = None  # the last solution's CoM margin [m]
+
+    # --- geometry -------------------------------------------------------------------
+    def foot_pose(self, i: int, xy: np.ndarray, yaw: float) -> tuple[np.ndarray, np.ndarray]:
+        f = self.feet[i]
+        return np.array([xy[0], xy[1], f.height]), _rz(yaw) @ f.rest_rot
+
+    def sole_world(self, i: int, xy: np.ndarray, yaw: float) -> np.ndarray:
+        p, r = self.foot_pose(i, xy, yaw)
+        return (p + self.feet[i].sole @ r.T)[:, :2]
+
+    def support(self, feet: list[int] | None = None) -> np.ndarray:
+        """The support polygon (k, 2) of the planted feet (or of `feet`)."""
+        idx = [i for i in range(len(self.feet)) if self.plant[i] is not None] \
+            if feet is None else feet
+        if not idx:
+            return np.zeros((0, 2))
+        key = tuple((i, *self.plant[i][0], self.plant[i][1]) for i in idx)
+        poly = self._hulls.get(key)
+        if poly is None:  # a stance changes a few times a clip: hull it once
+            if len(self._hulls) > 64:
+                self._hulls.clear()
+            poly = self._hulls[key] = hull(np.concatenate(
+                [self.sole_world(i, *self.plant[i]) for i in idx]))
+        return poly
+
+    def _shrunk(self, poly: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        key = poly.tobytes()
+        if key not in self._planes:
+            if len(self._planes) > 64:
+                self._planes.clear()
+            self._planes[key] = self._shrink(poly)
+        return self._planes[key]
+
+    def _shrink(self, poly: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        n, b = halfplanes(poly)
+        centre = poly.mean(axis=0)
+        room = float(np.min(b - n @ centre))
+        return n, b - min(self.margin, 0.8 * room)
+
+    # --- per frame ------------------------------------------------------------------
+    def _human_foot(self, i: int, pos: np.ndarray, rot: np.ndarray | None,
+                    cfg: mink.Configuration) -> tuple[np.ndarray, float, float]:
+        """Where the person's foot i puts the robot's foot body: xy, heading, and how high
+        its frames are above their standing height [m] (the lowest of them)."""
+        f = self.feet[i]
+        k = int(np.argmin(np.linalg.norm(f.offsets, axis=1)))
+        fr = f.frames[k]
+        if rot is not None:
+            r_foot = rot[fr] @ f.rel_rot[k].T
+        else:
+            r_foot = cfg.data.xmat[f.body_id].reshape(3, 3)
+        yaw = _yaw(r_foot @ f.rest_rot.T)
+        r_flat = _rz(yaw) @ f.rest_rot
+        origin = pos[fr] - r_flat @ f.offsets[k]
+        rest_z = f.height + (f.offsets @ f.rest_rot.T)[:, 2]
+        up = float(np.min(pos[list(f.frames), 2] - rest_z))
+        return origin[:2], yaw, up
+
+    def update(self, pos: np.ndarray, rot: np.ndarray | None, cfg: mink.Configuration,
+               first: bool, dt: float = 1 / 30) -> list:
+        """Rewrite `pos`/`rot` (in place) for the feet and pelvis; returns the extra tasks."""
+        c, h = self.config, self.robot.height
+        if first:
+            self.reset()
+        if self.legs == "stand":
+            return self._stand(pos, rot, first)
+        human = [self._human_foot(i, pos, rot, cfg) for i in range(len(self.feet))]
+        if first:
+            for i, (xy, yaw, _) in enumerate(human):
+                self.plant[i] = (xy.copy(), yaw)
+            if self._pelvis is not None:
+                self.z_offset = self.stand_z - pos[self._pelvis, 2]
+        ups = [u for _, _, u in human]
+        for i in range(len(self.feet)):
+            other = min(ups[j] for j in range(len(ups)) if j != i)
+            rel = ups[i] - other
+            self.lifted[i] = rel > (0.5 if self.lifted[i] else 1.0) * c.lift * h
+        com = cfg.data.subtree_com[self.root_body, :2]
+        self.shift = None
+        for i in range(len(self.feet)):
+            others = [j for j in range(len(self.feet)) if j != i]
+            if self.plant[i] is not None and self.lifted[i] and not first:
+                if all(self.plant[j] is not None for j in others):
+                    n, b = self._shrunk(self.support(others))
+                    if np.all(n @ com <= b):
+                        self.plant[i] = None
+                        self.lifts += 1
+                    else:
+                        self.shift = others[0]
+            elif self.plant[i] is None:
+                z = cfg.data.xpos[self.feet[i].body_id, 2] - self.feet[i].height
+                if not self.lifted[i] and z < c.land * h:
+                    r = cfg.data.xmat[self.feet[i].body_id].reshape(3, 3)
+                    xy = cfg.data.xpos[self.feet[i].body_id, :2].copy()
+                    self.plant[i] = (xy, _yaw(r @ self.feet[i].rest_rot.T))
+        planted = [i for i in range(len(self.feet)) if self.plant[i] is not None]
+        if planted:
+            # The drift between the robot's planted feet and the person's, followed at
+            # shift_speed: a foot landing elsewhere than the person's does not make the
+            # pelvis target jump.
+            new = np.mean([self.plant[i][0] - human[i][0] for i in planted], axis=0)
+            if first:
+                self.offset = new
+            else:
+                d = new - self.offset
+                step = c.shift_speed * h * dt
+                self.offset = self.offset + d * min(1.0, step / max(float(np.linalg.norm(d)),
+                                                                    1e-9))
+        tasks = []
+        for i, f in enumerate(self.feet):
+            if self.plant[i] is not None:
+                tasks.append(self._hold_foot(i, *self.plant[i], pos, rot))
+            elif not self.lifted[i]:
+                # Coming down (the person's foot is down): straight down where it is,
+                # flat, so the landing moves neither the CoM nor the stance.
+                # At most pelvis_speed a frame: a foot slammed down pulls the stance.
+                r = cfg.data.xmat[f.body_id].reshape(3, 3)
+                z = max(f.height, cfg.data.xpos[f.body_id, 2] - c.pelvis_speed * h * dt)
+                tasks.append(self._hold_foot(i, cfg.data.xpos[f.body_id, :2].copy(),
+                                             _yaw(r @ f.rest_rot.T), pos, rot, z))
+            else:
+                rest_z = f.height + (f.offsets @ f.rest_rot.T)[:, 2]
+                for k, fr in enumerate(f.frames):
+                    pos[fr, :2] += self.offset
+                    pos[fr, 2] = max(pos[fr, 2], rest_z[k])  # never under the floor
+        rigid = {fr for f in self.feet for fr in f.frames}
+        for fr in self._leg_frames - rigid:
+            pos[fr, :2] += self.offset
+            pos[fr, 2] += self.z_offset
+        if self._pelvis is not None:
+            pos[self._pelvis, :2] += self.offset
+            pos[self._pelvis, 2] = min(pos[self._pelvis, 2] + self.z_offset, self.stand_z)
+            if not first:
+                # At most pelvis_speed ahead of the pelvis: where the CoM limit has held
+                # it back (one foot up), it must not jump to its target once both are
+                # down again.
+                now = cfg.data.xpos[self.root_body]
+                d = pos[self._pelvis] - now
+                step = c.pelvis_speed * h * dt
+                pos[self._pelvis] = now + d * min(1.0, step / max(float(np.linalg.norm(d)),
+                                                                  1e-9))
+        self._set_support()
+        if self.shift is not None:
+            # Over the stance foot, at shift_speed: a CoM thrown across in one frame
+            # would pull the stance foot with it (and topple a real robot).
+            if self._com_target is None:
+                self._com_target = com.copy()
+            goal = self.support([self.shift]).mean(axis=0) - self._com_target
+            step = c.shift_speed * h * dt
+            self._com_target += goal * min(1.0, step / max(float(np.linalg.norm(goal)), 1e-9))
+            xy = self._com_target
+            self.com_task.set_target(np.array([xy[0], xy[1], 0.0]))
+            self.com_task.set_cost(np.array([c.shift_cost, c.shift_cost, 0.0]))
+        else:
+            self._com_target = None
+            self.com_task.set_cost(np.array([c.centre_cost, c.centre_cost, 0.0]))
+        tasks.append(self.com_task)
+        return tasks
+
+    def _hold_foot(self, i: int, xy: np.ndarray, yaw: float, pos, rot,
+                   z: float | None = None) -> mink.FrameTask:
+        """Foot i flat on the floor at (xy, yaw) (its body at height z: default on the
+        floor): its task's target and its frames'."""
+        f = self.feet[i]
+        p, r = self.foot_pose(i, xy, yaw)
+        if z is not None:
+            p[2] = z
+        self.plant_tasks[i].set_target(mink.SE3.from_rotation_and_translation(
+            mink.SO3.from_matrix(r), p))
+        for k, fr in enumerate(f.frames):
+            pos[fr] = p + r @ f.offsets[k]
+            if rot is not None:
+                rot[fr] = r @ f.rel_rot[k]
+        return self.plant_tasks[i]
+
+    def _stand(self, pos, rot, first: bool) -> list:
+        """Held legs and root: only the upper body's targets count. The first frame
+        solves the stance (see place_stance) with the legs free."""
+        if not first:
+            return [self.root_task]
+        pr = rot[self._pelvis] if rot is not None and self._pelvis is not None else None
+        self._stance_at = (pos[self._pelvis, :2].copy() if self._pelvis is not None
+                           else None, _yaw(pr) if pr is not None else 0.0)
+        self.stance_q = None
+        c = self.config
+        self.com_task.set_cost(np.array([c.shift_cost, c.shift_cost, 0.0]))
+        return [self.upright_task, *self.plant_tasks, self.com_task]
+
+    def place_stance(self, cfg: mink.Configuration) -> None:
+        """Stand, first frame: the robot's standing pose (`q_calibration`'s legs) at the
+        person's first pelvis position and heading, feet flat on the floor and planted
+        there; the first frame's solve then bends the legs to bring the CoM over the
+        support's centre, and that configuration is held from the next frame on."""
+        r = self.robot
+        q = cfg.data.qpos.copy()
+        q[self.leg_qpos] = r.q_calibration[self.leg_qpos]
+        xy, yaw = self._stance_at
+        mujoco.mju_mat2Quat(q[3:7], _rz(yaw).reshape(9))
+        if xy is not None:
+            q[0:2] = xy
+        q[2] = self.stand_z + self.config.knee_room * r.height
+        cfg.update(q)
+        for i, f in enumerate(self.feet):
+            rb = cfg.data.xmat[f.body_id].reshape(3, 3)
+            self.plant[i] = (cfg.data.xpos[f.body_id, :2].copy(), _yaw(rb @ f.rest_rot.T))
+            p, rot = self.foot_pose(i, *self.plant[i])
+            self.plant_tasks[i].set_target(mink.SE3.from_rotation_and_translation(
+                mink.SO3.from_matrix(rot), p))
+        up = cfg.get_transform_frame_to_world(r.body_map.root, "body")
+        self.upright_task.set_target(mink.SE3.from_rotation_and_translation(
+            up.rotation(), np.array([*up.translation()[:2], self.stand_z])))
+        self._set_support()
+
+    def _set_support(self) -> None:
+        """The CoM limit on the planted feet's polygon, and the centring task's target."""
+        support = self.support()
+        if len(support) >= 3:
+            self.com_limit.set_polygon(*self._shrunk(support))
+        else:
+            self.com_limit.set_polygon(None, None)
+        xy = support.mean(axis=0) if len(support) else np.zeros(2)
+        self.com_task.set_target(np.array([xy[0], xy[1], 0.0]))
+
+    def after_solve(self, cfg: mink.Configuration) -> None:
+        """Stand: put the legs and root back exactly on the stance; the CoM margin."""
+        if self.legs == "stand" and self.stance_q is None:
+            self.stance_q = cfg.data.qpos.copy()
+            self.root_task.set_target(cfg.get_transform_frame_to_world(
+                self.robot.body_map.root, "body"))
+        elif self.legs == "stand":
+            q = cfg.data.qpos
+            q[:7] = self.stance_q[:7]
+            q[self.leg_qpos] = self.stance_q[self.leg_qpos]
+            cfg.update()
+        support = self.support()
+        self.com_margin = (margin(cfg.data.subtree_com[self.root_body, :2], support)
+                           if len(support) >= 3 else None)
+
+    def skip_frames(self) -> set[int]:
+        """Body-map frames the IK need not track (stand: the legs' and the pelvis')."""
+        if self.legs != "stand":
+            return set()
+        return self._leg_frames | ({self._pelvis} if self._pelvis is not None else set())

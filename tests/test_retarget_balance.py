@@ -1,0 +1,189 @@
+"""Balanced whole-body IK (retarget/balance.py): planted feet, the CoM over the support,
+feet lifting only with the person's and only over the other foot, the stand mode, the
+free-root physics it is for, and a robot without feet."""
+
+import json
+import shutil
+
+import mujoco
+import numpy as np
+import pytest
+from _retarget_poses import arms_down, motion, reach
+
+from marrs.skeleton import JOINT_INDEX
+from retarget.balance import ComPolygonLimit, find_feet, hull, margin, resolve_legs
+from retarget.errors import RetargetError
+from retarget.ik import IKConfig
+from retarget.retargeter import RetargetConfig, Retargeter
+from retarget.robots import ROBOTS_DIR, load_robot
+from sim.scene import build_scene
+from sim.simulate import SimConfig, simulate
+
+LEGGED = ("op3", "g1", "h1", "t1", "humanoid")
+
+
+@pytest.fixture(scope="module")
+def robots():
+    return {name: load_robot(name) for name in LEGGED}
+
+
+def stream(rt, clip):
+    """Step through `clip`; per frame the IK's configuration (nq,) and the balancer."""
+    rt.reset()
+    qs = []
+    for x in clip:
+        rt.step(x)
+        qs.append(rt.ik.configuration.q.copy())
+    return np.array(qs)
+
+
+def feet_and_com(robot, bal, qpos):
+    m = robot.model
+    d = mujoco.MjData(m)
+    feet, rots, com = [], [], []
+    for q in qpos:
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        feet.append([d.xpos[f.body_id].copy() for f in bal.feet])
+        rots.append([d.xmat[f.body_id].reshape(3, 3).copy() for f in bal.feet])
+        com.append(d.subtree_com[bal.root_body, :2].copy())
+    return np.array(feet), np.array(rots), np.array(com)
+
+
+def lift_left_leg(frames=75):
+    """Arms down and a reach; the left leg lifted (hip and knee flexed) in the middle."""
+    out = []
+    for t in range(frames):
+        p = reach(min(1.0, t / 30)) if t else arms_down()
+        a = np.clip(min(t - 20, 60 - t) / 8, 0, 1)  # up from frame 20, down by frame 60
+        p[JOINT_INDEX["left_hip"]] = (-0.7 * a, 0, 0)
+        p[JOINT_INDEX["left_knee"]] = (1.2 * a, 0, 0)
+        out.append(p)
+    return np.array(out)
+
+
+def test_hull_and_margin():
+    square = hull(np.array([[0, 0], [1, 0], [1, 1], [0, 1], [0.5, 0.5]]))
+    assert len(square) == 4
+    assert margin(np.array([0.5, 0.5]), square) == pytest.approx(0.5)
+    assert margin(np.array([0.9, 0.5]), square) == pytest.approx(0.1)
+    assert margin(np.array([1.2, 0.5]), square) == pytest.approx(-0.2)
+
+
+@pytest.mark.parametrize("name", LEGGED)
+def test_feet_are_found_with_their_soles(name, robots):
+    feet = find_feet(robots[name])
+    assert len(feet) == 2
+    for f in feet:
+        assert f.height > 0 and f.half_width > 0.005 and len(f.sole) >= 3
+        assert f.frames  # a body-map frame on the foot follows the person's
+
+
+@pytest.mark.parametrize("name", LEGGED)
+@pytest.mark.parametrize("legs", ("follow", "stand"))
+def test_stance_feet_stay_planted_flat_and_the_com_inside(name, legs, robots):
+    robot = robots[name]
+    rt = Retargeter(robot, RetargetConfig(ik=IKConfig(legs=legs), filter=None))
+    bal = rt.ik.balancer
+    qpos = stream(rt, motion(40))
+    feet, rots, com = feet_and_com(robot, bal, qpos)
+    # No foot lifted in this motion (the person's feet stay down): not a millimetre of
+    # slide, soles on the floor, flat (the foot's standing roll and pitch).
+    assert bal.lifts == 0
+    assert np.abs(feet - feet[0]).max() < 1e-3
+    for i, f in enumerate(bal.feet):
+        assert np.abs(feet[:, i, 2] - f.height).max() < 1e-3
+        up = rots[:, i] @ f.rest_rot.T
+        assert np.all(up[:, 2, 2] > np.cos(np.radians(1.0)))
+    poly = bal.support()
+    margins = np.array([margin(c, poly) for c in com])
+    assert margins.min() >= bal.margin - 2e-3
+
+
+@pytest.mark.parametrize("name", ("op3", "g1"))
+def test_stand_holds_the_legs_and_root_while_the_arms_follow(name, robots):
+    robot = robots[name]
+    rt = Retargeter(robot, RetargetConfig(ik=IKConfig(legs="stand"), filter=None))
+    bal = rt.ik.balancer
+    qpos = stream(rt, lift_left_leg(50))
+    assert np.abs(qpos[1:, bal.leg_qpos] - qpos[1, bal.leg_qpos]).max() < 1e-9
+    assert np.abs(qpos[1:, :7] - qpos[1, :7]).max() < 1e-9
+    arms = [robot.qpos_index[i] for i, j in enumerate(robot.joint_names)
+            if "sho" in j.lower() or "elbow" in j.lower()]
+    assert np.ptp(qpos[:, arms], axis=0).max() > 0.3  # the reach
+    assert bal.lifts == 0  # stand never lifts a foot
+
+
+@pytest.mark.parametrize("name", ("op3", "g1", "humanoid"))
+def test_a_foot_lifts_only_with_the_persons_and_over_the_other_foot(name, robots):
+    robot = robots[name]
+    rt = Retargeter(robot, RetargetConfig(ik=IKConfig(legs="follow"), filter=None))
+    bal = rt.ik.balancer
+    clip = lift_left_leg(95)
+    qpos = stream(rt, clip)
+    feet, _, com = feet_and_com(robot, bal, qpos)
+    left = next(i for i, f in enumerate(bal.feet) if f.body.lower().startswith("l"))
+    right = 1 - left
+    up = feet[:, left, 2] - bal.feet[left].height > 0.005
+    assert up.any() and bal.lifts == 1  # it did lift, once
+    assert not up[:21].any()  # not before the person's foot left the floor (frame 20)
+    # the stance foot stays (within 3 mm at the landing, where the pelvis catches up)
+    assert np.abs(feet[:, right] - feet[0, right]).max() < 3e-3
+    right_sole = hull(bal.sole_world(right, *bal.plant[right]))
+    assert all(margin(c, right_sole) > 0 for c in com[up])  # CoM over the stance foot
+    assert not up[-5:].any()  # and it is down again after the person's
+
+
+def test_balanced_free_physics_stands_and_does_not_slide(robots):
+    robot = robots["op3"]
+    clip = motion(45)
+    scene = build_scene(robot, actor=False)
+    for legs in ("follow", "stand"):
+        traj = Retargeter(robot, RetargetConfig(ik=IKConfig(legs=legs))).run(clip)
+        m = simulate(scene, traj, config=SimConfig(mode="free")).metrics
+        assert not m.fell and m.fall_reason is None
+        assert m.stance_slide < 0.005
+        assert m.com_margin_min > 0.005
+
+
+def test_offline_keeps_the_planted_legs(robots):
+    robot = robots["g1"]
+    rt = Retargeter(robot, RetargetConfig(ik=IKConfig(legs="follow")))
+    raw = Retargeter(robot, RetargetConfig(ik=IKConfig(legs="follow"), filter=None))
+    clip = motion(30)
+    off, ik = rt.run(clip, offline=True), raw.run(clip)
+    legs = [robot.joint_index(j) for j in rt.ik.balancer.leg_joints]
+    np.testing.assert_allclose(off.q[:, legs], ik.q[:, legs])
+    np.testing.assert_allclose(off.root_pos, ik.root_pos)
+
+
+def test_a_robot_without_feet_is_pinned_only(tmp_path):
+    src = ROBOTS_DIR / "humanoid"
+    shutil.copy(src / "humanoid.xml", tmp_path / "nofeet.xml")
+    bmap = json.loads((src / "body_map.json").read_text())
+    bmap.pop("feet")
+    bmap["mjcf"] = "nofeet.xml"
+    (tmp_path / "nofeet.body_map.json").write_text(json.dumps(bmap))
+    robot = load_robot(str(tmp_path / "nofeet.xml"))
+    for legs in ("follow", "stand"):
+        with pytest.raises(RetargetError, match=r"no foot frames in .*nofeet\.body_map\.json; "
+                                                r"pinned mode only"):
+            resolve_legs(robot, legs)
+        with pytest.raises(RetargetError, match="no foot frames"):
+            Retargeter(robot, RetargetConfig(ik=IKConfig(legs=legs)))
+    assert resolve_legs(robot, "robot") is None  # its default: unbalanced, pinned
+    with pytest.raises(RetargetError, match="unknown legs mode 'walk'"):
+        resolve_legs(load_robot("op3"), "walk")
+
+
+def test_com_limit_pushes_the_com_back_inside():
+    robot = load_robot("op3")
+    lim = ComPolygonLimit(robot.model, robot.model.body(robot.body_map.root).id, gain=0.5)
+    import mink
+    cfg = mink.Configuration(robot.model)
+    cfg.update(robot.model.qpos0.copy())
+    c = cfg.data.subtree_com[lim.body, :2]
+    lim.set_polygon(np.array([[1.0, 0.0]]), np.array([c[0] - 0.01]))  # 1 cm beyond x
+    G, h = lim.compute_qp_inequalities(cfg, 0.01)
+    assert G.shape == (1, robot.model.nv) and h[0] == pytest.approx(-0.005)
