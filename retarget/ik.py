@@ -86,9 +86,6 @@ class IKSolver:
         min_dist = self.config.min_collision_distance
         self.min_collision_distance = bmap.collision_distance if min_dist is None else min_dist
         held = {f.joint for f in bmap.fingers} if avoid else set()
-        held_first = set(held)  # the stand's first frame solves its stance with the legs
-        if self.balancer is not None and self.balancer.legs == "stand":
-            held |= set(self.balancer.leg_joints)  # the stance's legs do not move
         vmax = {j: (HELD_VELOCITY if j in held else bmap.velocity_limit)
                 for j in robot.joint_names}
         self.limits: list[mink.Limit] = [
@@ -100,10 +97,10 @@ class IKSolver:
         # stay held and, with collision avoidance, no joint moves more than
         # FIRST_STEP per QP: the collision limit is a linearisation and only a small
         # step keeps a limb swinging down from the T-pose out of the body.
-        first_v = {j: HELD_VELOCITY for j in held_first}
+        first_v = {j: HELD_VELOCITY for j in held}
         if avoid:
             first_v |= {j: FIRST_STEP * self.config.first_iterations * 30.0
-                        for j in robot.joint_names if j not in held_first}
+                        for j in robot.joint_names if j not in held}
         self._first_limits = self.limits[:1] + (
             [mink.VelocityLimit(model, first_v)] if first_v else [])
         self._held: tuple[np.ndarray, np.ndarray] | None = None
@@ -122,6 +119,10 @@ class IKSolver:
         if self.balancer is not None:
             self.limits.append(self.balancer.com_limit)
             self._first_limits.append(self.balancer.com_limit)
+            if self.balancer.legs == "stand":
+                # The stance's legs do not move after the first frame (which solves it).
+                self.limits.append(mink.VelocityLimit(
+                    model, {j: HELD_VELOCITY for j in self.balancer.leg_joints}))
         self._lo = robot.joint_limits[:, 0]
         self._hi = robot.joint_limits[:, 1]
         # The frame that follows the human pelvis on the root body: its target places the
