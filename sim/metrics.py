@@ -144,12 +144,13 @@ class MetricsRecorder:
                 else:
                     self._stance[i] = (st[0], max(st[1], float(np.linalg.norm(x - st[0]))),
                                        p.time)
-                r = d.xmat[b].reshape(3, 3)
-                sole.append((d.xpos[b] + f.sole @ r.T)[:, :2])
+                if self.free:
+                    r = d.xmat[b].reshape(3, 3)
+                    sole.append((d.xpos[b] + f.sole @ r.T)[:, :2])
             elif st is not None and p.time - st[2] > STANCE_GAP:
                 self._stance_slide += st[1]
                 self._stance[i] = None
-        if sole:
+        if sole and self.free:  # (the CoM's margin means something with a free root)
             self._margins.append(margin(d.subtree_com[self._root_body, :2],
                                         hull(np.concatenate(sole))))
 
