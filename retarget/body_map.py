@@ -105,6 +105,7 @@ class BodyMap:
     joint_order: tuple[str, ...] = ()  # the robot's joint order (default: its actuators')
     # [rad] how far a hanging arm's targets are turned out from the body (scaling.py)
     arm_abduction: float = 0.0
+    legs: str = "stand"  # the balanced IK's default legs mode (retarget/balance.py)
 
 
 def _human(name: str, where: str) -> str:
@@ -225,9 +226,12 @@ def read_body_map(path: Path) -> BodyMap:
             calibration={str(k): float(v) for k, v in raw.get("calibration", {}).items()},
             joint_order=tuple(str(j) for j in raw.get("joint_order", ())),
             arm_abduction=float(raw.get("arm_abduction", 0.0)),
+            legs=str(raw.get("legs", "stand")),
         )
     except (KeyError, TypeError, ValueError, AttributeError) as e:
         raise RetargetError(f"{where}: malformed body map ({type(e).__name__}: {e})") from None
+    if bmap.legs not in ("follow", "stand"):
+        raise RetargetError(f"{where}: legs {bmap.legs!r} is not follow or stand")
     for j, (lo, hi) in bmap.joint_ranges.items():
         if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
             raise RetargetError(f"{where}: joint_ranges {j!r} [{lo}, {hi}] is not a range")
