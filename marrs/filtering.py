@@ -50,6 +50,18 @@ class OneEuroFilter:
         self._dx: np.ndarray | None = None  # filtered speed (against the last output)
         self._stages: list[np.ndarray] = []
 
+    def restart(self, x: np.ndarray, rows: np.ndarray) -> None:
+        """Rows `rows` (a mask or indices over x's first axis) start afresh at `x`: the
+        next sample passes through there as a first one does (several signals in one
+        filter, each of which can come and go)."""
+        if self._y is None:
+            return
+        x = np.asarray(x, dtype=float)
+        self._y[rows] = x[rows]
+        self._dx[rows] = 0.0
+        for s in self._stages:
+            s[rows] = x[rows]
+
     def __call__(self, x: np.ndarray, dt: float | None = None) -> np.ndarray:
         x = np.asarray(x, dtype=float)
         dt = self.dt if dt is None else float(dt)

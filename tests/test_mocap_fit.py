@@ -10,8 +10,9 @@ from marrs.filtering import OneEuroConfig, OneEuroFilter
 from marrs.kinematics import forward_kinematics
 from marrs.mocap.clip import StreamResampler
 from marrs.mocap.fit import FitConfig, LandmarkFit
-from marrs.mocap.landmarks import BODY, synthetic_landmarks
-from marrs.rotations import axis_angle_to_matrix, geodesic_angle
+from marrs.mocap.hand_fit import FLEX_LIMITS, FOUR, SPREAD_LIMIT, HandFit, HandFitConfig
+from marrs.mocap.landmarks import BODY, HAND_FINGERS, hand_landmarks, synthetic_landmarks
+from marrs.rotations import axis_angle_to_matrix, geodesic_angle, matrix_to_axis_angle
 from marrs.skeleton import BODY_JOINTS, HAND_JOINTS, JOINT_INDEX, LEFT_HAND, RIGHT_HAND, Skeleton
 
 DEMO = "controller/data/demo_actor.h5"
@@ -47,21 +48,75 @@ def errors(out, pose, skeleton):
             "body_deg": np.degrees(rot[:, body].mean()), "kept": len(keep)}
 
 
+UNFILTERED = FitConfig(filter=None, height=1.70, hands=HandFitConfig(rotation=None, shape=None, scale_s=0.0))
+
+
 def test_exact_landmarks_fit_to_a_few_millimetres():
     sk = Skeleton.default()
     for pose in clips():
-        _, out = run_fit(pose, sk, FitConfig(filter=None, height=1.70))
+        _, out = run_fit(pose, sk, UNFILTERED)
         e = errors(out, pose, sk)
         assert e["kept"] == len(pose)
         assert e["body_cm"] < 0.6 and e["fingers_cm"] < 0.5, e
+        assert e["fingers_wrist_cm"] < 0.05, e  # the fingers' model is the skeleton's: exact
+
+
+def _hand_points(pose, sk, turn, scale):
+    """Both hands' landmarks about their wrists, turned by `turn` and scaled (image units)."""
+    fk = forward_kinematics(pose[None], sk)
+    pts = np.stack([hand_landmarks(fk.positions, fk.rotations, sk, s)[0] for s in ("left", "right")])
+    pts = (pts - pts[:, :1]) @ turn.T * scale
+    wrists = fk.rotations[0, [JOINT_INDEX["left_wrist"], JOINT_INDEX["right_wrist"]]]
+    return pts, turn @ wrists
+
+
+def test_the_hand_fit_recovers_wrist_and_fingers_at_any_turn_and_image_scale():
+    sk = Skeleton.default()
+    pose = clips()[0]
+    rng = np.random.default_rng(3)
+    hf = HandFit(sk, HandFitConfig(rotation=None, shape=None, scale_s=0.0, spread_prior=0.0))
+    rows = [[JOINT_INDEX[f"{s}_{f}{n}"] for f in FOUR for n in (1, 2, 3)] for s in ("left", "right")]
+    four = [list(HAND_FINGERS).index(f) for f in FOUR]
+    for t in (0, 40, 80, 116):
+        turn = axis_angle_to_matrix(rng.normal(0.0, 1.0, 3))
+        pts, wrist = _hand_points(pose[t], sk, turn, scale=rng.uniform(0.2, 3.0))
+        rot, fingers, _ = hf.fit(pts, np.array([True, True]), 1 / 30)
+        assert np.degrees(geodesic_angle(rot, wrist)).max() < 0.01
+        # the four fingers' rotations (the thumb's twist is not in its points: the exact
+        # test above holds its positions)
+        want = axis_angle_to_matrix(pose[t][rows])  # (2, 12, 3, 3)
+        assert np.degrees(geodesic_angle(fingers[:, four].reshape(2, 12, 3, 3), want)).max() < 0.05
+
+
+def test_the_fingers_stay_within_their_limits_on_any_landmarks():
+    """Landmarks in any disorder (noise the size of the hand, a hand bent backwards):
+    spread and flexions never leave the anatomical ranges, rotations stay finite."""
+    sk = Skeleton.default()
+    hf = HandFit(sk, HandFitConfig(rotation=None, shape=None))
+    pose = clips()[0]
+    pts, _ = _hand_points(pose[0], sk, np.eye(3), 1.0)
+    rng = np.random.default_rng(4)
+    for k in range(50):
+        noisy = pts + rng.normal(0.0, 0.05, pts.shape)
+        if k % 2:
+            noisy[:, :, 1] *= -1.0  # fingers curled the wrong way
+        _, fingers, _ = hf.fit(noisy, np.array([True, True]), 1 / 30)
+        assert np.isfinite(fingers).all()
+        aa = matrix_to_axis_angle(fingers[:, [list(HAND_FINGERS).index(f) for f in FOUR]])  # (2, 4, 3, 3)
+        hinge = np.where(np.arange(2)[:, None] == 0, -1.0, 1.0)  # flexion about -z (left), +z (right)
+        flex = aa[..., 2] * hinge[..., None]
+        assert (flex[..., 1:] >= FLEX_LIMITS[1:, 0] - 1e-9).all() and (flex[..., 1:] <= FLEX_LIMITS[1:, 1] + 1e-9).all()
+        assert (np.abs(aa[..., 1:, :2]) < 1e-9).all()  # PIP and DIP: hinges only
+        # the MCP: a spread about y then a flexion; its angle stays within both limits
+        assert (np.linalg.norm(aa[..., 0, :], axis=-1) <= np.hypot(SPREAD_LIMIT, FLEX_LIMITS[0]).max() + 1e-6).all()
 
 
 @pytest.mark.parametrize("noise", [0.010, 0.020])
 def test_noisy_landmarks_with_dropouts_fit_within_the_targets(noise):
     """Landmarks +-1 and +-2 cm (every one, hands too), vanishing for 3-15 frames at random,
     on a 1.80 m subject whose height the fit estimates: body joints <= 3 cm mean, finger
-    joints about their wrist <= 2 cm mean (in the world, where the arm's error adds, about
-    2.0 cm at 1 cm noise and 3.5 cm at 2 cm: docs/inputs.md)."""
+    joints about their wrist <= 2 cm mean; in the world, where the wrist's error adds,
+    1.5-1.6 cm at 1 cm noise and 2.6-2.9 cm at 2 cm (docs/inputs.md)."""
     sk = Skeleton.default(1.80)
     for pose in clips():
         fit, out = run_fit(pose, sk, noise=noise, dropout=0.0005)
@@ -69,7 +124,7 @@ def test_noisy_landmarks_with_dropouts_fit_within_the_targets(noise):
         assert fit.height == pytest.approx(1.80, abs=0.05)
         assert e["body_cm"] <= 3.0, e
         assert e["fingers_wrist_cm"] <= 2.0, e
-        assert e["fingers_cm"] <= 2.2 if noise <= 0.01 else e["fingers_cm"] <= 4.0, e
+        assert e["fingers_cm"] <= 1.75 if noise <= 0.01 else e["fingers_cm"] <= 3.1, e
         assert e["kept"] >= 0.9 * len(pose)
 
 

@@ -9,6 +9,7 @@ from controller.errors import ControllerError
 
 ROOT = Path(__file__).resolve().parents[2]
 ENV_DIR = ROOT / ".venv-capture"
+GRAPHS = ("pose+hands", "holistic")  # the landmark graphs (controller.capture.holistic)
 HOW = ("the capture environment is not built: run `make capture` (it builds .venv-capture with "
        "mediapipe 0.10.21 and numpy < 2, which the main environment cannot hold)")
 

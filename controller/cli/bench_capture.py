@@ -1,9 +1,12 @@
 """`reactor bench capture` (in the capture environment): the camera path's speed.
 
-- landmarks + fit: frames per second of MediaPipe Holistic (video mode, model_complexity 1)
-  and the SMPL-X fit on 640 x 480 frames of a photograph bundled with scikit-image
+- landmarks + fit: frames per second of each landmark graph (--graphs: MediaPipe Pose with
+  Hands where the pose sees a hand, and Holistic; video mode, model_complexity 1), with the
+  ratio to Holistic, and the SMPL-X fit on 640 x 480 frames of a photograph bundled with scikit-image
   (astronaut.png at 480 x 480, black bars either side), the process pinned to one CPU core;
-- fit alone: milliseconds per frame of the fit on the landmarks those frames gave;
+- fit alone: milliseconds per frame of the fit on the landmarks those frames gave, and on
+  landmarks with both hands in view (made from the demo clip by forward kinematics: the
+  photograph shows no hand);
 - capture -> packet: from a frame's capture to its UDP packet leaving (landmarks, fit,
   resampling, encoding, send) to a local socket.
 Wall-clock figures, and the process's CPU time per frame (`fps_on_a_free_core` = frames
@@ -22,6 +25,8 @@ import os
 import socket
 import time
 
+from controller.capture.env import GRAPHS
+
 
 def register(bench_subparsers) -> None:
     p = bench_subparsers.add_parser("capture", help="camera path: landmarks + fit fps, fit alone, latency",
@@ -29,6 +34,8 @@ def register(bench_subparsers) -> None:
     p.add_argument("--frames", type=int, default=90, help="frames per run (default: 90)")
     p.add_argument("--repeats", type=int, default=3, help="runs (default: 3)")
     p.add_argument("--core", type=int, help="CPU core to pin to (default: the last usable one)")
+    p.add_argument("--graphs", nargs="+", default=list(GRAPHS), choices=GRAPHS,
+                   help="MediaPipe graphs to measure, each run in turn (default: pose+hands holistic)")
     p.set_defaults(func=run)
 
 
@@ -58,10 +65,7 @@ def run(args) -> int:
     import numpy as np
 
     from controller.capture.env import require_mediapipe
-    from controller.capture.holistic import Landmarker
-    from controller.capture.pipeline import Capture, run_capture
     from marrs.hardware import describe
-    from marrs.mocap.fit import FitConfig, LandmarkFit
 
     require_mediapipe()
     import cv2
@@ -75,47 +79,104 @@ def run(args) -> int:
     rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     rx.bind(("127.0.0.1", 0))
     rx.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
-    runs = []
+    runs: dict[str, list[dict]] = {g: [] for g in args.graphs}
+    bodies: dict[str, list] = {}
     for _ in range(args.repeats):
-        landmarker = Landmarker(static=False)
-        recorded = []
-
-        def frames():
-            for i in range(args.frames):
-                frame = np.roll(rgb, abs(i % 8 - 4), axis=1)
-                yield time.perf_counter(), frame
-
-        cap = Capture(_Recording(landmarker, recorded), LandmarkFit(FitConfig()), status=lambda _msg: None)
-        t0, c0 = time.perf_counter(), time.process_time()
-        rep = run_capture(cap, frames(), to=rx.getsockname())
-        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-        landmarker.close()
-        fit = LandmarkFit(FitConfig())
-        fit_ms, fit_cpu_ms = [], []
-        for i, lm in enumerate(recorded):
-            a, ac = time.perf_counter(), time.thread_time()
-            fit.fit(i / 30, lm.body, lm.visibility, lm.hands, lm.aspect)
-            if lm.body is not None:
-                fit_ms.append((time.perf_counter() - a) * 1e3)
-                fit_cpu_ms.append((time.thread_time() - ac) * 1e3)
-        runs.append({"fps": round(args.frames / wall, 2),
-                     "cpu_ms_per_frame": round(cpu / args.frames * 1e3, 2),
-                     "fps_on_a_free_core": round(args.frames / cpu, 2),
-                     "frames_with_person": rep["frames_with_person"],
-                     "landmarks_ms_p50": rep["landmarks_ms_p50"], "landmarks_ms_p99": rep["landmarks_ms_p99"],
-                     "fit_alone_ms_p50": round(float(np.median(fit_ms)), 3) if fit_ms else None,
-                     "fit_alone_ms_p99": round(float(np.percentile(fit_ms, 99)), 3) if fit_ms else None,
-                     "fit_alone_cpu_ms_p50": round(float(np.median(fit_cpu_ms)), 3) if fit_cpu_ms else None,
-                     "capture_to_packet_ms_p50": rep["capture_to_packet_ms_p50"],
-                     "capture_to_packet_ms_p99": rep["capture_to_packet_ms_p99"]})
+        for graph in args.graphs:
+            rep, recorded = _run_once(graph, rgb, args.frames, rx.getsockname())
+            runs[graph].append(rep)
+            bodies.setdefault(graph, [lm.body for lm in recorded])
     rx.close()
 
-    def med(key):
-        vals = [r[key] for r in runs if r[key] is not None]
+    def med(rs, key):
+        vals = [r[key] for r in rs if r[key] is not None]
         return round(float(np.median(vals)), 3) if vals else None
 
     out = {"bench": "capture", "frame": "640x480", "model_complexity": 1,
            "hardware": describe(threads="1 core", core=core, reference_matmul3_us=round(_reference_us(), 3)),
-           "median": {k: med(k) for k in runs[0]}, "runs": runs}
+           "graphs": {}}
+    for graph, rs in runs.items():
+        out["graphs"][graph] = {"median": {k: med(rs, k) for k in rs[0]}, "runs": rs}
+        if graph != "holistic" and "holistic" in bodies:  # the same pose model: how far apart
+            d = [np.linalg.norm(a - b, axis=-1).mean() for a, b in zip(bodies[graph], bodies["holistic"], strict=False)
+                 if a is not None and b is not None]
+            out["graphs"][graph]["body_landmarks_vs_holistic_cm"] = round(100 * float(np.mean(d)), 3) if d else None
+    out["fit_alone_with_hands"] = _fit_with_hands(args.repeats)
+    if "holistic" in runs:
+        ref = out["graphs"]["holistic"]["median"]["fps_on_a_free_core"]
+        for graph in runs:
+            fps = out["graphs"][graph]["median"]["fps_on_a_free_core"]
+            out["graphs"][graph]["fps_vs_holistic"] = round(fps / ref, 3) if fps and ref else None
     print(json.dumps(out, indent=1))
     return 0
+
+
+def _fit_with_hands(repeats: int) -> dict:
+    """The fit alone on landmarks with both hands in view (the photographs show none):
+    MediaPipe's topology made from the demo clip by forward kinematics, 1 cm of noise."""
+    import numpy as np
+
+    from controller.data import DEMO_CLIP
+    from marrs.data.regennet import list_keys, read_clip
+    from marrs.mocap.fit import FitConfig, LandmarkFit
+    from marrs.mocap.landmarks import synthetic_landmarks
+
+    pose = read_clip(DEMO_CLIP, list_keys(DEMO_CLIP)[0]).actor.astype(np.float64)
+    body, vis, hands = synthetic_landmarks(pose, rng=np.random.default_rng(0), noise=0.01)
+    p50, cpu = [], []
+    for _ in range(repeats):
+        fit = LandmarkFit(FitConfig())
+        wall_ms, cpu_ms = [], []
+        for t in range(len(pose)):
+            a, ac = time.perf_counter(), time.thread_time()
+            fit.fit(t / 30, body[t], vis[t], (hands[t, 0], hands[t, 1]))
+            wall_ms.append((time.perf_counter() - a) * 1e3)
+            cpu_ms.append((time.thread_time() - ac) * 1e3)
+        p50.append(float(np.median(wall_ms)))
+        cpu.append(float(np.median(cpu_ms)))
+    return {"frames": len(pose), "ms_p50": round(float(np.median(p50)), 3),
+            "cpu_ms_p50": round(float(np.median(cpu)), 3), "runs_ms_p50": [round(x, 3) for x in p50]}
+
+
+def _run_once(graph: str, rgb, n: int, to) -> tuple[dict, list]:
+    """One run of `n` frames through `graph`: its figures, and the landmarks it gave."""
+    import numpy as np
+
+    from controller.capture.holistic import Landmarker
+    from controller.capture.pipeline import Capture, run_capture
+    from marrs.mocap.fit import FitConfig, LandmarkFit
+
+    landmarker = Landmarker(static=False, graph=graph)
+    recorded: list = []
+
+    def frames():
+        for i in range(n):
+            frame = np.roll(rgb, abs(i % 8 - 4), axis=1)
+            yield time.perf_counter(), frame
+
+    cap = Capture(_Recording(landmarker, recorded), LandmarkFit(FitConfig()), status=lambda _msg: None)
+    t0, c0 = time.perf_counter(), time.process_time()
+    rep = run_capture(cap, frames(), to=to)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    hands_run = landmarker.hands_run
+    landmarker.close()
+    fit = LandmarkFit(FitConfig())
+    fit_ms, fit_cpu_ms = [], []
+    for i, lm in enumerate(recorded):
+        a, ac = time.perf_counter(), time.thread_time()
+        fit.fit(i / 30, lm.body, lm.visibility, lm.hands, lm.aspect)
+        if lm.body is not None:
+            fit_ms.append((time.perf_counter() - a) * 1e3)
+            fit_cpu_ms.append((time.thread_time() - ac) * 1e3)
+    return {"fps": round(n / wall, 2),
+            "cpu_ms_per_frame": round(cpu / n * 1e3, 2),
+            "fps_on_a_free_core": round(n / cpu, 2),
+            "frames_with_person": rep["frames_with_person"],
+            "frames_with_hands": sum(any(h is not None for h in lm.hands) for lm in recorded),
+            "hand_graph_runs": hands_run,
+            "landmarks_ms_p50": rep["landmarks_ms_p50"], "landmarks_ms_p99": rep["landmarks_ms_p99"],
+            "fit_alone_ms_p50": round(float(np.median(fit_ms)), 3) if fit_ms else None,
+            "fit_alone_ms_p99": round(float(np.percentile(fit_ms, 99)), 3) if fit_ms else None,
+            "fit_alone_cpu_ms_p50": round(float(np.median(fit_cpu_ms)), 3) if fit_cpu_ms else None,
+            "capture_to_packet_ms_p50": rep["capture_to_packet_ms_p50"],
+            "capture_to_packet_ms_p99": rep["capture_to_packet_ms_p99"]}, recorded

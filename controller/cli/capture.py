@@ -1,7 +1,8 @@
 """`reactor capture --camera N | --video FILE --to HOST:PORT`: a person in front of a camera
 as actor frames for `reactor run --source udp://HOST:PORT`.
 
-Frames -> MediaPipe Holistic (33 body + 2 x 21 hand landmarks) -> the SMPL-X fit on the
+Frames -> MediaPipe (33 body + 2 x 21 hand landmarks: Pose on every frame and Hands where
+the pose sees a hand, or Holistic with --graph holistic) -> the SMPL-X fit on the
 project's skeleton (height from the landmarks, One-Euro filtered, occluded limbs hold
 then relax to rest) -> the 30 fps grid on the capture clock -> the controller's UDP frame.
 Nobody in view: no frames (the controller's watchdog holds) and a status line; the next
@@ -14,6 +15,8 @@ from __future__ import annotations
 
 import argparse
 import json
+
+from controller.capture.env import GRAPHS
 
 
 def register(subparsers) -> None:
@@ -30,6 +33,8 @@ def register(subparsers) -> None:
     p.add_argument("--end", action="store_true",
                    help="send an end-of-stream packet when the video ends (the session then stops)")
     p.add_argument("--height", type=float, help="the subject's height [m] (default: from the landmarks)")
+    p.add_argument("--graph", choices=GRAPHS, default=GRAPHS[0],
+                   help="MediaPipe graph (default: pose+hands, the faster; holistic also runs the face mesh)")
     p.add_argument("--width", type=int, default=640, help="camera frame width (default: 640)")
     p.add_argument("--frame-height", type=int, default=480, help="camera frame height (default: 480)")
     p.set_defaults(func=run)
@@ -48,7 +53,7 @@ def run(args) -> int:
     to = parse_address(args.to) if args.to else None
     frames = (camera_frames(args.camera, args.width, args.frame_height) if args.camera is not None
               else video_frames(args.video, pace=args.pace))
-    landmarker = Landmarker(static=False)
+    landmarker = Landmarker(static=False, graph=args.graph)
     try:
         capture = Capture(landmarker, LandmarkFit(FitConfig(height=args.height)))
         try:

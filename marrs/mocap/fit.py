@@ -33,7 +33,8 @@ import numpy as np
 
 from marrs.errors import MocapError
 from marrs.filtering import OneEuroConfig, OneEuroFilter
-from marrs.mocap.align import cross, smallest_rotations, triad, unit
+from marrs.mocap.align import cross, frames, smallest_rotations, unit
+from marrs.mocap.hand_fit import HandFit, HandFitConfig
 from marrs.mocap.landmarks import (
     BODY,
     CAMERA_TO_WORLD,
@@ -43,7 +44,6 @@ from marrs.mocap.landmarks import (
     N_BODY,
     N_HAND,
     TOE_TIP,
-    fingertip_offset,
 )  # fmt: skip
 from marrs.rotations import axis_angle_to_matrix, matrix_to_axis_angle
 from marrs.skeleton import (
@@ -70,7 +70,10 @@ class FitConfig:
     height: float | None = None  # the subject's height [m]; None: from the landmarks
     height_frames: int = 15  # frames with every segment visible that the estimate takes
     filter: OneEuroConfig | None = field(
-        default_factory=lambda: OneEuroConfig(min_cutoff=0.5, beta=6.0, d_cutoff=1.0))
+        default_factory=lambda: OneEuroConfig(min_cutoff=1.0, beta=12.0, d_cutoff=1.0))
+    hands: HandFitConfig = field(default_factory=HandFitConfig)  # the hand landmarks' fit
+    reach: bool = True  # an arm whose hand is seen reaches for the wrist the body's hand points give
+    arm_frames: int = 90  # the last frames whose median landmark lengths the reaching arm takes
 
 
 # Limbs: the landmarks that must be visible, the joints whose rotations they drive.
@@ -131,6 +134,11 @@ def _power(R: np.ndarray, f: float) -> np.ndarray:
                      [z * x * C - y * st, z * y * C + x * st, ct + z * z * C]])
 
 
+def _src(first: np.ndarray, second: np.ndarray) -> np.ndarray:
+    """The rest half of a triad (marrs.mocap.align.triad), computed once."""
+    return np.swapaxes(frames(first, second), -1, -2)
+
+
 class LandmarkFit:
     """Per frame: `fit(t, body, visibility, hands, aspect)` -> pose (56, 3) or None."""
 
@@ -139,6 +147,11 @@ class LandmarkFit:
         self.skeleton = Skeleton.default(self.config.height or REFERENCE_HEIGHT)
         self._heights: list[float] = []
         self.height_estimated = self.config.height is not None
+        self._hand_fit = HandFit(self.skeleton, self.config.hands)
+        self._arm = np.full((2, 2), np.nan)  # per arm: its landmarks' upper arm, forearm [m]
+        self._arm_seen = np.zeros((2, self.config.arm_frames, 2))  # ... the last frames' lengths
+        self._arm_n = [0, 0]
+        self._dt = 1 / 30
         self._set_rest()
         self._limbs = self._limb_table()
         self.reset()
@@ -148,7 +161,7 @@ class LandmarkFit:
         self._t: float | None = None
         f = self.config.filter
         self._f_body = OneEuroFilter(1 / 30, f) if f else None
-        self._f_hands = {s: OneEuroFilter(1 / 30, f) if f else None for s in SIDES}
+        self._hand_fit.reset()
         self._body_prev: np.ndarray | None = None
         self._held = np.zeros((N_JOINTS, 3))  # last seen local rotations (axis-angle)
         self._seen: dict[str, float] = {}  # limb -> last time it was seen
@@ -175,27 +188,20 @@ class LandmarkFit:
         self.limb_n = cross(self.limb_a, bend)  # their bend axes at rest
         toe = sk.offsets[_FEET] + np.asarray(TOE_TIP) * sk.scale
         heel = np.asarray(HEEL) * sk.scale
-        along = r[[J[f"{s}_middle1"] for s in SIDES]] - r[_WRISTS]
         along_body = 0.5 * (r[[J[f"{s}_index1"] for s in SIDES]] + r[[J[f"{s}_pinky1"] for s in SIDES]]) - r[_WRISTS]
         across = r[[J[f"{s}_index1"] for s in SIDES]] - r[[J[f"{s}_pinky1"] for s in SIDES]]
-        # rest pairs (first, second) of the frames: feet (2), hands from hand landmarks (2),
-        # hands from the body's points (2), head (1)
-        self.frame_src1 = np.concatenate([toe - heel, along, along_body, ears[None]])
-        self.frame_src2 = np.concatenate([np.broadcast_to(-heel, (2, 3)), across, across, nose[None]])
-        tips = np.array([fingertip_offset(s, f, sk) for s in SIDES for f in HAND_FINGERS])
-        self.finger_base = sk.offsets[_FINGER_JOINTS[0]]  # knuckles from the wrist
-        self.finger_bones = [sk.offsets[_FINGER_JOINTS[1]], sk.offsets[_FINGER_JOINTS[2]], tips]
-        self.finger_dirs = [unit(b) for b in self.finger_bones]
-        palm = [J[f"{s}_{f}1"] for s in SIDES for f in ("index", "middle", "pinky")]
-        self.palm_len = np.linalg.norm(sk.offsets[palm], axis=-1).reshape(2, 3)  # wrist -> knuckles
-
-    def _hand_metric(self, h: np.ndarray | None, side: int) -> np.ndarray:
-        """A hand's landmarks (21, 3) about its wrist in metres: image units scaled by the
-        skeleton's wrist-to-knuckle lengths (index, middle, pinky)."""
-        if h is None:
-            return np.zeros((N_HAND, 3))
-        seen = np.linalg.norm(h[[5, 9, 17]], axis=-1)
-        return h * float(np.median(self.palm_len[side] / np.maximum(seen, 1e-9)))
+        # rest pairs (first, second) of the frames: feet (2), hands from the body's points
+        # (2), head (1)
+        self.frame_src1 = np.concatenate([toe - heel, along_body, ears[None]])
+        self.frame_src2 = np.concatenate([np.broadcast_to(-heel, (2, 3)), across, nose[None]])
+        # the rest frames of the triads (transposed): torso, frames above, limbs
+        self.torso_src = _src(np.stack([self.rest_up, self.rest_up]), np.stack([self.rest_left, self.rest_shoulders]))
+        self.frame_src = _src(self.frame_src1, self.frame_src2)
+        self.limb_src = _src(self.limb_a, self.limb_n)
+        # the body's hand points in the wrist's frame (wrist, index and pinky knuckles)
+        self.hand_points = np.stack([[np.zeros(3), sk.offsets[J[f"{s}_index1"]], sk.offsets[J[f"{s}_pinky1"]]]
+                                     for s in SIDES])
+        self._hand_fit.set_skeleton(sk)
 
     def _limb_table(self) -> dict[str, tuple[list[int], np.ndarray]]:
         return {name: ([BODY[lm] for lm in lms], np.array([J[j] for j in joints]))
@@ -240,7 +246,7 @@ class LandmarkFit:
         dt = 1 / 30 if self._t is None else t - self._t
         if self._t is not None and not dt > 0:
             raise MocapError(f"landmark time {t} s is not after the last one ({self._t} s)")
-        self._t = t
+        self._t, self._dt = t, dt
         world = np.where(np.isfinite(body), body, 0.0) @ CAMERA_TO_WORLD.T
         if self._body_prev is not None:  # occluded landmarks stay where they were last seen
             world = np.where(ok[:, None], world, self._body_prev)
@@ -248,40 +254,40 @@ class LandmarkFit:
             world = self._f_body(world, dt)
         self._body_prev = world
         self._estimate_height(world, ok)
-        hand_pts: dict[str, np.ndarray] = {}
-        for s, h in zip(SIDES, hands, strict=True):
-            filt = self._f_hands[s]
-            if h is None or not np.isfinite(np.asarray(h, dtype=np.float64)).all():
-                if filt is not None:
-                    filt.reset()
+        pts = np.zeros((2, N_HAND, 3))
+        have = np.zeros(2, dtype=bool)
+        for k, (s, h) in enumerate(zip(SIDES, hands, strict=True)):
+            if h is None:
                 continue
             h = np.asarray(h, dtype=np.float64)
             if h.shape != (N_HAND, 3):
                 raise MocapError(f"{s} hand landmarks of shape {h.shape}; expected ({N_HAND}, 3)")
-            metric = (h * [aspect, 1.0, aspect]) @ CAMERA_TO_WORLD.T  # image units, on x's scale
-            metric = metric - metric[0]
-            hand_pts[s] = filt(metric, dt) if filt is not None else metric
-        G, P = self._globals(world, ok, hand_pts)
+            if np.isfinite(h).all():
+                metric = (h * [aspect, 1.0, aspect]) @ CAMERA_TO_WORLD.T  # image units, on x's scale
+                pts[k] = metric - metric[0]
+                have[k] = True
+        hand_rot, finger_local, _ = self._hand_fit.fit(pts, have, dt)
+        G, P = self._globals(world, ok, have, hand_rot, finger_local)
         local = np.empty((N_JOINTS, 3, 3))
         local[0] = G[0]
         local[1:] = np.swapaxes(G[_PARENTS], -1, -2) @ G[1:]
         pose = np.zeros((N_ROWS, 3))
         pose[:N_JOINTS] = matrix_to_axis_angle(local)
-        self._occlusion(pose, ok, hand_pts, t)
+        self._occlusion(pose, ok, have, t)
         sole = min(P[_ANKLES, 1].min(), P[_FEET, 1].min()) - 0.015 * self.skeleton.scale
         pose[TRANSL_ROW, 1] = P[0, 1] - sole  # the lower foot on the floor
         return pose
 
-    def _globals(self, w: np.ndarray, ok: np.ndarray, hands: dict) -> tuple[np.ndarray, np.ndarray]:
+    def _globals(self, w: np.ndarray, ok: np.ndarray, have: np.ndarray, hand_rot: np.ndarray,
+                 finger_local: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """World rotations (55, 3, 3) and positions (55, 3) (hips' centre at the origin)."""
         c, off, d = self.config, self.off, self.dir
         G = np.empty((N_JOINTS, 3, 3))
         P = np.zeros((N_JOINTS, 3))
         L = BODY
         up = 0.5 * (w[L["left_shoulder"]] + w[L["right_shoulder"]]) - 0.5 * (w[L["left_hip"]] + w[L["right_hip"]])
-        torso = triad(np.stack([self.rest_up, self.rest_up]), np.stack([self.rest_left, self.rest_shoulders]),
-                      np.stack([up, up]), np.stack([w[L["left_hip"]] - w[L["right_hip"]],
-                                                    w[L["left_shoulder"]] - w[L["right_shoulder"]]]))
+        torso = frames(np.stack([up, up]), np.stack([w[L["left_hip"]] - w[L["right_hip"]],
+                                                     w[L["left_shoulder"]] - w[L["right_shoulder"]]])) @ self.torso_src
         G[0] = torso[0]
         P[0] = 0.5 * (w[L["left_hip"]] + w[L["right_hip"]]) - G[0] @ self.hip_centre
         step = _power(G[0].T @ torso[1], 1 / 3)  # the spine shares the turn to the shoulders
@@ -295,72 +301,103 @@ class LandmarkFit:
         G[_COLLARS] = smallest_rotations(d[_SHOULDERS] @ g3.T, w[[L["left_shoulder"], L["right_shoulder"]]] - P[_COLLARS]) @ g3
         P[_SHOULDERS] = P[_COLLARS] + np.einsum("nab,nb->na", G[_COLLARS], off[_SHOULDERS])
         P[_HIPS] = P[0] + off[_HIPS] @ G[0].T
-        # the four limbs: upper bone along its landmarks, bent in the plane of the lower one
-        parent = np.concatenate([G[_COLLARS], np.stack([G[0], G[0]])])
-        a = w[_LM_LOWER] - w[_LM_UPPER]  # the bones point where their landmarks point
-        lower = w[_LM_END] - w[_LM_LOWER]
-        n = cross(unit(a), unit(lower))
-        bent = (np.linalg.norm(n, axis=-1) > c.straight) & ok[_LM_END]  # a hidden end: no twist
-        upper = smallest_rotations(np.einsum("nab,nb->na", parent, self.limb_a), a) @ parent
-        if bent.any():
-            upper[bent] = triad(self.limb_a[bent], self.limb_n[bent], a[bent], n[bent])
-        G[_UPPER] = upper
-        P[_LOWER] = P[_UPPER] + np.einsum("nab,nb->na", upper, off[_LOWER])
-        G[_LOWER] = smallest_rotations(np.einsum("nab,nb->na", upper, d[_END]), lower) @ upper
-        P[_END] = P[_LOWER] + np.einsum("nab,nb->na", G[_LOWER], off[_END])
-        # frames: feet, hands, head
+        # frames: feet, hands (from the hand's landmarks, else the body's hand points), head
         dst1, dst2, rows = [], [], []
         for k, s in enumerate(SIDES):
             heel = w[L[f"{s}_heel"]]
             dst1.append(w[L[f"{s}_foot_index"]] - heel)
             dst2.append(w[L[f"{s}_ankle"]] - heel)
             rows.append(k)
+        body_hand = [all(ok[L[f"{s}_{p}"]] for p in ("wrist", "index", "pinky")) for s in SIDES]
         for k, s in enumerate(SIDES):
-            h = hands.get(s)
-            if h is not None:
-                dst1.append(h[9] - h[0])
-                dst2.append(h[5] - h[17])
-                rows.append(2 + k)
-            elif all(ok[L[f"{s}_{p}"]] for p in ("wrist", "index", "pinky")):
+            if not have[k] and body_hand[k]:
                 idx, pky = w[L[f"{s}_index"]], w[L[f"{s}_pinky"]]
                 dst1.append(0.5 * (idx + pky) - w[L[f"{s}_wrist"]])
                 dst2.append(idx - pky)
-                rows.append(4 + k)
+                rows.append(2 + k)
         dst1.append(w[L["left_ear"]] - w[L["right_ear"]])
         dst2.append(w[L["nose"]] - 0.5 * (w[L["left_ear"]] + w[L["right_ear"]]))
-        rows.append(6)
-        R = triad(self.frame_src1[rows], self.frame_src2[rows], np.array(dst1), np.array(dst2))
+        rows.append(4)
+        R = frames(np.array(dst1), np.array(dst2)) @ self.frame_src[rows]
+        hand = {row - 2: R[i] for i, row in enumerate(rows) if 2 <= row < 4}
+        hand.update({k: hand_rot[k] for k in range(2) if have[k]})
+        # the four limbs: upper bone along its landmarks, bent in the plane of the lower one
+        parent = np.concatenate([G[_COLLARS], np.stack([G[0], G[0]])])
+        a = w[_LM_LOWER] - w[_LM_UPPER]  # the bones point where their landmarks point
+        lower = w[_LM_END] - w[_LM_LOWER]
+        for k in np.flatnonzero(have) if c.reach else ():  # a seen hand: the arm reaches for it
+            if ok[_LM_LOWER[k]] and ok[_LM_END[k]]:
+                a[k], lower[k] = self._reach(k, P[_SHOULDERS[k]], self._wrist_target(k, w, ok, hand[k]),
+                                             w[_LM_LOWER[k]], a[k], lower[k])
+        n = cross(unit(a), unit(lower))
+        bent = (np.linalg.norm(n, axis=-1) > c.straight) & ok[_LM_END]  # a hidden end: no twist
+        upper = smallest_rotations(np.einsum("nab,nb->na", parent, self.limb_a), a) @ parent
+        if bent.any():
+            upper[bent] = frames(a[bent], n[bent]) @ self.limb_src[bent]
+        G[_UPPER] = upper
+        P[_LOWER] = P[_UPPER] + np.einsum("nab,nb->na", upper, off[_LOWER])
+        G[_LOWER] = smallest_rotations(np.einsum("nab,nb->na", upper, d[_END]), lower) @ upper
+        P[_END] = P[_LOWER] + np.einsum("nab,nb->na", G[_LOWER], off[_END])
         G[_ANKLES] = R[:2]
         G[_FEET] = R[:2]
         P[_FEET] = P[_ANKLES] + np.einsum("nab,nb->na", R[:2], off[_FEET])
         G[_WRISTS] = G[_ELBOWS]
-        for k, row in enumerate(rows[2:-1], 2):
-            G[_WRISTS[row % 2]] = R[k]
+        for k, r in hand.items():
+            G[_WRISTS[k]] = r
         head = R[-1]
         G[J["neck"]] = g3 @ _power(g3.T @ head, 0.5)
         G[[J["head"], J["jaw"], J["left_eye"], J["right_eye"]]] = head
-        # fingers: from the wrist out, each bone swung from where the chain has reached to
-        # its next landmark (the hand's landmarks scaled to the skeleton, placed at its wrist)
-        wrist_of = np.repeat(G[_WRISTS], len(HAND_FINGERS), axis=0)  # (10, 3, 3)
-        have = np.repeat([s in hands for s in SIDES], len(HAND_FINGERS))
+        # fingers: the hand fit's local rotations down each chain; without a hand, at rest
+        g = np.repeat(G[_WRISTS], len(HAND_FINGERS), axis=0)  # (10, 3, 3)
+        chain = finger_local.reshape(10, 3, 3, 3)
+        hand_seen = np.repeat(have, len(HAND_FINGERS))
         for k in range(3):
-            G[_FINGER_JOINTS[k]] = wrist_of
-        if have.any():
-            pts = np.stack([self._hand_metric(hands.get(s), k) for k, s in enumerate(SIDES)])
-            pts = pts + P[_WRISTS][:, None]
-            side = np.repeat([0, 1], len(HAND_FINGERS))
-            prev = wrist_of
-            pos = P[_WRISTS][side] + np.einsum("nab,nb->na", wrist_of, self.finger_base)
-            for k in range(3):
-                target = pts[side, _FINGER_LM[k + 1]] - pos
-                cur = smallest_rotations(np.einsum("nab,nb->na", prev, self.finger_dirs[k]), target) @ prev
-                cur = np.where(have[:, None, None], cur, wrist_of)
-                G[_FINGER_JOINTS[k]] = cur
-                pos = pos + np.einsum("nab,nb->na", cur, self.finger_bones[k])
-                prev = cur
+            if hand_seen.all():
+                g = g @ chain[:, k]
+            elif hand_seen.any():
+                g = np.where(hand_seen[:, None, None], g @ chain[:, k], g)
+            G[_FINGER_JOINTS[k]] = g
         return G, P
 
-    def _occlusion(self, pose: np.ndarray, ok: np.ndarray, hands: dict, t: float) -> None:
+    def _wrist_target(self, k: int, w: np.ndarray, ok: np.ndarray, rot: np.ndarray) -> np.ndarray:
+        """Where the wrist is by the body's wrist, index and pinky points together: each
+        seen one, less its place in the hand's frame (`rot`)."""
+        lms = [BODY[f"{SIDES[k]}_{p}"] for p in ("wrist", "index", "pinky")]
+        seen = ok[lms]
+        if not seen.any():
+            return w[lms[0]]
+        est = w[lms] - self.hand_points[k] @ rot.T
+        return est[seen].mean(0)
+
+    def _reach(self, k: int, shoulder: np.ndarray, wrist: np.ndarray, elbow: np.ndarray,
+               upper: np.ndarray, lower: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Upper arm and forearm (bone vectors) of arm `k` from its shoulder landmark to
+        `wrist`, the elbow on the side of its landmark, on the arm's landmark lengths
+        (`upper`, `lower` this frame's bones) smoothed over time: the landmarks' own
+        proportions, so the bones keep pointing where the landmarks do."""
+        n = self._arm_n[k]
+        self._arm_seen[k, n % len(self._arm_seen[k])] = (math.sqrt(float(upper @ upper)),
+                                                       math.sqrt(float(lower @ lower)))
+        self._arm_n[k] = n = n + 1
+        if n <= 15 or n % 10 == 0:  # the median of the last frames' lengths, now and then
+            self._arm[k] = np.median(self._arm_seen[k, :min(n, len(self._arm_seen[k]))], axis=0)
+        l1, l2 = float(self._arm[k, 0]), float(self._arm[k, 1])
+        dv = wrist - shoulder
+        dist = math.sqrt(float(dv @ dv))
+        if dist < 1e-6 or l1 < 1e-3 or l2 < 1e-3:
+            return upper, lower
+        axis = dv / dist
+        dist = min(max(dist, abs(l1 - l2) + 1e-4), (l1 + l2) * (1.0 - 1e-4))
+        x = (l1 * l1 - l2 * l2 + dist * dist) / (2.0 * dist)
+        r = math.sqrt(max(l1 * l1 - x * x, 0.0))
+        pole = (elbow - shoulder) - float((elbow - shoulder) @ axis) * axis
+        pn = math.sqrt(float(pole @ pole))
+        if pn < 1e-6:
+            return upper, lower
+        at = x * axis + r * pole / pn
+        return at, dist * axis - at
+
+    def _occlusion(self, pose: np.ndarray, ok: np.ndarray, have: np.ndarray, t: float) -> None:
         """Limbs out of sight hold, then relax to rest (the rotation scaled towards zero);
         the others are remembered."""
         c = self.config
@@ -368,9 +405,9 @@ class LandmarkFit:
         for k, s in enumerate(SIDES):
             arm = seen[f"{s}_forearm"][0]
             body_hand = all(ok[BODY[f"{s}_{p}"]] for p in ("wrist", "index", "pinky"))
-            seen[f"{s}_wrist"] = (arm and (s in hands or body_hand), np.array([_WRISTS[k]]))
+            seen[f"{s}_wrist"] = (arm and (bool(have[k]) or body_hand), np.array([_WRISTS[k]]))
             fingers = np.array([_FINGER_JOINTS[n][k * 5 + f] for f in range(5) for n in range(3)])
-            seen[f"{s}_hand"] = (arm and s in hands, fingers)
+            seen[f"{s}_hand"] = (arm and bool(have[k]), fingers)
         for name, (visible, joints) in seen.items():
             if visible:
                 self._seen[name] = t
