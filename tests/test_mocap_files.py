@@ -227,6 +227,9 @@ def test_custom_name_map_from_json(tmp_path, clip):
     got = load_bvh(p, names=str(names), ground=False)
     assert got.info["map"] == "smplx+custom"
     assert angle_error(got.pose, clip).max() < 1e-4
+    names.write_text(json.dumps({"left_elbo": "LElbowThing"}))  # a key SMPL-X lacks: the JSON file named
+    with pytest.raises(MocapError, match=r"names\.json: 'left_elbo' is not an SMPL-X joint"):
+        load_bvh(p, names=str(names))
     names.write_text(json.dumps({"left_elbow": "Nowhere"}))
     with pytest.raises(MocapError, match="'Nowhere', which the file lacks"):
         load_bvh(p, names=str(names))

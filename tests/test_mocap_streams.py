@@ -230,3 +230,73 @@ def test_a_mocap_receiver_that_fails_says_so_instead_of_going_quiet(how):
         assert src.fault and "receiver thread died" in src.fault and src.stats()["fault"] == src.fault
     finally:
         src.close()
+
+
+def _free_port() -> int:
+    s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
+
+
+def _send_in_background(args):
+    from controller.cli import main
+
+    out = {}
+    th = threading.Thread(target=lambda: out.setdefault("rc", main(["send", *args])), daemon=True)
+    th.start()
+    return th, out
+
+
+@pytest.mark.parametrize("how", ["vmc", "bvh-tcp", "bvh-udp"])
+def test_reactor_send_streams_vmc_and_bvh_broadcast_to_the_sources(tmp_path, how, capsys):
+    """`reactor send --format vmc | bvh` (the test streams a user points a source at): every
+    frame of a clip arrives through `vmc://` / `bvh://` as the clip."""
+    clip_path = tmp_path / "clip.npy"
+    pose = turned_clip(30, seed=5, spread=0.3).astype(np.float32)
+    np.save(clip_path, pose)
+    skel = tmp_path / "performer.bvh"
+    if how == "vmc":
+        src = VmcSource("127.0.0.1", 0)
+        th, out = _send_in_background([str(clip_path), "--format", "vmc", "--to", f"127.0.0.1:{src.address[1]}"])
+    elif how == "bvh-udp":
+        # the receiver reads the hierarchy at start: the sender writes it first (same clip, same file)
+        from marrs.mocap.retarget import smplx_to_bvh
+
+        skel.write_text(smplx_to_bvh(pose.astype(np.float64)))
+        src = BvhStreamSource("127.0.0.1", 0, str(skel), transport="udp")
+        th, out = _send_in_background([str(clip_path), "--format", "bvh", "--transport", "udp", "--skeleton",
+                                       str(skel), "--to", f"127.0.0.1:{src.address[1]}"])
+    else:
+        port = _free_port()
+        from marrs.mocap.retarget import smplx_to_bvh
+
+        skel.write_text(smplx_to_bvh(pose.astype(np.float64)))
+        th, out = _send_in_background([str(clip_path), "--format", "bvh", "--skeleton", str(skel),
+                                       "--to", f"127.0.0.1:{port}", "--wait", "10"])
+        time.sleep(0.3)  # the sender serves, the source connects (and would reconnect)
+        src = open_source(f"bvh://127.0.0.1:{port}?skeleton={skel}", RealClock())
+    try:
+        frames = collect(src, len(pose))
+        th.join(15)
+    finally:
+        src.close()
+    assert out.get("rc") == 0
+    assert f"sent {len(pose)}" in capsys.readouterr().out
+    assert len(frames) == len(pose)
+    got = np.array([f.pose for f in frames])
+    tol = 2e-6 if how == "vmc" else 1e-4
+    assert angle_error(got, pose).max() < tol
+    assert np.abs(got[:, 55] - pose[:, 55]).max() < 1e-4
+
+
+def test_reactor_send_bvh_needs_a_skeleton_and_has_no_end_packet(tmp_path, capsys):
+    from controller.cli import main
+
+    clip_path = tmp_path / "clip.npy"
+    np.save(clip_path, turned_clip(3, seed=5, spread=0.3).astype(np.float32))
+    assert main(["send", str(clip_path), "--format", "bvh", "--to", "127.0.0.1:9"]) == 2
+    assert "--format bvh needs --skeleton PATH" in capsys.readouterr().err
+    assert main(["send", str(clip_path), "--format", "vmc", "--end", "--to", "127.0.0.1:9"]) == 2
+    assert "a vmc stream has none" in capsys.readouterr().err

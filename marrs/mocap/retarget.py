@@ -305,6 +305,9 @@ def load_names(spec: str | None) -> str | dict | None:
         raise MocapError(f"{spec}: cannot read the name map ({e})") from None
     if not isinstance(table, dict) or not all(isinstance(v, str) for v in table.values()):
         raise MocapError(f"{spec}: a name map is a JSON object {{\"SMPL-X joint\": \"file joint\"}}")
+    unknown = [k for k in table if k not in JOINT_INDEX]
+    if unknown:
+        raise MocapError(f"{spec}: {unknown[0]!r} is not an SMPL-X joint; joints are: " + ", ".join(JOINT_NAMES))
     return table
 
 
