@@ -192,3 +192,14 @@ def test_one_euro_takes_the_sample_step():
     assert 0 < a[0] < b[0] < 1
     with pytest.raises(ValueError, match="dt must be > 0"):
         f(np.ones(3), dt=0.0)
+
+
+def test_one_euro_restart_starts_rows_afresh():
+    """Two signals in one filter: a row restarted passes its next sample through as a
+    first one does; the other keeps its smoothing."""
+    f = OneEuroFilter(1 / 30, OneEuroConfig(min_cutoff=1.0, beta=0.0))
+    f(np.zeros((2, 3)))
+    f.restart(np.full((2, 3), 5.0), np.array([True, False]))
+    y = f(np.full((2, 3), 5.0))
+    np.testing.assert_allclose(y[0], 5.0)
+    assert 0 < y[1, 0] < 5.0
