@@ -57,6 +57,17 @@ def test_an_absent_camera_is_one_line_naming_the_device():
                    "another program)"], r.stderr
 
 
+@needs_env
+def test_a_file_that_is_not_a_video_is_one_line_naming_it(tmp_path):
+    bad = tmp_path / "person.mp4"
+    bad.write_bytes(b"not a video at all" * 100)
+    r = capture_env("-m", "controller.cli", "capture", "--video", str(bad), "--to", "127.0.0.1:9", timeout=120)
+    assert r.returncode == 2
+    err = [s for s in r.stderr.splitlines() if s.strip()]
+    assert err == [f"reactor capture: error: video {bad}: cannot be opened (not a video, or a codec "
+                   "OpenCV lacks)"], r.stderr
+
+
 def test_camera_sources_say_how_to_build_the_environment(monkeypatch):
     monkeypatch.setenv("REACTOR_CAPTURE_PYTHON", "/nonexistent/python")
     with pytest.raises(ControllerError, match="make capture"):

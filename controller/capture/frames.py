@@ -16,6 +16,7 @@ from controller.errors import ControllerError
 
 def _cv2():
     os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")  # our own one line says what failed
+    os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")  # ... and not FFmpeg's ("moov atom not found")
     import cv2
 
     return cv2
