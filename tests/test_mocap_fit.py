@@ -116,7 +116,7 @@ def test_noisy_landmarks_with_dropouts_fit_within_the_targets(noise):
     """Landmarks +-1 and +-2 cm (every one, hands too), vanishing for 3-15 frames at random,
     on a 1.80 m subject whose height the fit estimates: body joints <= 3 cm mean, finger
     joints about their wrist <= 2 cm mean; in the world, where the wrist's error adds,
-    1.5-1.6 cm at 1 cm noise and 2.6-2.9 cm at 2 cm (docs/inputs.md)."""
+    1.2-1.3 cm at 1 cm noise and 2.2-2.6 cm at 2 cm (docs/inputs.md)."""
     sk = Skeleton.default(1.80)
     for pose in clips():
         fit, out = run_fit(pose, sk, noise=noise, dropout=0.0005)
@@ -124,7 +124,7 @@ def test_noisy_landmarks_with_dropouts_fit_within_the_targets(noise):
         assert fit.height == pytest.approx(1.80, abs=0.05)
         assert e["body_cm"] <= 3.0, e
         assert e["fingers_wrist_cm"] <= 2.0, e
-        assert e["fingers_cm"] <= 1.75 if noise <= 0.01 else e["fingers_cm"] <= 3.1, e
+        assert e["fingers_cm"] <= 1.45 if noise <= 0.01 else e["fingers_cm"] <= 2.8, e
         assert e["kept"] >= 0.9 * len(pose)
 
 

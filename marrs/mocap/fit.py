@@ -1,16 +1,19 @@
 """Camera landmarks -> SMPL-X rotations on the project's skeleton (numpy, per frame).
 
 Bone directions give each joint's swing, neighbouring landmarks its twist:
-- pelvis from the hip line and the torso's up (hips' centre -> shoulders' centre), the
+- pelvis from the hip line and the torso's up (hips' centre -> shoulders' centre), at
+  MediaPipe's origin (the world landmarks' origin is the hips' centre by definition), the
   top of the spine from the shoulder line and the same up, spine1..3 sharing the turn
   between them; the collars swing so the shoulders land on the shoulder landmarks;
 - upper arms and thighs from the bone and the plane it makes with the next bone (the
   elbow and knee are hinges in that plane); nearly straight, the swing alone, with the
   twist from above; forearm and shin the hinge;
-- the hand from its landmarks (wrist -> middle knuckle, index -> pinky knuckle), or from
-  the body's wrist, index and pinky points; each finger bone the smallest swing onto its
-  landmark bone; the feet from heel -> toe and heel -> ankle; the head from the ears and
-  the nose, the neck taking half of its turn.
+- the hand and fingers from the hand's landmarks (marrs.mocap.hand_fit: a rigid palm,
+  fingers in their planes within anatomical limits), or the hand from the body's wrist,
+  index and pinky points; a seen hand also places its wrist with those body points (the
+  arm reaches it on the landmarks' own arm lengths, a median over the last frames); the
+  feet from heel -> toe and heel -> ankle; the head from the ears and the nose, the neck
+  taking half of its turn.
 
 The subject's height comes from the landmarks' segment lengths (median over the first
 frames with everything visible). The camera gives no depth: the pelvis stays above the
@@ -70,7 +73,10 @@ class FitConfig:
     height: float | None = None  # the subject's height [m]; None: from the landmarks
     height_frames: int = 15  # frames with every segment visible that the estimate takes
     filter: OneEuroConfig | None = field(
-        default_factory=lambda: OneEuroConfig(min_cutoff=1.0, beta=12.0, d_cutoff=1.0))
+        default_factory=lambda: OneEuroConfig(min_cutoff=0.5, beta=6.0, d_cutoff=1.0))
+    # the body's wrist, index, pinky and thumb points (None: as the others)
+    hand_points_filter: OneEuroConfig | None = field(
+        default_factory=lambda: OneEuroConfig(min_cutoff=1.0, beta=40.0, d_cutoff=1.0))
     hands: HandFitConfig = field(default_factory=HandFitConfig)  # the hand landmarks' fit
     reach: bool = True  # an arm whose hand is seen reaches for the wrist the body's hand points give
     arm_frames: int = 90  # the last frames whose median landmark lengths the reaching arm takes
@@ -108,6 +114,7 @@ _ELBOWS = [J[f"{s}_elbow"] for s in SIDES]
 _FINGER_JOINTS = [[J[f"{s}_{f}{n}"] for s in SIDES for f in HAND_FINGERS] for n in (1, 2, 3)]  # 3 x 10
 _FINGER_LM = np.array([[idx[k] for _ in SIDES for idx in HAND_FINGERS.values()] for k in range(4)])
 _PARENTS = np.array(PARENTS[1:])
+_HAND_LM = [BODY[f"{s}_{p}"] for s in SIDES for p in ("wrist", "index", "pinky", "thumb")]
 
 
 def _power(R: np.ndarray, f: float) -> np.ndarray:
@@ -161,6 +168,8 @@ class LandmarkFit:
         self._t: float | None = None
         f = self.config.filter
         self._f_body = OneEuroFilter(1 / 30, f) if f else None
+        h = self.config.hand_points_filter
+        self._f_hand_points = OneEuroFilter(1 / 30, h) if h else None
         self._hand_fit.reset()
         self._body_prev: np.ndarray | None = None
         self._held = np.zeros((N_JOINTS, 3))  # last seen local rotations (axis-angle)
@@ -250,8 +259,11 @@ class LandmarkFit:
         world = np.where(np.isfinite(body), body, 0.0) @ CAMERA_TO_WORLD.T
         if self._body_prev is not None:  # occluded landmarks stay where they were last seen
             world = np.where(ok[:, None], world, self._body_prev)
+        raw = world
         if self._f_body is not None:
-            world = self._f_body(world, dt)
+            world = self._f_body(raw, dt)
+        if self._f_hand_points is not None:  # the hands move fastest: a filter of their own
+            world[_HAND_LM] = self._f_hand_points(raw[_HAND_LM], dt)
         self._body_prev = world
         self._estimate_height(world, ok)
         pts = np.zeros((2, N_HAND, 3))
@@ -266,8 +278,8 @@ class LandmarkFit:
                 metric = (h * [aspect, 1.0, aspect]) @ CAMERA_TO_WORLD.T  # image units, on x's scale
                 pts[k] = metric - metric[0]
                 have[k] = True
-        hand_rot, finger_local, _ = self._hand_fit.fit(pts, have, dt)
-        G, P = self._globals(world, ok, have, hand_rot, finger_local)
+        hand_rot, finger_local, hand_local = self._hand_fit.fit(pts, have, dt)
+        G, P = self._globals(world, ok, have, hand_rot, finger_local, hand_local)
         local = np.empty((N_JOINTS, 3, 3))
         local[0] = G[0]
         local[1:] = np.swapaxes(G[_PARENTS], -1, -2) @ G[1:]
@@ -279,7 +291,7 @@ class LandmarkFit:
         return pose
 
     def _globals(self, w: np.ndarray, ok: np.ndarray, have: np.ndarray, hand_rot: np.ndarray,
-                 finger_local: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                 finger_local: np.ndarray, hand_local: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """World rotations (55, 3, 3) and positions (55, 3) (hips' centre at the origin)."""
         c, off, d = self.config, self.off, self.dir
         G = np.empty((N_JOINTS, 3, 3))
@@ -289,7 +301,7 @@ class LandmarkFit:
         torso = frames(np.stack([up, up]), np.stack([w[L["left_hip"]] - w[L["right_hip"]],
                                                      w[L["left_shoulder"]] - w[L["right_shoulder"]]])) @ self.torso_src
         G[0] = torso[0]
-        P[0] = 0.5 * (w[L["left_hip"]] + w[L["right_hip"]]) - G[0] @ self.hip_centre
+        P[0] = -G[0] @ self.hip_centre  # the hips' centre is MediaPipe's origin
         step = _power(G[0].T @ torso[1], 1 / 3)  # the spine shares the turn to the shoulders
         for j in _SPINE:
             p = PARENTS[j]
@@ -327,7 +339,7 @@ class LandmarkFit:
         lower = w[_LM_END] - w[_LM_LOWER]
         for k in np.flatnonzero(have) if c.reach else ():  # a seen hand: the arm reaches for it
             if ok[_LM_LOWER[k]] and ok[_LM_END[k]]:
-                a[k], lower[k] = self._reach(k, P[_SHOULDERS[k]], self._wrist_target(k, w, ok, hand[k]),
+                a[k], lower[k] = self._reach(k, P[_SHOULDERS[k]], self._wrist_target(k, w, ok, hand[k], hand_local[k]),
                                              w[_LM_LOWER[k]], a[k], lower[k])
         n = cross(unit(a), unit(lower))
         bent = (np.linalg.norm(n, axis=-1) > c.straight) & ok[_LM_END]  # a hidden end: no twist
@@ -359,14 +371,17 @@ class LandmarkFit:
             G[_FINGER_JOINTS[k]] = g
         return G, P
 
-    def _wrist_target(self, k: int, w: np.ndarray, ok: np.ndarray, rot: np.ndarray) -> np.ndarray:
-        """Where the wrist is by the body's wrist, index and pinky points together: each
-        seen one, less its place in the hand's frame (`rot`)."""
-        lms = [BODY[f"{SIDES[k]}_{p}"] for p in ("wrist", "index", "pinky")]
+    def _wrist_target(self, k: int, w: np.ndarray, ok: np.ndarray, rot: np.ndarray, local: np.ndarray
+                      ) -> np.ndarray:
+        """Where the wrist is by the body's wrist, index, pinky and thumb points together:
+        each seen one less its place in the hand's frame (`rot`; the thumb's knuckle where
+        the hand's landmarks `local`, in that frame, put it)."""
+        lms = [BODY[f"{SIDES[k]}_{p}"] for p in ("wrist", "index", "pinky", "thumb")]
         seen = ok[lms]
         if not seen.any():
             return w[lms[0]]
-        est = w[lms] - self.hand_points[k] @ rot.T
+        place = np.concatenate([self.hand_points[k], local[2][None]])
+        est = w[lms] - place @ rot.T
         return est[seen].mean(0)
 
     def _reach(self, k: int, shoulder: np.ndarray, wrist: np.ndarray, elbow: np.ndarray,
