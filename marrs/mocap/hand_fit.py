@@ -92,6 +92,9 @@ class HandFit:
         self.d0 = unit(seg[0])
         self.hinge_sign = np.sign(np.cross(self.d0, PALMAR)[..., 2])  # flexion is about -+z
         self.lm = np.array([[HAND_FINGERS[f][1:] for f in FOUR]] * 2)  # (2, 4, 3) PIP, DIP, tip
+        self._lm_flat = self.lm + 21 * np.arange(2)[:, None, None]  # into both hands' (42, 3)
+        d0xz = self.d0[..., ::2]
+        self._prior = self.config.spread_prior ** 2 * d0xz[..., :, None] * d0xz[..., None, :]
         # the thumb: its base and bones in its own frames
         self.thumb_base = np.stack([off[JOINT_INDEX[f"{s}_thumb1"]] for s in SIDES])
         self.thumb_bones = [np.stack([off[JOINT_INDEX[f"{s}_thumb{n}"]] for s in SIDES]) for n in (2, 3)]
@@ -148,13 +151,11 @@ class HandFit:
     def _fingers(self, q: np.ndarray) -> np.ndarray:
         """Local rotations (2, 5, 3, 3, 3) of each finger's three joints from landmarks in
         the wrist's frame."""
-        c = self.config
         out = np.empty((2, 5, 3, 3, 3))
         # the four fingers: the plane through the MCP (spread), then the flexions in it
-        t = q[np.arange(2)[:, None, None], self.lm] - self.mcp[:, :, None]  # (2, 4, 3, 3)
-        xz = t[..., [0, 2]]
-        m = np.einsum("sfpi,sfpj->sfij", xz, xz) + c.spread_prior ** 2 * np.einsum(
-            "sfi,sfj->sfij", self.d0[..., [0, 2]], self.d0[..., [0, 2]])
+        t = q.reshape(-1, 3)[self._lm_flat] - self.mcp[:, :, None]  # (2, 4, 3, 3)
+        xz = t[..., ::2]
+        m = np.swapaxes(xz, -1, -2) @ xz + self._prior
         major = 0.5 * np.arctan2(2 * m[..., 0, 1], m[..., 0, 0] - m[..., 1, 1])
         e1 = np.stack([np.cos(major), np.zeros_like(major), np.sin(major)], -1)
         e1 *= np.sign((e1 * self.d0).sum(-1, keepdims=True) + 1e-12)
@@ -168,13 +169,15 @@ class HandFit:
         out[:, :4, 0] = ry @ flex[:, :, 0]
         out[:, :4, 1:] = flex[:, :, 1:]
         # the thumb, bone by bone
-        prev = np.broadcast_to(np.eye(3), (2, 3, 3))
-        pos = self.thumb_base
         tl = HAND_FINGERS["thumb"]
-        for k in range(3):
+        prev = smallest_rotations(self.thumb_dirs[0], q[:, tl[1]] - self.thumb_base)
+        out[:, 4, 0] = prev
+        pos = self.thumb_base + np.einsum("sab,sb->sa", prev, self.thumb_bones[0])
+        for k in (1, 2):
             cur = smallest_rotations(np.einsum("sab,sb->sa", prev, self.thumb_dirs[k]), q[:, tl[k + 1]] - pos) @ prev
             out[:, 4, k] = np.swapaxes(prev, 1, 2) @ cur
-            pos = pos + np.einsum("sab,sb->sa", cur, self.thumb_bones[k])
+            if k == 1:
+                pos = pos + np.einsum("sab,sb->sa", cur, self.thumb_bones[k])
             prev = cur
         return out[:, self._order]
 
