@@ -110,3 +110,18 @@ def test_reactor_run_on_an_absent_camera_says_one_line(tmp_path):
     err = [s for s in run.stderr.splitlines() if s.strip() and "camera" in s]
     assert err == ["reactor run: error: camera 9: cannot open /dev/video9 (absent, or busy with another "
                    "program)"], run.stderr
+
+
+@needs_env
+def test_bench_capture_measures_both_graphs_against_each_other():
+    r = capture_env("-m", "controller.cli", "bench", "capture", "--frames", "4", "--repeats", "1", timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    out = json.loads(r.stdout)
+    assert out["hardware"]["threads"] == "1 core"
+    fast, ref = out["graphs"]["pose+hands"], out["graphs"]["holistic"]
+    for g in (fast, ref):
+        assert g["median"]["frames_with_person"] == 4 and g["median"]["fps_on_a_free_core"] > 0
+    assert ref["fps_vs_holistic"] == 1.0 and fast["fps_vs_holistic"] > 0
+    assert fast["body_landmarks_vs_holistic_cm"] < 0.5  # one pose model in both graphs
+    assert fast["hand_graph_alone_cpu_ms_p50"] > 0
+    assert out["fit_alone_with_hands"]["frames"] > 0 and out["fit_alone_with_hands"]["ms_p50"] > 0

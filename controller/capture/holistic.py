@@ -101,6 +101,13 @@ class Landmarker:
                 out[s] = h
         return out.get("left"), out.get("right")
 
+    def hand_graph(self, rgb: np.ndarray) -> int:
+        """Run the hand graph alone on an image (pose+hands; for the bench): hands found."""
+        if self._hands is None:
+            raise ValueError("the holistic graph has no separate hand graph")
+        res = self._hands.process(np.ascontiguousarray(rgb))
+        return len(res.multi_hand_landmarks or [])
+
     def close(self) -> None:
         self._graph.close()
         if self._hands is not None:

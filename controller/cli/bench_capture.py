@@ -89,14 +89,17 @@ def run(args) -> int:
     rx.close()
 
     def med(rs, key):
-        vals = [r[key] for r in rs if r[key] is not None]
+        vals = [r[key] for r in rs if isinstance(r[key], (int, float))]
         return round(float(np.median(vals)), 3) if vals else None
 
     out = {"bench": "capture", "frame": "640x480", "model_complexity": 1,
            "hardware": describe(threads="1 core", core=core, reference_matmul3_us=round(_reference_us(), 3)),
            "graphs": {}}
     for graph, rs in runs.items():
-        out["graphs"][graph] = {"median": {k: med(rs, k) for k in rs[0]}, "runs": rs}
+        out["graphs"][graph] = {"median": {k: med(rs, k) for k in rs[0] if k != "hand_graph_alone"}, "runs": rs}
+        alone = [r["hand_graph_alone"]["cpu_ms_per_frame"] for r in rs if r["hand_graph_alone"]]
+        if alone:
+            out["graphs"][graph]["hand_graph_alone_cpu_ms_p50"] = round(float(np.median(alone)), 2)
         if graph != "holistic" and "holistic" in bodies:  # the same pose model: how far apart
             d = [np.linalg.norm(a - b, axis=-1).mean() for a, b in zip(bodies[graph], bodies["holistic"], strict=False)
                  if a is not None and b is not None]
@@ -159,6 +162,12 @@ def _run_once(graph: str, rgb, n: int, to) -> tuple[dict, list]:
     rep = run_capture(cap, frames(), to=to)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     hands_run = landmarker.hands_run
+    hand_graph = None
+    if graph != "holistic":  # what a frame with a hand in view adds: the hand graph on every frame
+        c0, found = time.process_time(), 0
+        for i in range(20):
+            found += landmarker.hand_graph(np.roll(rgb, abs(i % 8 - 4), axis=1))
+        hand_graph = {"cpu_ms_per_frame": round((time.process_time() - c0) / 20 * 1e3, 2), "hands_found": found}
     landmarker.close()
     fit = LandmarkFit(FitConfig())
     fit_ms, fit_cpu_ms = [], []
@@ -179,4 +188,5 @@ def _run_once(graph: str, rgb, n: int, to) -> tuple[dict, list]:
             "fit_alone_ms_p99": round(float(np.percentile(fit_ms, 99)), 3) if fit_ms else None,
             "fit_alone_cpu_ms_p50": round(float(np.median(fit_cpu_ms)), 3) if fit_cpu_ms else None,
             "capture_to_packet_ms_p50": rep["capture_to_packet_ms_p50"],
-            "capture_to_packet_ms_p99": rep["capture_to_packet_ms_p99"]}, recorded
+            "capture_to_packet_ms_p99": rep["capture_to_packet_ms_p99"],
+            "hand_graph_alone": hand_graph}, recorded
