@@ -125,3 +125,13 @@ def test_bench_capture_measures_both_graphs_against_each_other():
     assert fast["body_landmarks_vs_holistic_cm"] < 0.5  # one pose model in both graphs
     assert fast["hand_graph_alone_cpu_ms_p50"] > 0
     assert out["fit_alone_with_hands"]["frames"] > 0 and out["fit_alone_with_hands"]["ms_p50"] > 0
+
+
+def test_the_capture_process_needs_no_python_osc():
+    """The capture environment has no python-osc, tqdm or torch: what it imports of the
+    controller must not pull in the mocap streams' receivers."""
+    code = ("import sys; sys.modules['pythonosc'] = None; sys.modules['torch'] = None; sys.modules['tqdm'] = None; "
+            "import controller.capture.pipeline, controller.capture.photos, controller.cli.capture")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                       env={**os.environ, "PYTHONPATH": os.getcwd()})
+    assert r.returncode == 0, r.stderr[-2000:]

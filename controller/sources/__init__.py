@@ -4,7 +4,6 @@ TF; `open_source(spec)` picks one."""
 from __future__ import annotations
 
 from controller.errors import ControllerError
-from controller.sources import bvh_stream, vmc
 from controller.sources.capture import CaptureSource
 from controller.sources.replay import FileSource, load_actor
 from controller.sources.ros2 import Ros2Source, parse_spec
@@ -55,6 +54,10 @@ def _mocap_stream(spec: str, scheme: str, clock):
     if clock.virtual:
         raise ControllerError("a network stream runs in real time; drop --fast")
     address, options = split_spec(spec, scheme)
+    # Imported here: the camera's capture process imports this package (for the wire format)
+    # in its own environment, which lacks python-osc (tests/test_capture.py holds it).
+    from controller.sources import bvh_stream, vmc
+
     if scheme == "vmc":
         if options:
             raise ControllerError(f"source {spec!r}: vmc:// takes no options")

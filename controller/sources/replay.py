@@ -11,12 +11,9 @@ from pathlib import Path
 import numpy as np
 
 from controller.errors import ControllerError
-from controller.sinks.recorder import read_recording
 from controller.sources.frame import Packet
 from controller.sources.sequencer import ActorFrame, Sequencer
-from marrs.data.clips import SUFFIXES, load_motion
 from marrs.data.regennet import check_motion
-from marrs.mocap.files import is_mocap, load_mocap, parse_options
 
 
 def load_actor(path: str | Path, keys: list[str] | None = None) -> tuple[np.ndarray, list[tuple[str, int]]]:
@@ -25,7 +22,11 @@ def load_actor(path: str | Path, keys: list[str] | None = None) -> tuple[np.ndar
     other. Mocap files (.bvh, AMASS .npz) take options as `PATH?names=mixamo&unit=cm&up=z`
     (marrs.mocap.files.OPTIONS)."""
     # Imported here: the camera's capture process imports controller.sources (for the wire
-    # format) in its own environment, which has neither h5py (clips) nor the mocap readers' needs.
+    # format) in its own environment, which lacks tqdm and others these pull in (the synthetic
+    # data's manifest, the recorder): tests/test_capture.py holds it.
+    from controller.sinks.recorder import read_recording
+    from marrs.data.clips import SUFFIXES, load_motion
+    from marrs.mocap.files import is_mocap, load_mocap, parse_options
 
     path, _, query = str(path).partition("?")
     p = Path(path)
