@@ -259,14 +259,3 @@ class StackedACF:
         for layer, c, b in zip(self.layers, cache, biases, strict=True):
             y, x = layer.step(y, x, n_known, c, geo, b)
         return x
-
-
-def stacked_acf(owner: nn.Module, stacks: list[ACF]) -> StackedACF:
-    """The stacks' StackedACF, cached on `owner` until any of their weights changes (the
-    key holds every parameter's storage address and in-place version)."""
-    key = tuple((p.data_ptr(), p._version) for s in stacks for p in s.parameters())
-    hit = getattr(owner, "_stacked_acf", None)
-    if hit is None or hit[0] != key:
-        hit = (key, StackedACF(stacks))
-        owner._stacked_acf = hit
-    return hit[1]

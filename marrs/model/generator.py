@@ -22,12 +22,13 @@ from torch import nn
 
 from marrs.model.ablations import ConcatFuse, L2Head
 from marrs.model.acf import ACF
-from marrs.model.acf_stream import StreamCache, apply_stacked, stack_linears, stacked_acf
+from marrs.model.acf_stream import StackedACF, StreamCache, apply_stacked, stack_linears
 from marrs.model.aum import AUM
 from marrs.model.config import UNITS, GeneratorConfig
 from marrs.model.diffloss import DiffusionHead
 from marrs.model.errors import ConfigError
 from marrs.model.masking import training_mask
+from marrs.model.weights_cache import cached
 
 Tokens = dict[str, torch.Tensor]  # unit -> (B, L, d)
 
@@ -115,7 +116,8 @@ class Generator(nn.Module):
         if self.cfg.fuse != "acf":
             raise ConfigError(f"streaming runs ACF only; this generator has fuse={self.cfg.fuse!r} "
                               "(an ablation): sample it whole-clip with marrs.model.sampling")
-        return stacked_acf(self, [self.acf[u] for u in self.units])
+        stacks = [self.acf[u] for u in self.units]
+        return cached(self, "acf", stacks, lambda: StackedACF(stacks))
 
     def new_cache(self) -> StreamCache:
         """A stream's caches, holding the weights as they are now (a stream started before
@@ -123,12 +125,15 @@ class Generator(nn.Module):
         return self._stacked().new_cache(self._stacked_embed())
 
     def _stacked_embed(self) -> StreamEmbed:
-        with torch.no_grad():
+        def build() -> StreamEmbed:
+            stack = lambda p: torch.stack([p[u] for u in self.units])[:, None, None]  # noqa: E731
             return StreamEmbed(stack_linears([self.actor_in[u] for u in self.units]),
                                stack_linears([self.reactor_in[u] for u in self.units]),
-                               torch.stack([self.mask_token[u] for u in self.units])[:, None, None],
-                               torch.stack([self.actor_start[u] for u in self.units])[:, None, None]
-                               if self.lead else None, self._stacked_aum())
+                               stack(self.mask_token), stack(self.actor_start) if self.lead else None,
+                               self._stacked_aum())
+
+        mods = [self.actor_in, self.reactor_in, self.mask_token, self.aum, *([self.actor_start] if self.lead else [])]
+        return cached(self, "embed", mods, build)
 
     def whole_clip(self, actor: Tokens) -> WholeClip | None:
         """The stacked (all units in lockstep, folded) fuse for sampling whole clips of these

@@ -19,6 +19,8 @@ from marrs.model.conv import StreamState
 from marrs.model.errors import ConfigError
 from marrs.model.generator import Generator
 from marrs.model.vae import UDVAE, from_units, to_units
+from marrs.model.vae_stream import StackedVAE
+from marrs.model.weights_cache import cached
 
 Feats = dict[str, torch.Tensor]  # unit -> (B, T, D) normalised features
 
@@ -95,6 +97,11 @@ class MARRS(nn.Module):
         return from_units({u: self.vae.decode(u, tokens[u] * getattr(self, f"latent_std_{u}")
                                               + getattr(self, f"latent_mean_{u}"), state)
                            for u in self.units}, self.cfg.vae)
+
+
+def stacked_vae(model: MARRS) -> StackedVAE:
+    """The model's causal VAE as one stacked module (`vae_stream`), built once per weights."""
+    return cached(model, "vae", [model.vae, model], lambda: StackedVAE(model))
 
 
 def count_parameters(module: nn.Module) -> int:

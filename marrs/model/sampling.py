@@ -17,9 +17,11 @@ import torch
 
 from marrs.model.blend import blend
 from marrs.model.config import SamplingConfig
+from marrs.model.conv import StreamState
 from marrs.model.diffloss import DiffusionHead, GroupedSampler
 from marrs.model.errors import InputError
-from marrs.model.model import MARRS
+from marrs.model.model import MARRS, stacked_vae
+from marrs.model.weights_cache import cached
 from marrs.skeleton import N_ROWS, TRANSL_ROW
 
 Tokens = dict[str, torch.Tensor]
@@ -33,14 +35,18 @@ def _opts(model: MARRS, **kw) -> SamplingConfig:
 
 class TokenDraw:
     """Draws one token per condition row, z[u] (N, w) -> (N, d), with the sampling options
-    `o`; both units' diffusion heads in lockstep (`GroupedSampler`), their weights as they
-    are at construction (a stream builds one per reset; whole-clip sampling one per call)."""
+    `o`; both units' diffusion heads in lockstep (`GroupedSampler`, built once per weights
+    and options), their weights as they are at construction (a stream takes one per reset,
+    whole-clip sampling one per call)."""
 
     def __init__(self, model: MARRS, o: SamplingConfig):
         self.units, self.o = model.units, o
         self.heads = [model.generator.heads[u] for u in model.units]
-        self.grouped = (GroupedSampler(self.heads, o.method, o.steps, o.temperature)
-                        if all(isinstance(h, DiffusionHead) for h in self.heads) else None)
+        self.grouped = None
+        if all(isinstance(h, DiffusionHead) for h in self.heads):
+            key = ("sampler", o.method, o.steps, o.temperature)
+            self.grouped = cached(model.generator, key, self.heads,
+                                  lambda: GroupedSampler(self.heads, o.method, o.steps, o.temperature))
 
     def __call__(self, z: Tokens, generator: torch.Generator | None) -> Tokens:
         o = self.o
@@ -143,14 +149,17 @@ def generate(model: MARRS, actor: np.ndarray, mode: str = "causal", seed: int = 
     anchor = a[:, 0, TRANSL_ROW]
     feats = {u: torch.as_tensor(f, device=p.device, dtype=p.dtype)
              for u, f in model.pose_features(a, anchor).items()}
-    tokens = model.encode(feats)
+    # A causal VAE runs as the stream's stacked module (one chunk from an empty state is
+    # the whole clip with its zero padding); a centred one as its modules.
+    vae = stacked_vae(model) if model.cfg.vae.causal else None
+    tokens = model.encode(feats) if vae is None else vae.encode(feats, StreamState())
     if mode == "causal":
         out = sample_causal(model, tokens, generator, **overrides)
     elif mode == "offline":
         out = sample_offline(model, tokens, generator, **overrides)
     else:
         raise InputError(f"sampling mode {mode!r} is not one of: causal, offline")
-    feats = model.decode(out)
+    feats = model.decode(out) if vae is None else vae.decode(out, StreamState())
     if _opts(model, **overrides).blend:
         feats, _ = blend(feats, r)
     pose = model.features_to_pose(feats, anchor)[:, :t]

@@ -29,10 +29,9 @@ import torch
 from marrs.model.blend import blend
 from marrs.model.config import UNITS
 from marrs.model.conv import StreamState
-from marrs.model.model import MARRS
+from marrs.model.model import MARRS, stacked_vae
 from marrs.model.sampling import TokenDraw, _opts, check_actor
 from marrs.model.vae import decoder_history_tokens, encoder_history_frames
-from marrs.model.vae_stream import StackedVAE
 from marrs.skeleton import N_ROWS, TRANSL_ROW
 
 HORIZONTAL = [0, 2]  # x and z; y is up
@@ -66,7 +65,7 @@ class StreamingReactor:
         self.actor_hist = np.zeros((0, N_ROWS, 3), np.float32)
         self.reactor_hist = np.zeros((0, N_ROWS, 3), np.float32)
         self.enc_state, self.dec_state = StreamState(), StreamState()
-        self.vae = StackedVAE(self.model)
+        self.vae = stacked_vae(self.model)
         self.cache = self.model.generator.new_cache()
         self.draw = TokenDraw(self.model, self.opts)
         self.prev: dict[str, torch.Tensor] | None = None
