@@ -1,9 +1,11 @@
 """`reactor bench model`: MARRS speed per size, printed as JSON.
 
 Per size: streaming latency per token and per pushed frame (p50, p99; medians over
---runs fresh streams, every run listed), offline samples
+--runs fresh streams, every run listed), the thread CPU time per token (what the token
+costs, without the time other processes held the core), offline samples
 per second at batch 1 and 64 (60-frame clips), FLOPs per streamed token (torch's flop
-counter) and the achieved fraction of the machine's measured fp32 matmul throughput.
+counter) and the achieved fraction of the machine's measured fp32 matmul throughput
+(by wall time, and by CPU time: the token's CPU time against the matmul's).
 Weights are random unless --model points at a checkpoint (speed does not depend on them).
 """
 
@@ -31,19 +33,21 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def matmul_gflops(device, n: int = 1024, seconds: float = 0.5) -> float:
+def matmul_gflops(device, n: int = 1024, seconds: float = 0.5, clock=time.perf_counter) -> float:
+    """fp32 matmul throughput by wall time, or with clock=time.thread_time by the thread's
+    CPU time (on a shared machine: what the core gives while this thread holds it)."""
     import torch
 
     a = torch.randn(n, n, device=device)
     b = torch.randn(n, n, device=device)
     a @ b
-    reps, t0 = 0, time.perf_counter()
-    while time.perf_counter() - t0 < seconds:
+    reps, t0 = 0, clock()
+    while clock() - t0 < seconds:
         a @ b
         reps += 1
     if device.type == "cuda":
         torch.cuda.synchronize()
-    return 2 * n ** 3 * reps / (time.perf_counter() - t0) / 1e9
+    return 2 * n ** 3 * reps / (clock() - t0) / 1e9
 
 
 def _pct(xs, q):
@@ -52,7 +56,7 @@ def _pct(xs, q):
     return round(float(np.percentile(np.asarray(xs) * 1e3, q)), 3)
 
 
-def bench_one(model, args, peak: float) -> dict:
+def bench_one(model, args, peak: float, peak_cpu: float) -> dict:
     import numpy as np
     from torch.utils.flop_counter import FlopCounterMode
 
@@ -70,15 +74,17 @@ def bench_one(model, args, peak: float) -> dict:
         s = StreamingReactor(model, seed=k, reanchor_distance=None)
         for f in actor[: 8 * r]:  # warm-up
             s.push(f)
-        per_frame, per_token = [], []
+        per_frame, per_token, cpu_token = [], [], []
         for f in actor[8 * r:]:
-            t0 = time.perf_counter()
+            c0, t0 = time.thread_time(), time.perf_counter()
             out = s.push(f)
-            dt = time.perf_counter() - t0
+            dt, dc = time.perf_counter() - t0, time.thread_time() - c0
             per_frame.append(dt)
             if len(out):
                 per_token.append(dt)
+                cpu_token.append(dc)
         runs.append({"token_p50": _pct(per_token, 50), "token_p99": _pct(per_token, 99),
+                     "token_cpu_p50": _pct(cpu_token, 50), "token_cpu_p99": _pct(cpu_token, 99),
                      "frame_p50": _pct(per_frame, 50), "frame_p99": _pct(per_frame, 99)})
     with FlopCounterMode(display=False) as fc:
         for f in actor[:r]:
@@ -106,12 +112,14 @@ def bench_one(model, args, peak: float) -> dict:
         "sampling": {"method": o.method, "steps": o.steps, "iterations": o.iterations},
         "stream_token_ms": {"p50": med["token_p50"], "p99": med["token_p99"],
                             "budget": round(1e3 * r / model.cfg.fps, 1)},
+        "stream_token_cpu_ms": {"p50": med["token_cpu_p50"], "p99": med["token_cpu_p99"]},
         "stream_frame_ms": {"p50": med["frame_p50"], "p99": med["frame_p99"]},
         "stream_runs": runs,
         "offline": offline,
         "flops_per_token": int(flops),
         "achieved_gflops": round(flops / p50 / 1e9, 3),
         "matmul_fraction": round(flops / p50 / 1e9 / peak, 4),
+        "matmul_fraction_cpu": round(flops / (med["token_cpu_p50"] / 1e3) / 1e9 / peak_cpu, 4),
     }
 
 
@@ -123,6 +131,7 @@ def run(args: argparse.Namespace) -> int:
     torch.set_num_threads(args.threads)
     device = torch.device(args.device)
     peak = matmul_gflops(device)
+    peak_cpu = matmul_gflops(device, clock=time.thread_time) if device.type == "cpu" else peak
     models = []
     if args.model:
         models.append(checkpoint.load(args.model, device=device)[0])
@@ -133,9 +142,10 @@ def run(args: argparse.Namespace) -> int:
     results = []
     with torch.inference_mode():
         for m in models:
-            results.append(bench_one(m, args, peak))
+            results.append(bench_one(m, args, peak, peak_cpu))
     from marrs.hardware import describe
 
     print(json.dumps({"hardware": describe(), "threads": torch.get_num_threads(), "device": str(device),
-                      "matmul_gflops": round(peak, 2), "results": results}, indent=2))
+                      "matmul_gflops": round(peak, 2), "matmul_gflops_cpu": round(peak_cpu, 2),
+                      "results": results}, indent=2))
     return 0
