@@ -79,3 +79,26 @@ def test_whole_clip_fuse_equals_the_module_fuse(gen):
     else:
         with pytest.raises(ValueError, match="non-causal"):
             whole.fuse(reactor, mask[:, :5])
+
+
+def test_rearranged_weights_follow_every_weight_change():
+    """The stacked copies are kept between streams and clips, and rebuilt when any weight
+    or latent statistic changes (in place, as an optimiser step does)."""
+    m = random_model()
+    actor = random_motion(24, seed=1)
+    first = generate(m, actor, "causal", seed=0)
+    assert np.array_equal(generate(m, actor, "causal", seed=0), first)
+    old = StreamingReactor(m, seed=0, reanchor_distance=None)  # holds the weights as they are
+    changes = [m.generator.acf["hands"].layers[0].r_mlp[0].weight, m.generator.heads["body"].final.linear.bias,
+               m.vae.units["body"].decoder.conv_out.weight, m.latent_std_hands, m.generator.reactor_in["body"].bias]
+    for t in changes:
+        with torch.no_grad():
+            t.mul_(1.5)
+        out = generate(m, actor, "causal", seed=0)
+        streamed = stream_clip(StreamingReactor(m, seed=0, reanchor_distance=None), actor)
+        np.testing.assert_allclose(streamed, out, rtol=0, atol=1e-8)
+        assert not np.allclose(out, first), "a changed weight must change the reaction"
+        first = out
+    # the stream started before the changes keeps the weights it started with
+    np.testing.assert_allclose(stream_clip(old, actor), generate(random_model(), actor, "causal", seed=0),
+                               rtol=0, atol=1e-8)

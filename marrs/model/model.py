@@ -101,7 +101,8 @@ class MARRS(nn.Module):
 
 def stacked_vae(model: MARRS) -> StackedVAE:
     """The model's causal VAE as one stacked module (`vae_stream`), built once per weights."""
-    return cached(model, "vae", [model.vae, model], lambda: StackedVAE(model))
+    stats = [getattr(model, f"latent_{k}_{u}") for u in model.units for k in ("mean", "std")]
+    return cached(model, "vae", [model.vae, *stats], lambda: StackedVAE(model))
 
 
 def count_parameters(module: nn.Module) -> int:

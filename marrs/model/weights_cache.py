@@ -17,16 +17,17 @@ from torch import nn
 T = TypeVar("T")
 
 
-def _key(modules: list[nn.Module]) -> tuple:
-    return tuple((t.data_ptr(), t._version) for m in modules
-                 for t in (*m.parameters(), *m.buffers()))
+def _key(sources: list[nn.Module | torch.Tensor]) -> tuple:
+    tensors = (t for m in sources for t in ((m,) if isinstance(m, torch.Tensor) else (*m.parameters(), *m.buffers())))
+    return tuple((t.data_ptr(), t._version) for t in tensors)
 
 
-def cached(owner: nn.Module, name: Hashable, modules: list[nn.Module], build: Callable[[], T]) -> T:
+def cached(owner: nn.Module, name: Hashable, sources: list[nn.Module | torch.Tensor],
+           build: Callable[[], T]) -> T:
     """`build()` (under no_grad), kept on `owner` under `name` until any weight of
-    `modules` changes."""
+    `sources` (modules, with their parameters and buffers, or tensors) changes."""
     store = owner.__dict__.setdefault("_weights_cache", {})
-    key = _key(modules)
+    key = _key(sources)
     hit = store.get(name)
     if hit is None or hit[0] != key:
         with torch.no_grad():
