@@ -15,5 +15,5 @@ def test_bench_model_reports_wall_and_cpu_time_per_token(capsys):
     # a thread's CPU time never exceeds the wall time it ran in (values rounded to us)
     assert 0 < cpu["p50"] <= wall["p50"] + 1e-3 and 0 < cpu["p99"] <= wall["p99"] + 1e-3
     assert r["stream_runs"][0]["token_cpu_p50"] == cpu["p50"]
-    assert r["flops_per_token"] > 0 and 0 < r["matmul_fraction_cpu"] < 1
+    assert r["flops_per_token"] > 0 and r["torch_calls_per_token"] > 100 and 0 < r["matmul_fraction_cpu"] < 1
     assert r["offline"]["batch_1"]["clip_ms_p50"] > 0

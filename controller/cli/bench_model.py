@@ -5,7 +5,8 @@ Per size: streaming latency per token and per pushed frame (p50, p99; medians ov
 costs, without the time other processes held the core), offline samples
 per second at batch 1 and 64 (60-frame clips), FLOPs per streamed token (torch's flop
 counter) and the achieved fraction of the machine's measured fp32 matmul throughput
-(by wall time, and by CPU time: the token's CPU time against the matmul's).
+(by wall time, and by CPU time: the token's CPU time against the matmul's), and the
+torch calls (ops and tensor methods) one streamed token makes.
 Weights are random unless --model points at a checkpoint (speed does not depend on them).
 """
 
@@ -50,6 +51,20 @@ def matmul_gflops(device, n: int = 1024, seconds: float = 0.5, clock=time.perf_c
     return 2 * n ** 3 * reps / (clock() - t0) / 1e9
 
 
+def _call_counter():
+    """A torch function mode counting the torch calls (ops, tensor methods) made in it."""
+    from torch.overrides import TorchFunctionMode
+
+    class Counter(TorchFunctionMode):
+        n = 0
+
+        def __torch_function__(self, func, types, args=(), kwargs=None):
+            self.n += 1
+            return func(*args, **(kwargs or {}))
+
+    return Counter()
+
+
 def _pct(xs, q):
     import numpy as np
 
@@ -90,6 +105,9 @@ def bench_one(model, args, peak: float, peak_cpu: float) -> dict:
         for f in actor[:r]:
             s.push(f)
     flops = fc.get_total_flops()
+    with _call_counter() as calls:  # the per-op overhead the time goes to
+        for f in actor[r:2 * r]:
+            s.push(f)
     med = {k: round(float(np.median([x[k] for x in runs])), 3) for k in runs[0]}
     p50 = med["token_p50"] / 1e3
     offline = {}
@@ -117,6 +135,7 @@ def bench_one(model, args, peak: float, peak_cpu: float) -> dict:
         "stream_runs": runs,
         "offline": offline,
         "flops_per_token": int(flops),
+        "torch_calls_per_token": calls.n,
         "achieved_gflops": round(flops / p50 / 1e9, 3),
         "matmul_fraction": round(flops / p50 / 1e9 / peak, 4),
         "matmul_fraction_cpu": round(flops / (med["token_cpu_p50"] / 1e3) / 1e9 / peak_cpu, 4),
