@@ -3,33 +3,21 @@ commanded at the tick actor frame k arrives, a same-time model's r - 1 frames la
 
 from __future__ import annotations
 
-import numpy as np
-import pytest
 from model_util import micro_config, random_model
-
-from controller.sources.replay import load_actor
-
-CLIP = "controller/data/demo_actor.h5"
-KEY = "S001C001P005R019A058"
-
-
-@pytest.fixture(scope="module")
-def clip(tmp_path_factory):
-    actor, _ = load_actor(CLIP, [KEY])
-    p = tmp_path_factory.mktemp("clip") / "actor.npz"
-    np.savez(p, actor=actor[:60])
-    return str(p)
 
 
 def session(tmp_path, clip, condition):
     import torch
 
-    from controller.session import SessionOptions, run_session
+    from controller import session_options as so
+    from controller.session import run_session
 
     torch.set_num_threads(1)
     model = random_model(micro_config(condition=condition), dtype=torch.float32)
-    o = SessionOptions(source=clip, robot="op3", fast=True, record=str(tmp_path / f"{condition}.jsonl"),
-                       width=160, height=120, video_every=4, video_fast=True, model_process=False)
+    o = so.SessionOptions(so.SourceOptions(clip), robot="op3", model=so.ModelOptions(worker=False),
+                       outputs=so.OutputOptions(record=str(tmp_path / f"{condition}.jsonl"),
+                                             video=so.VideoOptions(width=160, height=120, every=4, fast=True)),
+                       run=so.RunOptions(virtual_time=True))
     rep, _ = run_session(o, given=(model, False))
     assert rep["stopped_by"] == "end of stream" and rep["commands"] >= 56
     return rep

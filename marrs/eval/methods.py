@@ -14,7 +14,13 @@ from typing import Protocol
 import numpy as np
 import torch
 
-from marrs.eval.clipset import Windows
+from marrs.eval.clipset import ClipSet, Windows
+from marrs.eval.errors import EvalError
+from marrs.eval.references import MirrorActor, NearestNeighbour
+from marrs.model import checkpoint
+from marrs.model.sampling import generate
+
+REFERENCE_ROWS = ("real", "nn", "mirror")
 
 
 class Method(Protocol):
@@ -40,8 +46,6 @@ class MarrsModel:
 
     def __init__(self, path: str | Path, mode: str = "causal", name: str | None = None,
                  batch: int = 500, device: str = "cpu", **sampling):
-        from marrs.model import checkpoint
-
         self.path, self.mode, self.batch, self.sampling = str(path), mode, batch, sampling
         self.model, self.meta = checkpoint.load(path, device=device)
         self.name = name or f"MARRS-{self.model.cfg.name}" + (" (offline)" if mode == "offline" else "")
@@ -58,9 +62,29 @@ class MarrsModel:
                                                                     **self.sampling}}
 
     def react(self, w: Windows, split: str, seed: int) -> np.ndarray:
-        from marrs.model.sampling import generate
-
         g = torch.Generator().manual_seed(seed)
         out = [generate(self.model, w.actor[s:s + self.batch], self.mode, generator=g, **self.sampling)
                for s in range(0, len(w.actor), self.batch)]
         return np.concatenate(out).astype(np.float32)
+
+
+def methods_for(rows: str, models: list[str], train: ClipSet, window: int, batch: int) -> list[Method]:
+    """--rows "real,nn,mirror" (or "none") and --model [NAME=]PATH[@offline|@online] specs ->
+    the methods, references first in REFERENCE_ROWS order."""
+    names = [r.strip() for r in rows.split(",") if r.strip() and r.strip() != "none"]
+    bad = sorted(set(names) - set(REFERENCE_ROWS))
+    if bad:
+        raise EvalError(f"--rows: unknown row(s) {bad}; rows are: {', '.join(REFERENCE_ROWS)}, none")
+    made = {"real": lambda: RealReaction(), "mirror": lambda: MirrorActor(train),
+            "nn": lambda: NearestNeighbour(train, window)}
+    methods: list[Method] = [made[r]() for r in REFERENCE_ROWS if r in names]
+    for spec in models:
+        name, _, rest = spec.rpartition("=") if "=" in spec else (None, "", spec)
+        path, _, mode = rest.partition("@")
+        mode = {"": "causal", "online": "causal", "causal": "causal", "offline": "offline"}.get(mode)
+        if mode is None:
+            raise EvalError(f"--model {spec!r}: the suffix must be @offline or @online")
+        methods.append(MarrsModel(path, mode, name or None, batch=batch))
+    if not methods:
+        raise EvalError("nothing to evaluate: give --rows and/or --model")
+    return methods
