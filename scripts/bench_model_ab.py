@@ -7,7 +7,8 @@ ratios new / base.
 Usage: scripts/bench_model_ab.py BASE_REV [--rounds N] [-- BENCH ARGS...]
   e.g. scripts/bench_model_ab.py 0137fe1 --rounds 3 -- --model marrs/weights/nano --threads 1
 The baseline is checked out (git worktree, detached) into a temporary folder and removed
-afterwards; both sides run with this checkout's virtualenv and working directory.
+afterwards; both sides run with this checkout's Python, each in its own tree (relative
+paths such as the weights resolve there).
 """
 
 from __future__ import annotations
@@ -37,9 +38,10 @@ def figures(out: dict) -> dict:
 
 
 def bench(tree: Path, args: list[str]) -> dict:
+    # run in the tree itself: `python -m` puts the working directory first on sys.path
     env = dict(os.environ, PYTHONPATH=str(tree))
     cmd = [sys.executable, "-m", "controller.cli", "bench", "model", *args]
-    out = subprocess.run(cmd, cwd=ROOT, env=env, check=True, capture_output=True, text=True).stdout
+    out = subprocess.run(cmd, cwd=tree, env=env, check=True, capture_output=True, text=True).stdout
     return figures(json.loads(out))
 
 
