@@ -231,7 +231,8 @@ class Retargeter:
             w0 = max(0, s - margin)
             window = _frames_to_trajectory(buf[w0 - buf0:need - buf0], self.config.fps, self._n)
             if smoother is not None:
-                window = smooth_trajectory(self.robot, window, smoother, collisions)
+                window = self._keep_balanced_legs(
+                    window, smooth_trajectory(self.robot, window, smoother, collisions))
             yield _slice(window, s - w0, e - w0)
             if progress is not None:
                 progress(e - done)
@@ -239,6 +240,18 @@ class Retargeter:
             drop = max(0, e - margin) - buf0  # frames no later window reaches
             del buf[:drop]
             buf0 += drop
+
+
+    def _keep_balanced_legs(self, raw: Trajectory, smoothed: Trajectory) -> Trajectory:
+        """With a balancer the legs and root stay as the IK planted them: the smoother
+        knows neither the stance nor the CoM (it would let the feet slide)."""
+        balancer = self.ik.balancer if self.ik is not None else None
+        if balancer is None:
+            return smoothed
+        legs = [self.robot.joint_index(j) for j in balancer.leg_joints]
+        q = smoothed.q.copy()
+        q[:, legs] = raw.q[:, legs]
+        return smoothed._replace(q=q, root_pos=raw.root_pos, root_quat=raw.root_quat)
 
 
 def _frames_to_trajectory(frames: list[RobotFrame], fps: float, n: int) -> Trajectory:
