@@ -57,6 +57,17 @@ def test_an_absent_camera_is_one_line_naming_the_device():
                    "another program)"], r.stderr
 
 
+@needs_env
+def test_a_file_that_is_not_a_video_is_one_line_naming_it(tmp_path):
+    bad = tmp_path / "person.mp4"
+    bad.write_bytes(b"not a video at all" * 100)
+    r = capture_env("-m", "controller.cli", "capture", "--video", str(bad), "--to", "127.0.0.1:9", timeout=120)
+    assert r.returncode == 2
+    err = [s for s in r.stderr.splitlines() if s.strip()]
+    assert err == [f"reactor capture: error: video {bad}: cannot be opened (not a video, or a codec "
+                   "OpenCV lacks)"], r.stderr
+
+
 def test_camera_sources_say_how_to_build_the_environment(monkeypatch):
     monkeypatch.setenv("REACTOR_CAPTURE_PYTHON", "/nonexistent/python")
     with pytest.raises(ControllerError, match="make capture"):
@@ -99,3 +110,28 @@ def test_reactor_run_on_an_absent_camera_says_one_line(tmp_path):
     err = [s for s in run.stderr.splitlines() if s.strip() and "camera" in s]
     assert err == ["reactor run: error: camera 9: cannot open /dev/video9 (absent, or busy with another "
                    "program)"], run.stderr
+
+
+@needs_env
+def test_bench_capture_measures_both_graphs_against_each_other():
+    r = capture_env("-m", "controller.cli", "bench", "capture", "--frames", "4", "--repeats", "1", timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    out = json.loads(r.stdout)
+    assert out["hardware"]["threads"] == "1 core"
+    fast, ref = out["graphs"]["pose+hands"], out["graphs"]["holistic"]
+    for g in (fast, ref):
+        assert g["median"]["frames_with_person"] == 4 and g["median"]["fps_on_a_free_core"] > 0
+    assert ref["fps_vs_holistic"] == 1.0 and fast["fps_vs_holistic"] > 0
+    assert fast["body_landmarks_vs_holistic_cm"] < 0.5  # one pose model in both graphs
+    assert fast["hand_graph_alone_cpu_ms_p50"] > 0
+    assert out["fit_alone_with_hands"]["frames"] > 0 and out["fit_alone_with_hands"]["ms_p50"] > 0
+
+
+def test_the_capture_process_needs_no_python_osc():
+    """The capture environment has no python-osc, tqdm or torch: what it imports of the
+    controller must not pull in the mocap streams' receivers."""
+    code = ("import sys; sys.modules['pythonosc'] = None; sys.modules['torch'] = None; sys.modules['tqdm'] = None; "
+            "import controller.capture.pipeline, controller.capture.photos, controller.cli.capture")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                       env={**os.environ, "PYTHONPATH": os.getcwd()})
+    assert r.returncode == 0, r.stderr[-2000:]
