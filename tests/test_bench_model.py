@@ -12,8 +12,8 @@ def test_bench_model_reports_wall_and_cpu_time_per_token(capsys):
     assert out["threads"] == 1 and out["matmul_gflops"] > 0 and out["matmul_gflops_cpu"] > 0
     r = out["results"][0]
     wall, cpu = r["stream_token_ms"], r["stream_token_cpu_ms"]
-    # a thread's CPU time never exceeds the wall time it ran in (values rounded to us)
-    assert 0 < cpu["p50"] <= wall["p50"] + 1e-3 and 0 < cpu["p99"] <= wall["p99"] + 1e-3
+    # a thread's CPU time never exceeds the wall time it ran in (two clocks: 20 us slack)
+    assert 0 < cpu["p50"] <= wall["p50"] + 0.02 and 0 < cpu["p99"] <= wall["p99"] + 0.02
     assert r["stream_runs"][0]["token_cpu_p50"] == cpu["p50"]
     assert r["flops_per_token"] > 0 and r["torch_calls_per_token"] > 100 and 0 < r["matmul_fraction_cpu"] < 1
     assert r["offline"]["batch_1"]["clip_ms_p50"] > 0

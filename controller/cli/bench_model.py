@@ -91,9 +91,11 @@ def bench_one(model, args, peak: float, peak_cpu: float) -> dict:
             s.push(f)
         per_frame, per_token, cpu_token = [], [], []
         for f in actor[8 * r:]:
-            c0, t0 = time.thread_time(), time.perf_counter()
+            t0 = time.perf_counter()
+            c0 = time.thread_time()  # the CPU interval inside the wall one
             out = s.push(f)
-            dt, dc = time.perf_counter() - t0, time.thread_time() - c0
+            dc = time.thread_time() - c0
+            dt = time.perf_counter() - t0
             per_frame.append(dt)
             if len(out):
                 per_token.append(dt)
