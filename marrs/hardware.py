@@ -26,3 +26,13 @@ def describe(**extra: Any) -> dict[str, Any]:
             "machine": platform.machine(), "os": f"{platform.system()} {platform.release()}",
             "python": platform.python_version(),
             "load_average_1_5_15": [round(x, 2) for x in os.getloadavg()], **extra}
+
+
+def pin_to_one_core() -> int | None:
+    """Pin this process to the first core it may run on (one-core benchmark figures);
+    the core, or None where the OS cannot pin."""
+    if not hasattr(os, "sched_setaffinity"):
+        return None
+    core = sorted(os.sched_getaffinity(0))[0]
+    os.sched_setaffinity(0, {core})
+    return core

@@ -39,12 +39,13 @@ def register(bench_subparsers) -> None:
 def run(args) -> int:
     from tqdm import tqdm
 
+    from marrs.hardware import pin_to_one_core
     from retarget.bench import machine, pick_clips
     from retarget.robots import load_robot
     from sim.balance_bench import balance_figures
 
-    if not args.all_cores and hasattr(os, "sched_setaffinity"):
-        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
+    if not args.all_cores:
+        pin_to_one_core()
     clips = pick_clips(args.data, args.per_class, args.clips)
     report = {"data": args.data, "per_class": args.per_class, "one_core": not args.all_cores,
               "hardware": machine(), "robots": {}}

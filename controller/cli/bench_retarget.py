@@ -64,12 +64,13 @@ def register(bench_subparsers) -> None:
 
 
 def run(args) -> int:
+    from marrs.hardware import pin_to_one_core
     from retarget.bench import machine, pick_clips, robot_figures
     from retarget.robots import load_robot
     from sim.bench import SelfCollisions, sim_speed
 
-    if not args.all_cores and hasattr(os, "sched_setaffinity"):
-        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
+    if not args.all_cores:
+        pin_to_one_core()
     clips = pick_clips(args.data, args.per_class, args.clips)
     longest = max(clips, key=lambda c: len(c[1]))
     report = {"data": args.data or "builtin", "one_core": not args.all_cores,
