@@ -22,7 +22,7 @@ class EStop:
         self._event = threading.Event()
         self._lock = threading.Lock()
         self.reason: str | None = None
-        self.kind: str | None = None  # "estop" | "sigint" | "sigterm" | "fault"
+        self.kind: str | None = None  # "estop" | "sigint" | "sigterm" | "fault" | "fall"
         self._old_handlers: dict[int, object] = {}
         self._tty: tuple | None = None
 

@@ -116,6 +116,13 @@ class ReactionLoop:
                 return f"{part.name}: {part.fault}"
         return None
 
+    def _fall(self) -> str | None:
+        """The first fall a sink reports (a free-root simulation: `fall`, its cause)."""
+        for s in self.sinks:
+            if s.fall:
+                return f"{s.name}: {s.fall}"
+        return None
+
     # -- the loop ----------------------------------------------------------------------------
     def run(self) -> dict:
         # A full collection scans every object the session built (the scene, the IK, the
@@ -161,6 +168,9 @@ class ReactionLoop:
                 fault = self._fault()
                 if fault:
                     self.estop.fault(fault)
+                fall = self._fall()
+                if fall:
+                    self.estop.trigger(fall, "fall")
                 if self.estop.active:
                     self._stop_all()
                     break

@@ -6,8 +6,10 @@ from __future__ import annotations
 import numpy as np
 
 from marrs.skeleton import JOINT_INDEX, N_ROWS, TRANSL_ROW, Skeleton
+from retarget.balance import resolve_legs
 from retarget.errors import RetargetError
-from retarget.retargeter import Retargeter, RobotFrame
+from retarget.ik import IKConfig
+from retarget.retargeter import RetargetConfig, Retargeter, RobotFrame
 from sim.scene import place_actor
 
 
@@ -21,14 +23,22 @@ def neutral_pose(skeleton: Skeleton | None = None) -> np.ndarray:
     return p
 
 
-def rest_frame(robot) -> RobotFrame:
+def stage_config(robot, legs: str | None = None) -> RetargetConfig:
+    """The loop's retargeting: balanced (retarget/balance.py) with `legs` (ROBOT_LEGS: the
+    robot's own default; unbalanced for a robot whose body map names no feet; None:
+    unbalanced). One stage feeds every sink: the simulation and the servo bus get the
+    same (balanced) commands."""
+    return RetargetConfig(ik=IKConfig(legs=resolve_legs(robot, legs)))
+
+
+def rest_frame(robot, legs: str | None = None) -> RobotFrame:
     """The robot standing with its arms down: where the watchdog takes it."""
-    return Retargeter(robot).step(neutral_pose())
+    return Retargeter(robot, stage_config(robot, legs)).step(neutral_pose())
 
 
 class RetargetStage:
-    def __init__(self, robot, skeleton: Skeleton | None = None):
-        self.rt = Retargeter(robot, skeleton=skeleton)
+    def __init__(self, robot, skeleton: Skeleton | None = None, legs: str | None = None):
+        self.rt = Retargeter(robot, stage_config(robot, legs), skeleton=skeleton)
         self.failures = 0
         self.last_error: str | None = None
 

@@ -91,8 +91,9 @@ def _run_with_model(o: SessionOptions, hooks: _Hooks, clock, robot, estop: EStop
 
 def _run_session(o: SessionOptions, hooks: _Hooks, clock, robot, reactor: ModelStage, info, estop: EStop,
                  ) -> tuple[dict, object]:
-    retarget = RetargetStage(robot)
-    rest = rest_frame(robot)
+    legs = o.retarget.legs
+    retarget = RetargetStage(robot, legs=legs)
+    rest = rest_frame(robot, legs)
     scale = retarget.root_scale
     skeleton, video = o.source.skeleton, o.outputs.video
     scene = build_scene(robot, actor=True, actor_scale=scale, skeleton=skeleton,
@@ -164,7 +165,8 @@ def _open_sinks(o: SessionOptions, robot, scene, sinks: list[Sink], observers: l
     names, bus_o, caps = o.sinks.names, o.sinks.bus, o.safety.caps
     video_sink, bus = None, None
     if "sim" in names:
-        video_sink = SimSink(scene, control_hz=o.sinks.sim_hz, keep_frames=o.outputs.video.path is not None)
+        video_sink = SimSink(scene, control_hz=o.sinks.sim_hz, keep_frames=o.outputs.video.path is not None,
+                             mode=o.sinks.sim_mode)
         sinks.append(video_sink)
     if "virtual" in names:
         rig = VirtualRig(scene, robot.servos, rate_hz=bus_o.hz, baud=bus_o.baud, safety=caps)

@@ -6,6 +6,7 @@ value or a combination that cannot run is refused before anything opens.
         source=SourceOptions("udp://127.0.0.1:9000"),      # the actor: where, which clips
         robot="op3",
         model=ModelOptions(),                              # which weights, where they run
+        retarget=RetargetOptions(legs="robot"),            # balanced legs (follow | stand)
         sinks=SinkOptions(("dynamixel",), bus=BusOptions(port="/dev/ttyUSB0")),
         safety=SafetyOptions(),                            # caps, watchdog, e-stop keys
         outputs=OutputOptions(record="s.jsonl"),           # recording, video, rerun, live view
@@ -26,6 +27,8 @@ from controller.safety import SafetyConfig
 from controller.watchdog import WatchdogConfig
 
 SINKS = ("sim", "dynamixel", "virtual", "ros2")
+SIM_MODES = ("free", "pinned")  # sim.simulate.MODES
+LEGS = ("follow", "stand", "robot")  # retarget.balance.LEGS and ROBOT_LEGS (the body map's own)
 
 
 def _positive(group: str, **values: float) -> None:
@@ -56,6 +59,17 @@ class ModelOptions:
 
 
 @dataclass(frozen=True)
+class RetargetOptions:
+    """The loop's one retarget stage, which feeds every sink (simulation and bus alike)."""
+
+    legs: str | None = None  # balanced IK: "follow" | "stand" | "robot" (its body map's); None: unbalanced
+
+    def __post_init__(self):
+        if self.legs is not None and self.legs not in LEGS:
+            raise ControllerError(f"--legs {self.legs!r}: use one of {', '.join(LEGS)}")
+
+
+@dataclass(frozen=True)
 class BusOptions:
     """The servo bus of the dynamixel and virtual sinks."""
 
@@ -72,6 +86,7 @@ class BusOptions:
 class SinkOptions:
     names: tuple[str, ...] = ("sim",)  # of SINKS
     sim_hz: float = 125.0  # the simulation's control rate
+    sim_mode: str = "pinned"  # the simulated robot: "free" (on its own feet; a fall stops) | "pinned"
     bus: BusOptions = field(default_factory=BusOptions)
 
     def __post_init__(self):
@@ -82,6 +97,8 @@ class SinkOptions:
         if "dynamixel" in self.names and not self.bus.port:
             raise ControllerError("--sink dynamixel needs --port (e.g. /dev/ttyUSB0)")
         _positive("the sim sink", sim_hz=self.sim_hz)
+        if self.sim_mode not in SIM_MODES:
+            raise ControllerError(f"--sim-mode {self.sim_mode!r}: use one of {', '.join(SIM_MODES)}")
 
 
 @dataclass(frozen=True)
@@ -137,6 +154,7 @@ class SessionOptions:
     source: SourceOptions
     robot: str = "humanoid"
     model: ModelOptions = field(default_factory=ModelOptions)
+    retarget: RetargetOptions = field(default_factory=RetargetOptions)
     sinks: SinkOptions = field(default_factory=SinkOptions)
     safety: SafetyOptions = field(default_factory=SafetyOptions)
     outputs: OutputOptions = field(default_factory=OutputOptions)

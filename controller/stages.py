@@ -3,7 +3,7 @@ the observers that watch it.
 
 Typed `Protocol`s: a new source (a camera, a mocap stream) or sink is any class with
 these members; the loop reads nothing else of it and probes for nothing (a member a
-stage has no use for is still declared: `fault = None`, `measured_q()` -> None). The
+stage has no use for is still declared: `fault = None`, `fall = None`, `measured_q()` -> None). The
 implementations: sources/replay.py `FileSource`, sources/udp.py `UdpSource` (and the
 capture source on it), sources/stream.py's VMC and BVH sources, sources/ros2.py
 `Ros2Source`; model_stage.py `InProcessModel` and model_process.py `ModelProcess`;
@@ -85,6 +85,7 @@ class Sink(Protocol):
     name: str
     measured: bool  # start() returns a measured pose (a real or virtual servo bus)
     fault: str | None  # None, or why the sink stopped
+    fall: str | None  # None, or why and when the robot fell (a free-root simulation; others: None)
 
     def start(self, q_rest: np.ndarray, root_pos: np.ndarray, root_quat: np.ndarray,
               now: float) -> np.ndarray:

@@ -12,20 +12,23 @@ every sink before the loop returns; the report and the recording's "end" line ca
     fault    "fault: <cause>": a bus fault, the model    4
              worker dead, a thread of the session dead,
              the recording unwritable, an error in the loop
+    fall     "fall: <sink>: <why> at <t> s": the free-    5
+             root simulation fell (root under half its
+             starting height or tilted past 60 deg)
     (none)   an error before the loop ran: a bad option,  2
              file or port (one line on stderr, no report)
 """
 
 from __future__ import annotations
 
-EXIT_STATUS = {"done": 0, "sigterm": 0, "sigint": 130, "estop": 3, "fault": 4}
+EXIT_STATUS = {"done": 0, "sigterm": 0, "sigint": 130, "estop": 3, "fault": 4, "fall": 5}
 ERROR_STATUS = 2  # the command failed before a session ran (printed by the CLI)
 KINDS = tuple(EXIT_STATUS)
 
 
 def stopped_by(kind: str, reason: str) -> str:
     """The `stopped_by` text of a stop."""
-    if kind in ("estop", "fault"):
+    if kind in ("estop", "fault", "fall"):
         return f"{kind}: {reason}"
     return reason
 
@@ -40,6 +43,8 @@ def kind_of(stopped: str | None) -> str:
         return "sigint"
     if stopped and stopped.startswith("estop: "):
         return "estop"
+    if stopped and stopped.startswith("fall: "):
+        return "fall"
     return "fault"
 
 

@@ -23,9 +23,15 @@ from sim.scene import Scene
 MODES = ("pinned", "free")
 
 
+def default_mode(robot) -> str:
+    """"free" (gravity, the robot stands on its own feet) for a robot whose body map names
+    feet, else "pinned"."""
+    return "free" if robot.body_map.feet else "pinned"
+
+
 @dataclass(frozen=True)
 class SimConfig:
-    mode: str = "pinned"
+    mode: str | None = "pinned"  # None: default_mode(robot)
     control_hz: float = 125.0  # [Hz] command rate
 
 
@@ -64,8 +70,9 @@ def simulate(scene: Scene, traj: Trajectory, actor: np.ndarray | None = None,
     """Run `traj` in `scene`. `actor`: (T, 55, 3) joint positions, MuJoCo world, placed.
     `progress(n)`: called now and then with the motion frames simulated since its last call."""
     config = config or SimConfig()
-    if config.mode not in MODES:
-        raise SimError(f"unknown simulation mode {config.mode!r}; modes are: {', '.join(MODES)}")
+    mode = default_mode(scene.robot) if config.mode is None else config.mode
+    if mode not in MODES:
+        raise SimError(f"unknown simulation mode {mode!r}; modes are: {', '.join(MODES)}")
     if len(traj.q) < 2:
         raise SimError(f"a trajectory needs at least 2 frames, got {len(traj.q)}")
     physics = Physics(scene.model, scene.robot)
@@ -76,7 +83,7 @@ def simulate(scene: Scene, traj: Trajectory, actor: np.ndarray | None = None,
     if actor is not None and scene.has_actor:
         physics.set_mocap(*scene.actor_mocap(actor[0]))
     physics.forward()
-    free = config.mode == "free"
+    free = mode == "free"
     rec = MetricsRecorder(scene, physics, free=free)
     frame_tick = np.round(np.arange(len(traj.q)) / traj.fps * config.control_hz).astype(int)
     frame_tick = np.minimum(frame_tick, len(q_cmd) - 1)

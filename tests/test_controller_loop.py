@@ -320,6 +320,7 @@ class ProbeSink:
     name = "probe"
     measured = False
     fault = None
+    fall = None
 
     def measured_q(self):
         return None

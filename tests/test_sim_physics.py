@@ -57,7 +57,7 @@ def test_free_mode_detects_a_fall(op3):
 def test_pinned_mode_tracks_a_retargeted_motion(op3):
     traj = Retargeter(op3).run(motion(45))
     scene = build_scene(op3)
-    res = simulate(scene, traj)
+    res = simulate(scene, traj, config=SimConfig(mode="pinned"))
     assert res.metrics.tracking_rms < 0.05
     # The Menagerie OP3's foot plates (7.8 cm wide, 1.7 cm apart at zero) brush in the
     # squat-and-turn (16 of 184 ticks); no other part touches another.
@@ -99,7 +99,7 @@ def test_self_collision_is_counted(op3):
     traj = held(op3, 0.5)
     for j, v in (("l_sho_roll", 1.6), ("l_el", -2.0), ("r_sho_roll", -1.6), ("r_el", 2.0)):
         traj.q[:, op3.joint_index(j)] = v
-    res = simulate(build_scene(op3, actor=False), traj)
+    res = simulate(build_scene(op3, actor=False), traj, config=SimConfig(mode="pinned"))
     assert res.metrics.self_collision_ticks > 0
     assert res.metrics.self_collision_pairs
 
@@ -123,5 +123,5 @@ def test_humanoid_scene_holds_the_actor_as_mocap_bodies():
     assert scene.model.nmocap == len(scene.actor_bones) + 1
     rt = Retargeter(robot, RetargetConfig(filter=None))
     traj = rt.run(np.stack([tpose(), arms_down(), arms_down()]))
-    res = simulate(scene, traj)
+    res = simulate(scene, traj, config=SimConfig(mode="pinned"))
     assert res.metrics.ticks == 9

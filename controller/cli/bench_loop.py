@@ -40,7 +40,8 @@ def run(args) -> int:
 
     opts = so.SessionOptions(source=so.SourceOptions("udp://"), robot=args.robot,
                              model=so.ModelOptions(args.model, worker=args.model_process),
-                             sinks=so.SinkOptions(loop_options.sink_names(args.sink)),
+                             retarget=loop_options.retarget_options(args),
+                             sinks=so.SinkOptions(loop_options.sink_names(args.sink), sim_mode=args.sim_mode),
                              outputs=so.OutputOptions(view=args.view), run=so.RunOptions(rt_priority=args.rt_priority),
                              ros2=loop_options.ros2_options(args))
     print_json(run_loop_bench(opts, args.minutes), args.out)

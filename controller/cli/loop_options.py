@@ -23,6 +23,15 @@ def sink_names(text: str) -> tuple[str, ...]:
 
 
 def add(p: argparse.ArgumentParser, rt_priority: int) -> None:
+    p.add_argument("--sim-mode", choices=("free", "pinned"), default="pinned",
+                   help="the simulated robot: free = free root under gravity, standing on its own "
+                        "feet (a fall stops the session: exit status 5; use with --legs); "
+                        "pinned = root held on the retargeted root (default)")
+    p.add_argument("--legs", choices=("follow", "stand"), default=None,
+                   help="balanced retargeting, the same for every sink (simulation and servo "
+                        "bus): follow = whole body, feet planted, a foot lifts only with the "
+                        "person's and with the CoM over the other; stand = fixed stance, only "
+                        "the upper body follows (default: none, the unbalanced IK)")
     p.add_argument("--model-process", action=argparse.BooleanOptionalAction, default=True,
                    help="run the model in a worker process, off the loop's interpreter lock "
                         "(default); --no-model-process runs it inside the loop's ticks")
@@ -126,3 +135,10 @@ def add_rrd(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rrd", metavar="OUT.rrd",
                    help="also write a rerun recording of the session (open with: rerun OUT.rrd), "
                         "made from the session recording after the loop")
+
+
+def retarget_options(args):
+    """--legs -> the session's RetargetOptions (--sim-mode goes in its SinkOptions)."""
+    from controller.session_options import RetargetOptions
+
+    return RetargetOptions(legs=args.legs)

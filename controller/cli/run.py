@@ -15,7 +15,8 @@ Stopping. E-stop: SIGUSR1, the key 'e' or space (with --keys), or an e-stop pack
 stream. Ctrl-C (SIGINT) and SIGTERM (a service manager's stop) stop too. A fault stops the
 session by itself: the bus fails past its error budget or a servo reports a hardware
 error, the model worker dies or stops answering, a thread of the session (stream
-receiver, bus, recorder) dies, the recording cannot be written. Every one of these holds
+receiver, bus, recorder) dies, the recording cannot be written; the free-root simulation
+falls (--sim-mode free: its own kind, "fall: ..."). Every one of these holds
 the last command, turns torque off on every sink, prints the session report as JSON
 (stdout; --report also writes it) with `stopped_by` and `exit_status`, ends the recording
 with the same, and exits with the status of its kind:
@@ -89,7 +90,8 @@ def session_options(args):
         source=so.SourceOptions(args.source, keys=args.keys, loop=args.loop),
         robot=args.robot,
         model=so.ModelOptions(args.model, seed=args.seed, worker=args.model_process),
-        sinks=so.SinkOptions(loop_options.sink_names(args.sink),
+        retarget=loop_options.retarget_options(args),
+        sinks=so.SinkOptions(loop_options.sink_names(args.sink), sim_mode=args.sim_mode,
                              bus=so.BusOptions(args.port, baud=args.baud, hz=args.bus_hz, takeover=args.takeover)),
         safety=so.SafetyOptions(SafetyConfig(max_velocity=args.max_velocity, max_acceleration=args.max_acceleration),
                                 WatchdogConfig(timeout=args.watchdog_ms / 1e3), keyboard=args.keyboard),
@@ -107,6 +109,6 @@ def run(args) -> int:
 
     report, _ = run_session(session_options(args))
     print_json(report, args.report)
-    if report["exit_status"] == EXIT_STATUS["fault"]:
+    if report["exit_status"] in (EXIT_STATUS["fault"], EXIT_STATUS["fall"]):
         print(f"reactor run: {report['stopped_by']} (robot stopped, torque off)", file=sys.stderr)
     return report["exit_status"]

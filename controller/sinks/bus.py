@@ -32,6 +32,7 @@ class BusSink:
 
     name = "dynamixel"
     measured = True  # start() returns the robot's real pose
+    fall = None  # a real robot's fall is not detected here (no IMU read)
 
     def __init__(self, bus: DynamixelBus, rate_hz: float = 125.0, loop_hz: float = 30.0,
                  takeover: bool = False, on_cycle=None):
@@ -158,6 +159,7 @@ class VirtualRig:
 
     name = "dynamixel (virtual chain backed by MuJoCo)"
     measured = True
+    fall = None  # its simulation holds the root (PinnedBackend): it cannot fall
 
     def __init__(self, scene, table: ServoTable, rate_hz: float = 125.0, loop_hz: float = 30.0,
                  baud: int = 2_000_000, wire_timing: bool = True, safety=None):

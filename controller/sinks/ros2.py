@@ -25,6 +25,7 @@ from controller.telemetry import Telemetry
 class Ros2Sink:
     name = "ros2"
     measured = False  # a controller.stages.Sink and Observer that publishes; it measures nothing
+    fall = None
 
     def __init__(self, joint_names, options: Ros2Options | None = None, skeleton=None):
         from cyclonedds.pub import DataWriter
