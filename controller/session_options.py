@@ -6,7 +6,7 @@ value or a combination that cannot run is refused before anything opens.
         source=SourceOptions("udp://127.0.0.1:9000"),      # the actor: where, which clips
         robot="op3",
         model=ModelOptions(),                              # which weights, where they run
-        retarget=RetargetOptions(legs="robot"),            # balanced legs (follow | stand)
+        retarget=RetargetOptions(legs="stand"),            # balanced legs (default: the robot's)
         sinks=SinkOptions(("dynamixel",), bus=BusOptions(port="/dev/ttyUSB0")),
         safety=SafetyOptions(),                            # caps, watchdog, e-stop keys
         outputs=OutputOptions(record="s.jsonl"),           # recording, video, rerun, live view
@@ -62,7 +62,7 @@ class ModelOptions:
 class RetargetOptions:
     """The loop's one retarget stage, which feeds every sink (simulation and bus alike)."""
 
-    legs: str | None = None  # balanced IK: "follow" | "stand" | "robot" (its body map's); None: unbalanced
+    legs: str | None = "robot"  # balanced IK: "follow" | "stand" | "robot" (its body map's); None: unbalanced
 
     def __post_init__(self):
         if self.legs is not None and self.legs not in LEGS:
@@ -86,7 +86,9 @@ class BusOptions:
 class SinkOptions:
     names: tuple[str, ...] = ("sim",)  # of SINKS
     sim_hz: float = 125.0  # the simulation's control rate
-    sim_mode: str = "pinned"  # the simulated robot: "free" (on its own feet; a fall stops) | "pinned"
+    # the simulated robot: "free" (on its own feet; a fall stops the session) | "pinned";
+    # None: free for a robot whose body map names feet (sim.simulate.default_mode)
+    sim_mode: str | None = None
     bus: BusOptions = field(default_factory=BusOptions)
 
     def __post_init__(self):
@@ -97,7 +99,7 @@ class SinkOptions:
         if "dynamixel" in self.names and not self.bus.port:
             raise ControllerError("--sink dynamixel needs --port (e.g. /dev/ttyUSB0)")
         _positive("the sim sink", sim_hz=self.sim_hz)
-        if self.sim_mode not in SIM_MODES:
+        if self.sim_mode is not None and self.sim_mode not in SIM_MODES:
             raise ControllerError(f"--sim-mode {self.sim_mode!r}: use one of {', '.join(SIM_MODES)}")
 
 

@@ -45,7 +45,12 @@ LEGS = ("follow", "stand")
 
 @dataclass(frozen=True)
 class BalanceConfig:
-    margin: float = 0.4  # CoM safety margin, a fraction of the smallest sole half-width
+    # CoM safety margin inside the two feet's support polygon, a fraction of the smallest
+    # sole half-width (1.0: the humanoid's CoM 4.5 cm inside its soles' edges; at 0.4 the
+    # upper body's reactions led it within 2 cm of a heel and it tipped over,
+    # docs/retarget.md), and inside one sole (single support: a foot lifting)
+    margin: float = 1.0
+    single_margin: float = 0.4
     com_gain: float = 0.5  # fraction of a CoM violation corrected per QP
     foot_cost: float = 1000.0  # planted-foot frame task, position [per m^2]
     foot_rot_cost: float = 300.0  # and orientation [per rad^2]
@@ -254,6 +259,7 @@ class Balancer:
         m = robot.model
         self.root_body = m.body(robot.body_map.root).id
         self.margin = c.margin * min(f.half_width for f in self.feet)
+        self.single_margin = c.single_margin * min(f.half_width for f in self.feet)
         self.leg_joints = leg_joints(robot, self.feet)
         self.leg_qpos = np.array([robot.qpos_index[robot.joint_index(j)]
                                   for j in self.leg_joints], dtype=int)
@@ -329,19 +335,20 @@ class Balancer:
                 [self.sole_world(i, *self.plant[i]) for i in idx]))
         return poly
 
-    def _shrunk(self, poly: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        key = poly.tobytes()
+    def _shrunk(self, poly: np.ndarray, single: bool) -> tuple[np.ndarray, np.ndarray]:
+        """`poly` shrunk by the margin (`single`: one foot's sole), as half-planes."""
+        key = (poly.tobytes(), single)
         if key not in self._planes:
             if len(self._planes) > 64:
                 self._planes.clear()
-            self._planes[key] = self._shrink(poly)
+            self._planes[key] = self._shrink(poly, single)
         return self._planes[key]
 
-    def _shrink(self, poly: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _shrink(self, poly: np.ndarray, single: bool) -> tuple[np.ndarray, np.ndarray]:
         n, b = halfplanes(poly)
         centre = poly.mean(axis=0)
         room = float(np.min(b - n @ centre))
-        return n, b - min(self.margin, 0.8 * room)
+        return n, b - min(self.single_margin if single else self.margin, 0.8 * room)
 
     # --- per frame ------------------------------------------------------------------
     def _human_foot(self, i: int, pos: np.ndarray, rot: np.ndarray | None,
@@ -387,7 +394,7 @@ class Balancer:
             others = [j for j in range(len(self.feet)) if j != i]
             if self.plant[i] is not None and self.lifted[i] and not first:
                 if all(self.plant[j] is not None for j in others):
-                    n, b = self._shrunk(self.support(others))
+                    n, b = self._shrunk(self.support(others), len(others) == 1)
                     if np.all(n @ com <= b):
                         self.plant[i] = None
                         self.lifts += 1
@@ -521,7 +528,8 @@ class Balancer:
         """The CoM limit on the planted feet's polygon, and the centring task's target."""
         support = self.support()
         if len(support) >= 3:
-            self.com_limit.set_polygon(*self._shrunk(support))
+            planted = sum(p is not None for p in self.plant)
+            self.com_limit.set_polygon(*self._shrunk(support, planted == 1))
         else:
             self.com_limit.set_polygon(None, None)
         xy = support.mean(axis=0) if len(support) else np.zeros(2)

@@ -106,6 +106,9 @@ class BodyMap:
     # [rad] how far a hanging arm's targets are turned out from the body (scaling.py)
     arm_abduction: float = 0.0
     legs: str = "stand"  # the balanced IK's default legs mode (retarget/balance.py)
+    # its joint controllers take a torque feed-forward: the simulation sends the static
+    # torques of the measured pose with each target (sim/servo.py)
+    torque_feedforward: bool = False
 
 
 def _human(name: str, where: str) -> str:
@@ -227,9 +230,12 @@ def read_body_map(path: Path) -> BodyMap:
             joint_order=tuple(str(j) for j in raw.get("joint_order", ())),
             arm_abduction=float(raw.get("arm_abduction", 0.0)),
             legs=str(raw.get("legs", "stand")),
+            torque_feedforward=raw.get("torque_feedforward", False),
         )
     except (KeyError, TypeError, ValueError, AttributeError) as e:
         raise RetargetError(f"{where}: malformed body map ({type(e).__name__}: {e})") from None
+    if not isinstance(bmap.torque_feedforward, bool):
+        raise RetargetError(f"{where}: torque_feedforward {bmap.torque_feedforward!r} is not true or false")
     if bmap.legs not in ("follow", "stand"):
         raise RetargetError(f"{where}: legs {bmap.legs!r} is not follow or stand")
     for j, (lo, hi) in bmap.joint_ranges.items():

@@ -36,6 +36,16 @@ class Physics:
         mujoco.mj_forward(m, self.data)
 
     @property
+    def actuators(self) -> np.ndarray:
+        """The actuator of each joint (robot joint order)."""
+        return self._act.copy()
+
+    @property
+    def dofs(self) -> np.ndarray:
+        """The velocity index of each joint (robot joint order)."""
+        return self._dof.copy()
+
+    @property
     def timestep(self) -> float:
         return float(self.model.opt.timestep)
 
@@ -70,6 +80,15 @@ class Physics:
     def set_controls(self, q: np.ndarray) -> None:
         """Position targets [rad] in robot joint order."""
         self.data.ctrl[self._act] = q
+
+    def set_joint_torques(self, tau: np.ndarray) -> None:
+        """Torques [N m] the joints' motors add to their servos' (robot joint order): a
+        joint torque acts between the two bodies the joint links, nowhere else."""
+        self.data.qfrc_applied[self._dof] = tau
+
+    def actuator_forces(self) -> np.ndarray:
+        """The servos' torques [N m] at the last step (robot joint order)."""
+        return self.data.actuator_force[self._act].copy()
 
     def set_joint_positions(self, q: np.ndarray) -> None:
         self.data.qpos[self._qpos] = q

@@ -19,6 +19,7 @@ from sim.errors import SimError
 from sim.metrics import MetricsRecorder, SimMetrics
 from sim.physics import Physics
 from sim.scene import Scene
+from sim.servo import Servos
 
 MODES = ("pinned", "free")
 
@@ -84,13 +85,14 @@ def simulate(scene: Scene, traj: Trajectory, actor: np.ndarray | None = None,
         physics.set_mocap(*scene.actor_mocap(actor[0]))
     physics.forward()
     free = mode == "free"
+    servos = Servos(scene, physics, free)
     rec = MetricsRecorder(scene, physics, free=free)
     frame_tick = np.round(np.arange(len(traj.q)) / traj.fps * config.control_hz).astype(int)
     frame_tick = np.minimum(frame_tick, len(q_cmd) - 1)
     states, actual = [], []
     reported = 0
     for k in range(len(q_cmd)):
-        physics.set_controls(q_cmd[k])
+        servos.command(q_cmd[k])
         if free:
             physics.step(n_sub)
         else:

@@ -68,3 +68,20 @@ def motion(frames: int = 60) -> np.ndarray:
         p[55, 2] = 0.2 * a
         out.append(p)
     return np.array(out)
+
+
+def robot_without_feet(folder):
+    """The humanoid with no `feet` in its body map (a user robot that cannot stand), as
+    folder/nofeet.xml; -> its path."""
+    import json
+    import shutil
+
+    from retarget.robots import ROBOTS_DIR
+
+    src = ROBOTS_DIR / "humanoid"
+    shutil.copy(src / "humanoid.xml", folder / "nofeet.xml")
+    bmap = json.loads((src / "body_map.json").read_text())
+    bmap.pop("feet")
+    bmap["mjcf"] = "nofeet.xml"
+    (folder / "nofeet.body_map.json").write_text(json.dumps(bmap))
+    return str(folder / "nofeet.xml")

@@ -14,7 +14,7 @@ def session(tmp_path, clip, condition):
 
     torch.set_num_threads(1)
     model = random_model(micro_config(condition=condition), dtype=torch.float32)
-    o = so.SessionOptions(so.SourceOptions(clip), robot="op3", model=so.ModelOptions(worker=False),
+    o = so.SessionOptions(so.SourceOptions(clip), robot="op3", model=so.ModelOptions(worker=False), sinks=so.SinkOptions(sim_mode="pinned"),
                        outputs=so.OutputOptions(record=str(tmp_path / f"{condition}.jsonl"),
                                              video=so.VideoOptions(width=160, height=120, every=4, fast=True)),
                        run=so.RunOptions(virtual_time=True))

@@ -1,6 +1,6 @@
-"""The free-root simulation in the loop (--sim-mode free): the robot stands on its own feet
-on the balanced commands, and a fall stops the session with its own kind and exit status,
-torque off."""
+"""The free-root simulation in the loop (the sim sink's default for a robot with feet;
+--sim-mode pinned holds the root): the robot stands on its own feet on the balanced
+commands, and a fall stops the session with its own kind and exit status, torque off."""
 
 from __future__ import annotations
 
@@ -56,7 +56,7 @@ def test_the_free_sim_sink_stands_on_the_balanced_commands(model):
 
     robot = load_robot("op3")
     rest = rest_frame(robot, "robot")
-    loop, sink = loop_for(model, robot, rest, 45, mode="free")
+    loop, sink = loop_for(model, robot, rest, 45)  # the sink's default mode
     assert sink.mode == "free"
     rep = loop.run()
     assert rep["stopped_by"] == "end of stream" and rep["exit_status"] == 0
@@ -126,3 +126,48 @@ def test_reactor_run_exits_5_on_a_fall_and_says_when_and_why(monkeypatch, capsys
     assert rep["exit_status"] == 5 and rep["stopped_by"].startswith("fall: sim: root ")
     assert "reactor run: fall: sim: root " in out.err and "(robot stopped, torque off)" in out.err
     assert rep["sinks"][0]["mode"] == "free" and rep["sinks"][0]["fell"]
+
+
+def test_free_root_and_the_robots_legs_are_the_defaults(tmp_path):
+    from _retarget_poses import robot_without_feet
+
+    from controller import session_options as so
+    from controller.cli import build_parser
+    from controller.cli.loop_options import retarget_options
+    from controller.sinks.sim import SimSink
+    from retarget.robots import load_robot
+    from sim.scene import build_scene
+
+    o = so.SessionOptions(so.SourceOptions("a.h5"))
+    assert o.sinks.sim_mode is None and o.retarget.legs == "robot"
+    for cmd in (["run", "--source", "a.h5"], ["demo"], ["bench", "loop"]):
+        args = build_parser().parse_args(cmd)
+        assert args.sim_mode is None and retarget_options(args).legs == "robot"
+    assert retarget_options(build_parser().parse_args(["demo", "--legs", "none"])).legs is None
+    assert SimSink(build_scene(load_robot("op3"), actor=False)).mode == "free"
+    # a robot whose body map names no feet cannot stand: pinned
+    assert SimSink(build_scene(load_robot(robot_without_feet(tmp_path)), actor=False)).mode == "pinned"
+
+
+def test_the_first_command_sets_the_free_robot_down_where_its_reaction_starts():
+    from controller.retarget_stage import rest_frame
+    from controller.sinks.sim import SimSink
+    from retarget.robots import load_robot
+    from sim.scene import build_scene
+
+    robot = load_robot("op3")
+    rest = rest_frame(robot, "robot")
+    sink = SimSink(build_scene(robot, actor=False), keep_frames=False)
+    sink.start(rest.q, rest.root_pos, rest.root_quat, 0.0)
+    sink.idle(0.2)  # the wait for the first answer: stands at rest
+    turn = np.array([np.cos(0.4), 0.0, 0.0, np.sin(0.4)])  # 0.8 rad about z
+    target = rest.root_pos + (0.9, -0.3, 0.0)
+    sink.command(0.21, rest.q, target, turn)
+    pos, quat = sink.physics.root_pose()
+    assert np.allclose(pos[:2], target[:2], atol=1e-6) and abs(pos[2] - rest.root_pos[2]) < 0.01
+    heading = np.arctan2(2 * (quat[0] * quat[3] + quat[1] * quat[2]), 1 - 2 * (quat[2] ** 2 + quat[3] ** 2))
+    assert heading == pytest.approx(0.8, abs=1e-3)
+    sink.command(0.5, rest.q, rest.root_pos, rest.root_quat)  # later commands do not move it
+    assert np.allclose(sink.physics.root_pose()[0][:2], target[:2], atol=0.01)
+    m = sink.close()
+    assert not m["fell"] and m["stance_slide_m"] < 0.005  # the placing is no slide

@@ -125,7 +125,7 @@ def _options(source, sinks=("sim",), port=None, fast=False, max_seconds=None, re
     from controller import session_options as so
 
     return so.SessionOptions(so.SourceOptions(source), robot="op3", model=so.ModelOptions(worker=False),
-                          sinks=so.SinkOptions(sinks, bus=so.BusOptions(port)),
+                          sinks=so.SinkOptions(sinks, sim_mode="pinned", bus=so.BusOptions(port)),
                           outputs=so.OutputOptions(record=record, video=so.VideoOptions(width=160, height=120)),
                           run=so.RunOptions(virtual_time=fast, max_seconds=max_seconds))
 

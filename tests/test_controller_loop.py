@@ -33,7 +33,9 @@ def model():
 def options(source, sinks=("sim",), port=None, fast=False, max_seconds=None, video=None, record=None):
     from controller import session_options as so
 
-    return so.SessionOptions(so.SourceOptions(source), robot="op3", sinks=so.SinkOptions(sinks, bus=so.BusOptions(port)),
+    # The untrained model's reactions are noise: the loop's own behaviour on the pinned
+    # simulation; the free root and its falls in tests/test_controller_fall.py.
+    return so.SessionOptions(so.SourceOptions(source), robot="op3", sinks=so.SinkOptions(sinks, sim_mode="pinned", bus=so.BusOptions(port)),
                           outputs=so.OutputOptions(record=record, video=so.VideoOptions(video, every=4, fast=True,
                                                                                   width=160, height=120)),
                           run=so.RunOptions(virtual_time=fast, max_seconds=max_seconds))
@@ -192,7 +194,7 @@ def test_stream_stall_holds_blends_to_rest_and_resumes(model):
     actor, _ = load_actor(CLIP, [KEY])
     clock = VirtualClock()
     rest = rest_frame(robot)
-    sink = SimSink(build_scene(robot, actor=False), keep_frames=False)
+    sink = SimSink(build_scene(robot, actor=False), keep_frames=False, mode="pinned")
     loop = ReactionLoop(StallingSource(actor[:110], clock), InProcessModel(model, untrained=True),
                         RetargetStage(robot), [sink], SafetyFilter(robot.joint_limits, 1 / 30),
                         Watchdog(rest.q), clock, rest)
@@ -394,7 +396,7 @@ def test_an_idle_simulation_keeps_up_with_the_clock(model):
     robot = load_robot("op3")
     actor, _ = load_actor(CLIP, [KEY])
     clock, rest = VirtualClock(), rest_frame(robot)
-    sink = SimSink(build_scene(robot, actor=False), keep_frames=False)
+    sink = SimSink(build_scene(robot, actor=False), keep_frames=False, mode="pinned")
     src = StallingSource(actor[:40], clock, t0=0.0, t1=0.5)  # the first 15 frames never come
     loop = ReactionLoop(src, InProcessModel(model, untrained=True), RetargetStage(robot), [sink],
                         SafetyFilter(robot.joint_limits, 1 / 30), Watchdog(rest.q), clock, rest)

@@ -101,6 +101,7 @@ def _same_reaction_both_ways(tmp_path, keys):
     for mode in (True, False):
         rec = tmp_path / f"{mode}.jsonl"
         o = so.SessionOptions(so.SourceOptions(CLIP, keys=keys), robot="op3", model=so.ModelOptions(worker=mode),
+                           sinks=so.SinkOptions(sim_mode="pinned"),
                            outputs=so.OutputOptions(record=str(rec)), run=so.RunOptions(virtual_time=True))
         reps[mode], _ = run_session(o)
         recs[mode] = read_recording(rec)
@@ -133,7 +134,7 @@ def test_worker_killed_mid_stream_stops_the_loop_with_an_error_and_torque_off(ac
 
     robot = load_robot("op3")
     rest = rest_frame(robot)
-    sink = SimSink(build_scene(robot, actor=False), keep_frames=False)
+    sink = SimSink(build_scene(robot, actor=False), keep_frames=False, mode="pinned")
     clock = RealClock()
     with ModelProcess(None, seed=0) as w:
         w.wait_ready()

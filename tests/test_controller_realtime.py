@@ -72,6 +72,7 @@ def test_a_session_runs_its_loop_and_worker_under_fifo_and_gives_it_back():
 
     before = os.sched_getscheduler(0)
     rep, _ = run_session(so.SessionOptions(so.SourceOptions(CLIP, keys=[KEY]), robot="op3",
+                                        sinks=so.SinkOptions(sim_mode="pinned"),
                                         run=so.RunOptions(virtual_time=True, max_seconds=2.0, rt_priority=30)))
     assert rep["realtime"] == {"policy": "fifo", "priority": 30}
     assert rep["model_stage"]["realtime"] == {"policy": "fifo", "priority": 29}

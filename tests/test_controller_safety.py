@@ -95,3 +95,16 @@ def test_interpolator_ramps_between_commands_and_never_extrapolates():
     it.push(DT, np.array([3.0]))
     xs = [it.sample(DT + k * DT / 8)[0] for k in range(12)]
     assert min(xs) >= 1.0 - 1e-9 and max(xs) <= 3.0 + 1e-9 and np.all(np.diff(xs) >= -1e-12)
+
+
+def test_a_late_command_ramps_over_the_gap_it_came_after():
+    it = Interpolator(np.zeros(1), period=DT, max_ramp=3 * DT)
+    it.push(0.0, np.ones(1))
+    it.push(3 * DT, np.array([2.0]))  # three periods late: ramps over three
+    assert np.allclose(it.sample(3 * DT + 1.5 * DT), 1.5) and np.allclose(it.sample(6 * DT), 2.0)
+    it.push(13 * DT, np.array([3.0]))  # ten late: at most max_ramp
+    assert np.allclose(it.sample(16 * DT), 3.0) and np.allclose(it.sample(14.5 * DT), 2.5)
+    plain = Interpolator(np.zeros(1), period=DT)  # without max_ramp: one period, as before
+    plain.push(0.0, np.ones(1))
+    plain.push(3 * DT, np.array([2.0]))
+    assert np.allclose(plain.sample(4 * DT), 2.0)

@@ -66,7 +66,7 @@ def test_sinks_are_what_the_loop_expects():
 
     robot = load_robot("op3")
     scene = build_scene(robot, actor=False)
-    sim = SimSink(scene)
+    sim = SimSink(scene, mode="pinned")
     assert isinstance(sim, Sink) and sim.measured_q().shape == (len(robot.joint_names),)
     rig = VirtualRig(scene, robot.servos, wire_timing=False)
     try:

@@ -34,6 +34,7 @@ def session(tmp_path_factory):
     actor, _ = load_actor(CLIP, ["S001C001P005R019A058"])
     np.savez(d / "a.npz", actor=actor[:60])
     rep, _ = run_session(so.SessionOptions(so.SourceOptions(str(d / "a.npz")), robot="op3", model=so.ModelOptions(worker=False),
+                                        sinks=so.SinkOptions(sim_mode="pinned"),
                                         outputs=so.OutputOptions(record=str(d / "s.jsonl"), rrd=str(d / "s.rrd"),
                                                               video=so.VideoOptions(width=160, height=120)),
                                         run=so.RunOptions(virtual_time=True)),

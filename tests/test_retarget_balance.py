@@ -2,20 +2,18 @@
 feet lifting only with the person's and only over the other foot, the stand mode, the
 free-root physics it is for, and a robot without feet."""
 
-import json
-import shutil
 
 import mujoco
 import numpy as np
 import pytest
-from _retarget_poses import arms_down, motion, reach
+from _retarget_poses import arms_down, motion, reach, robot_without_feet
 
 from marrs.skeleton import JOINT_INDEX
 from retarget.balance import ComPolygonLimit, find_feet, hull, margin, resolve_legs
 from retarget.errors import RetargetError
 from retarget.ik import IKConfig
 from retarget.retargeter import RetargetConfig, Retargeter
-from retarget.robots import ROBOTS_DIR, load_robot
+from retarget.robots import load_robot
 from sim.scene import build_scene
 from sim.simulate import SimConfig, simulate
 
@@ -159,13 +157,7 @@ def test_offline_keeps_the_planted_legs(robots):
 
 
 def test_a_robot_without_feet_is_pinned_only(tmp_path):
-    src = ROBOTS_DIR / "humanoid"
-    shutil.copy(src / "humanoid.xml", tmp_path / "nofeet.xml")
-    bmap = json.loads((src / "body_map.json").read_text())
-    bmap.pop("feet")
-    bmap["mjcf"] = "nofeet.xml"
-    (tmp_path / "nofeet.body_map.json").write_text(json.dumps(bmap))
-    robot = load_robot(str(tmp_path / "nofeet.xml"))
+    robot = load_robot(robot_without_feet(tmp_path))
     for legs in ("follow", "stand"):
         with pytest.raises(RetargetError, match=r"no foot frames in .*nofeet\.body_map\.json; "
                                                 r"pinned mode only"):

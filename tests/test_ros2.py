@@ -156,7 +156,7 @@ def test_the_sink_publishes_joint_states_and_tf_to_a_dds_subscriber(tmp_path, mo
     th.start()
     rec = str(tmp_path / "s.jsonl")
     rep, _ = run_session(so.SessionOptions(so.SourceOptions(str(tmp_path / "a.npz")), robot="op3",
-                                        model=so.ModelOptions(worker=False), sinks=so.SinkOptions(("sim", "ros2")),
+                                        model=so.ModelOptions(worker=False), sinks=so.SinkOptions(("sim", "ros2"), sim_mode="pinned"),
                                         outputs=so.OutputOptions(record=rec, video=so.VideoOptions(width=160, height=120)),
                                         run=so.RunOptions(virtual_time=True), ros2=o), given=(model, False))
     time.sleep(0.5)
@@ -252,6 +252,7 @@ def test_the_actor_comes_from_a_ros2_tf_topic(tmp_path, model, actor):
     rec = str(tmp_path / "r.jsonl")
     try:
         rep, _ = run_session(so.SessionOptions(so.SourceOptions("ros2:/mocap/tf?prefix=mocap/"), robot="op3",
+                                            sinks=so.SinkOptions(sim_mode="pinned"),
                                             model=so.ModelOptions(worker=False),
                                             outputs=so.OutputOptions(record=rec, video=so.VideoOptions(width=160, height=120)),
                                             run=so.RunOptions(max_seconds=4.5), ros2=o), given=(model, False))

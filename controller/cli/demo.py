@@ -2,7 +2,9 @@
 
 The bundled actor clips (controller/data/demo_actor.h5: wave, handshake, punch and high
 five from the synthetic test split) stream through the shipped online MARRS model,
-retargeting, the safety filter and watchdog into the simulated robot; writes demo.mp4
+retargeting (balanced: the robot's own `--legs`), the safety filter and watchdog into the
+simulated robot, standing on the floor on its own feet (a free root under gravity;
+--sim-mode pinned holds it up); writes demo.mp4
 (actor blue, robot reacting), demo.json (latency per stage p50/p99, deadline misses,
 tracking error) and demo.jsonl (the session recording), and prints a summary.
 
@@ -30,7 +32,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", default="demo.mp4", help="video path; the report and recording go beside "
                    "it (.json, .jsonl) (default: demo.mp4)")
-    p.add_argument("--robot", default=None, help=f"{ROBOT_HELP}; default humanoid, and op3 with --bus (a robot with a servo table)")
+    p.add_argument("--robot", default="op3", help=f"{ROBOT_HELP} (default: op3, the robot with a servo table "
+                   "for --bus, which stands on its own feet through the shipped model's reactions)")
     p.add_argument("--bus", action="store_true", help="through the real SDK and the virtual servo chain "
                    "backed by the simulation (real time)")
     p.add_argument("--clip", default=str(DEMO_CLIP), help="actor clip (default: the bundled one)")
@@ -58,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
     from marrs.hardware import describe
 
     t0 = time.perf_counter()
-    robot = args.robot or ("op3" if args.bus else "humanoid")
+    robot = args.robot
     keys = args.keys or (DEMO_KEYS if args.clip == str(DEMO_CLIP) else list_keys(args.clip)[:1])
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)

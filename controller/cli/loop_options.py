@@ -23,15 +23,16 @@ def sink_names(text: str) -> tuple[str, ...]:
 
 
 def add(p: argparse.ArgumentParser, rt_priority: int) -> None:
-    p.add_argument("--sim-mode", choices=("free", "pinned"), default="pinned",
+    p.add_argument("--sim-mode", choices=("free", "pinned"), default=None,
                    help="the simulated robot: free = free root under gravity, standing on its own "
-                        "feet (a fall stops the session: exit status 5; use with --legs); "
-                        "pinned = root held on the retargeted root (default)")
-    p.add_argument("--legs", choices=("follow", "stand"), default=None,
+                        "feet (a fall stops the session: exit status 5); pinned = root held on the "
+                        "retargeted root (default: free for a robot whose body map names feet)")
+    p.add_argument("--legs", choices=("follow", "stand", "none"), default="robot",
                    help="balanced retargeting, the same for every sink (simulation and servo "
                         "bus): follow = whole body, feet planted, a foot lifts only with the "
                         "person's and with the CoM over the other; stand = fixed stance, only "
-                        "the upper body follows (default: none, the unbalanced IK)")
+                        "the upper body follows; none = the unbalanced IK (default: the robot's "
+                        "own, `legs` in its body map; none for a robot without feet)")
     p.add_argument("--model-process", action=argparse.BooleanOptionalAction, default=True,
                    help="run the model in a worker process, off the loop's interpreter lock "
                         "(default); --no-model-process runs it inside the loop's ticks")
@@ -141,4 +142,4 @@ def retarget_options(args):
     """--legs -> the session's RetargetOptions (--sim-mode goes in its SinkOptions)."""
     from controller.session_options import RetargetOptions
 
-    return RetargetOptions(legs=args.legs)
+    return RetargetOptions(legs=None if args.legs == "none" else args.legs)

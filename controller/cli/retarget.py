@@ -38,9 +38,10 @@ def register(subparsers) -> None:
     p.add_argument("--collisions", action=argparse.BooleanOptionalAction, default=None,
                    help="self-collision avoidance in the IK (default: the robot's, on for "
                         "the humanoid)")
-    p.add_argument("--mode", choices=("pinned", "free"), default="pinned",
-                   help="pinned: root follows the retargeted root; free: free root under "
-                        "gravity, balance is the robot's (falls reported)")
+    p.add_argument("--mode", choices=("pinned", "free"), default=None,
+                   help="free: free root under gravity, the robot stands on its own feet "
+                        "(falls reported); pinned: root follows the retargeted root (default: "
+                        "free for a robot whose body map names feet with --method ik, else pinned)")
     p.add_argument("--legs", choices=("follow", "stand"),
                    help="balanced IK (retarget/balance.py): follow = whole body, feet planted, "
                         "a foot lifts only when the person's does and the CoM is over the "
@@ -65,7 +66,7 @@ def run(args) -> int:
     from retarget.trajectory import retarget_to_files
     from sim import render
     from sim.scene import build_scene, place_actor
-    from sim.simulate import SimConfig, simulate
+    from sim.simulate import SimConfig, default_mode, simulate
 
     name, actor, reactor = load_motion(args.clip, args.key)
     # The subjects' own skeletons (height, proportions) when the dataset records them:
@@ -79,9 +80,10 @@ def run(args) -> int:
         person, other, skel_p, skel_o = actor, reactor, skel_a, skel_r
     robot = load_robot(args.robot)
     legs = None
+    mode = args.mode or (default_mode(robot) if args.method == "ik" else "pinned")
     if args.method == "ik":
-        legs = resolve_legs(robot, args.legs or (ROBOT_LEGS if args.mode == "free" else None))
-        if args.mode == "free" and legs is None:
+        legs = resolve_legs(robot, args.legs or (ROBOT_LEGS if mode == "free" else None))
+        if mode == "free" and legs is None:
             raise no_feet_error(robot)
     elif args.legs:
         raise RetargetError(f"--legs {args.legs} balances the IK; it needs --method ik")
@@ -101,10 +103,10 @@ def run(args) -> int:
                         width=args.width, height=args.height)
     actor_pos = place_actor(other, scale, skel_o) if other is not None else None
     with tqdm(total=len(traj.q), desc="simulate", unit="frame", mininterval=2.0) as bar:
-        sim = simulate(scene, traj, actor_pos, SimConfig(mode=args.mode), progress=bar.update)
+        sim = simulate(scene, traj, actor_pos, SimConfig(mode=mode), progress=bar.update)
     summary = {"clip": name, "robot": robot.name, "frames": len(traj.q),
                "subject_height_m": rt.skeleton.height, "subject_known": skel_p is not None,
-               "smoothing": smoothing, "mode": args.mode, "legs": legs,
+               "smoothing": smoothing, "mode": mode, "legs": legs,
                "collision_avoidance": rt.ik is not None and rt.ik.collision_limit is not None,
                "npz": str(npz), "csv": str(csv),
                "quality": quality.as_dict(), "sim": sim.metrics.as_dict()}

@@ -1,24 +1,36 @@
-"""The MuJoCo sink: the robot in physics under position control; commands interpolated to
-`control_hz` (125 Hz, 4 physics steps each at 500 Hz). Mode "pinned" (the default): the
-root held on the retargeted root. Mode "free" (`--sim-mode free`; None: free for a robot
-whose body map names feet): a free root under gravity, standing on the floor on its own;
-a fall (root under half its starting height or tilted past 60 deg, sim/metrics.py) sets
-`fall` (when and why), which stops the loop with its own kind and exit status
-(controller/stops.py). Physics catches up with the loop clock on each command (at most `max_catchup`
-[s] at once, so a stalled host does not make it spin), and on the loop's idle ticks (waiting
+"""The MuJoCo sink: the robot in physics under its joint servos; commands interpolated to
+`control_hz` (125 Hz, 4 physics steps each at 500 Hz). Mode "free" (the default for a
+robot whose body map names feet: `default_mode`): a free root under gravity, the robot
+standing on the floor on its own, its servos with the torque feed-forward of the
+measured pose where its body map asks for it (sim/servo.py); a fall (root under half its
+starting height or tilted past 60 deg, sim/metrics.py) sets `fall` (when and why), which
+stops the loop with its own kind and exit status (controller/stops.py). Mode "pinned"
+(`--sim-mode pinned`; a robot without feet): the root held on the retargeted root.
+Physics catches up with the loop clock on each command (at most `max_catchup` [s] at
+once, so a stalled host does not make it spin), and on the loop's idle ticks (waiting
 for the first frame or the model), so no command has to simulate a long wait at once.
-Keeps the configuration and the
-actor's joint positions at every command for the video, and the tracking error."""
+The first command places a free robot where its reaction starts (ground position and
+heading of the retargeted root). Keeps the configuration and the actor's joint positions
+at every command for the video, and the tracking error."""
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 
 from controller.interpolation import Interpolator
 from sim.errors import SimError
 from sim.metrics import MetricsRecorder
 from sim.physics import Physics
+from sim.servo import Servos
 from sim.simulate import MODES, default_mode, substeps
+
+
+def _heading(quat) -> float:
+    """The yaw [rad] of a w, x, y, z quaternion's x axis."""
+    r = np.zeros(9)
+    mujoco.mju_quat2Mat(r, np.asarray(quat, float))
+    return float(np.arctan2(r[3], r[0]))
 
 
 class SimSink:
@@ -28,7 +40,7 @@ class SimSink:
     measured = False  # start() returns the pose it was given
 
     def __init__(self, scene, control_hz: float = 125.0, loop_hz: float = 30.0,
-                 max_catchup: float = 0.25, keep_frames: bool = True, mode: str | None = "pinned"):
+                 max_catchup: float = 0.25, keep_frames: bool = True, mode: str | None = None):
         self.scene, self.robot = scene, scene.robot
         self.mode = default_mode(scene.robot) if mode is None else mode
         if self.mode not in MODES:
@@ -53,14 +65,35 @@ class SimSink:
         p.pin_root(root_pos, root_quat)
         p.set_controls(q_rest)
         p.forward()
-        self.q_interp = Interpolator(q_rest, self.loop_period)
-        self.root_interp = Interpolator(np.concatenate([root_pos, root_quat]), self.loop_period)
+        # a late command ramps over the gap it came after (up to 3 loop periods)
+        self.q_interp = Interpolator(q_rest, self.loop_period, 3 * self.loop_period)
+        self.root_interp = Interpolator(np.concatenate([root_pos, root_quat]), self.loop_period,
+                                        3 * self.loop_period)
         self.metrics = MetricsRecorder(self.scene, p, free=self.free)
+        self.servos = Servos(self.scene, p, self.free)
+        self.placed = not self.free
         self.t = now
         return p.joint_positions()
 
+    def _place(self, root_pos, root_quat) -> None:
+        """Free root: the first command puts the standing robot where its reaction starts
+        (the retargeted root's ground position and heading; a real robot is set down
+        there before the session), still at rest, before anything has moved it."""
+        p = self.physics
+        pos, quat = p.root_pose()
+        turn = np.zeros(4)
+        mujoco.mju_axisAngle2Quat(turn, np.array([0.0, 0.0, 1.0]), _heading(root_quat) - _heading(quat))
+        new = np.zeros(4)
+        mujoco.mju_mulQuat(new, turn, quat)
+        p.pin_root(np.array([root_pos[0], root_pos[1], pos[2]]), new)
+        p.forward()
+        self.metrics = MetricsRecorder(self.scene, p, free=True)
+        self.placed = True
+
     def command(self, now: float, q, root_pos, root_quat, actor=None) -> None:
         self._advance(now)
+        if not self.placed:
+            self._place(root_pos, root_quat)
         self.q_interp.push(now, q)
         self.root_interp.push(now, np.concatenate([root_pos, root_quat]))
         if actor is not None and self.scene.has_actor:
@@ -84,7 +117,10 @@ class SimSink:
             q = self.q_interp.sample(self.t)
             root = self.root_interp.sample(self.t)
             quat = root[3:] / np.linalg.norm(root[3:])
-            p.set_controls(p.joint_positions() if self.limp else q)
+            if self.limp:
+                self.servos.relax()
+            else:
+                self.servos.command(q)
             if self.free:
                 p.step(self.n_sub)
             else:
