@@ -124,7 +124,22 @@ def test_bench_capture_measures_both_graphs_against_each_other():
     assert ref["fps_vs_holistic"] == 1.0 and fast["fps_vs_holistic"] > 0
     assert fast["body_landmarks_vs_holistic_cm"] < 0.5  # one pose model in both graphs
     assert fast["hand_graph_alone_cpu_ms_p50"] > 0
-    assert out["fit_alone_with_hands"]["frames"] > 0 and out["fit_alone_with_hands"]["ms_p50"] > 0
+    hands = out["fit_alone_with_hands"]
+    assert hands["frames_per_run"] == 4 * 234 and 0 < hands["ms_p50"] <= hands["ms_p99"]
+
+
+def test_bench_capture_fit_only_runs_without_mediapipe():
+    """The fit alone (numpy only) in whichever environment runs it: JSON with the
+    machine, its thread count and numpy's version, p50 and p99 over the runs."""
+    env = {**os.environ, "PYTHONPATH": os.getcwd()}
+    r = subprocess.run([sys.executable, "-m", "controller.cli", "bench", "capture", "--fit-only", "--repeats", "2",
+                        "--fit-passes", "1"], capture_output=True, text=True, timeout=300, env=env)
+    assert r.returncode == 0, r.stderr[-2000:]
+    out = json.loads(r.stdout)
+    assert out["hardware"]["threads"] == "1 core" and out["hardware"]["numpy"]
+    hands = out["fit_alone_with_hands"]
+    assert hands["frames_per_run"] == 234 and hands["runs"] == 2 and len(hands["runs_ms_p99"]) == 2
+    assert 0 < hands["ms_p50"] <= hands["ms_p99"]
 
 
 def test_the_capture_process_needs_no_python_osc():

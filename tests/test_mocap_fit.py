@@ -111,6 +111,68 @@ def test_the_fingers_stay_within_their_limits_on_any_landmarks():
         assert (np.linalg.norm(aa[..., 0, :], axis=-1) <= np.hypot(SPREAD_LIMIT, FLEX_LIMITS[0]).max() + 1e-6).all()
 
 
+def _reference_finger(hf, side, finger, t, iterations):
+    """One finger straightforwardly: its plane's in-palm direction the 2 x 2 scatter's
+    major eigenvector (np.linalg.eigh, with the rest direction's pull), turned towards
+    the rest direction; the spread the angle from it about y; the flexions a bone-by-bone
+    start and Gauss-Newton steps on a numerical Jacobian of the chain's joint ends."""
+    d0, length, prior = hf.d0[side, finger], hf.length[side, finger], hf._prior[side, finger]
+    xz = t[:, ::2]
+    _, vec = np.linalg.eigh(xz.T @ xz + prior)
+    e = np.array([vec[0, 1], 0.0, vec[1, 1]])
+    e = e if e @ d0 >= 0 else -e
+    psi = np.clip(np.arctan2(d0[2] * e[0] - d0[0] * e[2], d0[0] * e[0] + d0[2] * e[2]), -SPREAD_LIMIT, SPREAD_LIMIT)
+    c, s = np.cos(psi), np.sin(psi)
+    e1 = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]]) @ d0
+    target = np.stack([t @ e1, -t[:, 1]], 1)  # (3, 2): along e1, palmar
+    lo, hi = FLEX_LIMITS[:, 0], FLEX_LIMITS[:, 1]
+
+    def ends(theta):
+        out, p, phi = [], np.zeros(2), 0.0
+        for bone, th in zip(length, theta, strict=True):
+            phi += th
+            p = p + bone * np.array([np.cos(phi), np.sin(phi)])
+            out.append(p)
+        return np.array(out)
+
+    prev, heading, theta = np.zeros(2), 0.0, []
+    for k in range(3):
+        d = target[k] - prev
+        theta.append(np.arctan2(d[1], d[0]) - heading)
+        heading, prev = np.arctan2(d[1], d[0]), target[k]
+    theta = np.clip(theta, lo, hi)
+    h = 1e-6
+    for _ in range(iterations):
+        jac = np.stack([(ends(theta + h * e_j) - ends(theta - h * e_j)).ravel() / (2 * h) for e_j in np.eye(3)], 1)
+        r = (ends(theta) - target).ravel()
+        theta = np.clip(theta - np.linalg.solve(jac.T @ jac + 1e-6 * np.eye(3), jac.T @ r), lo, hi)
+    return psi, theta
+
+
+@pytest.mark.parametrize("iterations", [1, 3])
+def test_the_finger_fit_equals_a_straightforward_reference(iterations):
+    """The four fingers' spread and flexions, vectorised over both hands (complex planar
+    chains, the plane's angle in closed form), against one finger at a time."""
+    sk = Skeleton.default()
+    hf = HandFit(sk, HandFitConfig(rotation=None, shape=None, iterations=iterations))
+    pose = clips()[1]
+    rng = np.random.default_rng(6)
+    four = [list(HAND_FINGERS).index(f) for f in FOUR]
+    for t in (10, 60, 100):
+        pts, wrist = _hand_points(pose[t], sk, np.eye(3), 1.0)
+        q = np.einsum("sji,snj->sni", wrist, pts) + rng.normal(0.0, 0.01, pts.shape)  # in the wrist's frame
+        out = hf._fingers(q)
+        for side in range(2):
+            for i, f in enumerate(FOUR):
+                idx = HAND_FINGERS[f]
+                psi, theta = _reference_finger(hf, side, i, q[side, list(idx[1:])] - hf.mcp[side, i], iterations)
+                mcp, pip, dip = out[side, four[i]]
+                sign = hf.hinge_sign[side, i]
+                assert np.arctan2(mcp[0, 2], mcp[2, 2]) == pytest.approx(psi, abs=1e-6)
+                got = [np.arctan2(m[1, 0], m[1, 1]) * sign for m in (mcp, pip, dip)]
+                np.testing.assert_allclose(got, theta, atol=1e-6)
+
+
 @pytest.mark.parametrize("noise", [0.010, 0.020])
 def test_noisy_landmarks_with_dropouts_fit_within_the_targets(noise):
     """Landmarks +-1 and +-2 cm (every one, hands too), vanishing for 3-15 frames at random,

@@ -25,6 +25,7 @@ import os
 import socket
 import time
 
+from controller.capture.bench import fit_with_hands, reference_matmul3_us
 from controller.capture.env import GRAPHS
 
 
@@ -36,6 +37,11 @@ def register(bench_subparsers) -> None:
     p.add_argument("--core", type=int, help="CPU core to pin to (default: the last usable one)")
     p.add_argument("--graphs", nargs="+", default=list(GRAPHS), choices=GRAPHS,
                    help="MediaPipe graphs to measure, each run in turn (default: pose+hands holistic)")
+    p.add_argument("--fit-passes", type=int, default=4,
+                   help="passes over the demo clip's actor and reactor (117 frames each) per run of the "
+                        "fit alone with both hands (default: 4)")
+    p.add_argument("--fit-only", action="store_true",
+                   help="only the fit alone with both hands (no MediaPipe graphs): a quick figure")
     p.set_defaults(func=run)
 
 
@@ -51,28 +57,24 @@ class _Recording:
         return lm
 
 
-def _reference_us() -> float:
-    import numpy as np
-
-    a = np.eye(3)
-    t = time.perf_counter()
-    for _ in range(20000):
-        a @ a
-    return (time.perf_counter() - t) / 20000 * 1e6
-
-
 def run(args) -> int:
     import numpy as np
 
     from controller.capture.env import require_mediapipe
     from marrs.hardware import describe
 
+    core = args.core if args.core is not None else sorted(os.sched_getaffinity(0))[-1]
+    os.sched_setaffinity(0, {core})  # before the graph starts its threads: they inherit it
+    if args.fit_only:  # numpy only: runs in either environment (numpy's version is in the figures)
+        out = {"bench": "capture", "hardware": describe(threads="1 core", core=core, numpy=np.__version__,
+                                                         reference_matmul3_us=round(reference_matmul3_us(), 3)),
+               "fit_alone_with_hands": fit_with_hands(args.repeats, args.fit_passes)}
+        print(json.dumps(out, indent=1))
+        return 0
     require_mediapipe()
     import cv2
     import skimage
 
-    core = args.core if args.core is not None else sorted(os.sched_getaffinity(0))[-1]
-    os.sched_setaffinity(0, {core})  # before the graph starts its threads: they inherit it
     img = cv2.imread(os.path.join(os.path.dirname(skimage.__file__), "data", "astronaut.png"))
     img = cv2.copyMakeBorder(cv2.resize(img, (480, 480)), 0, 0, 80, 80, cv2.BORDER_CONSTANT, value=0)
     rgb = cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
@@ -93,7 +95,8 @@ def run(args) -> int:
         return round(float(np.median(vals)), 3) if vals else None
 
     out = {"bench": "capture", "frame": "640x480", "model_complexity": 1,
-           "hardware": describe(threads="1 core", core=core, reference_matmul3_us=round(_reference_us(), 3)),
+           "hardware": describe(threads="1 core", core=core, numpy=np.__version__,
+                                reference_matmul3_us=round(reference_matmul3_us(), 3)),
            "graphs": {}}
     for graph, rs in runs.items():
         out["graphs"][graph] = {"median": {k: med(rs, k) for k in rs[0] if k != "hand_graph_alone"}, "runs": rs}
@@ -104,7 +107,7 @@ def run(args) -> int:
             d = [np.linalg.norm(a - b, axis=-1).mean() for a, b in zip(bodies[graph], bodies["holistic"], strict=False)
                  if a is not None and b is not None]
             out["graphs"][graph]["body_landmarks_vs_holistic_cm"] = round(100 * float(np.mean(d)), 3) if d else None
-    out["fit_alone_with_hands"] = _fit_with_hands(args.repeats)
+    out["fit_alone_with_hands"] = fit_with_hands(args.repeats, args.fit_passes)
     if "holistic" in runs:
         ref = out["graphs"]["holistic"]["median"]["fps_on_a_free_core"]
         for graph in runs:
@@ -112,33 +115,6 @@ def run(args) -> int:
             out["graphs"][graph]["fps_vs_holistic"] = round(fps / ref, 3) if fps and ref else None
     print(json.dumps(out, indent=1))
     return 0
-
-
-def _fit_with_hands(repeats: int) -> dict:
-    """The fit alone on landmarks with both hands in view (the photographs show none):
-    MediaPipe's topology made from the demo clip by forward kinematics, 1 cm of noise."""
-    import numpy as np
-
-    from controller.data import DEMO_CLIP
-    from marrs.data.regennet import list_keys, read_clip
-    from marrs.mocap.fit import FitConfig, LandmarkFit
-    from marrs.mocap.landmarks import synthetic_landmarks
-
-    pose = read_clip(DEMO_CLIP, list_keys(DEMO_CLIP)[0]).actor.astype(np.float64)
-    body, vis, hands = synthetic_landmarks(pose, rng=np.random.default_rng(0), noise=0.01)
-    p50, cpu = [], []
-    for _ in range(repeats):
-        fit = LandmarkFit(FitConfig())
-        wall_ms, cpu_ms = [], []
-        for t in range(len(pose)):
-            a, ac = time.perf_counter(), time.thread_time()
-            fit.fit(t / 30, body[t], vis[t], (hands[t, 0], hands[t, 1]))
-            wall_ms.append((time.perf_counter() - a) * 1e3)
-            cpu_ms.append((time.thread_time() - ac) * 1e3)
-        p50.append(float(np.median(wall_ms)))
-        cpu.append(float(np.median(cpu_ms)))
-    return {"frames": len(pose), "ms_p50": round(float(np.median(p50)), 3),
-            "cpu_ms_p50": round(float(np.median(cpu)), 3), "runs_ms_p50": [round(x, 3) for x in p50]}
 
 
 def _run_once(graph: str, rgb, n: int, to) -> tuple[dict, list]:

@@ -36,7 +36,8 @@ import numpy as np
 
 from marrs.errors import MocapError
 from marrs.filtering import OneEuroConfig, OneEuroFilter
-from marrs.mocap.align import cross, frames, smallest_rotations, unit
+from marrs.mocap.align import axis_angles, cross, frames, smallest_rotations, unit
+from marrs.mocap.align import sum_over as _sum
 from marrs.mocap.hand_fit import HandFit, HandFitConfig
 from marrs.mocap.landmarks import (
     BODY,
@@ -110,11 +111,84 @@ _LM_END = [BODY[f"{s}_wrist"] for s in SIDES] + [BODY[f"{s}_ankle"] for s in SID
 _ANKLES = [J[f"{s}_ankle"] for s in SIDES]
 _FEET = [J[f"{s}_foot"] for s in SIDES]
 _WRISTS = [J[f"{s}_wrist"] for s in SIDES]
-_ELBOWS = [J[f"{s}_elbow"] for s in SIDES]
 _FINGER_JOINTS = [[J[f"{s}_{f}{n}"] for s in SIDES for f in HAND_FINGERS] for n in (1, 2, 3)]  # 3 x 10
 _FINGER_LM = np.array([[idx[k] for _ in SIDES for idx in HAND_FINGERS.values()] for k in range(4)])
 _PARENTS = np.array(PARENTS[1:])
 _HAND_LM = [BODY[f"{s}_{p}"] for s in SIDES for p in ("wrist", "index", "pinky", "thumb")]
+_TORSO = [BODY[n] for n in TORSO]
+_TO_WORLD = np.diag(CAMERA_TO_WORLD)  # the camera-to-world matrix is diagonal: a sign per axis
+assert np.array_equal(np.diag(_TO_WORLD), CAMERA_TO_WORLD)
+_BODY_HAND_LM = np.array([[BODY[f"{s}_{p}"] for p in ("wrist", "index", "pinky")] for s in SIDES])
+_LM_SHOULDERS = np.array([BODY[f"{s}_shoulder"] for s in SIDES])
+_NECK = J["neck"]
+_HEAD = [J["head"], J["jaw"], J["left_eye"], J["right_eye"]]
+_SIDE_PER_FINGER = np.repeat(np.arange(2), len(HAND_FINGERS))
+_LM_ELBOWS, _LM_WRISTS = np.array(_LM_LOWER[:2]), np.array(_LM_END[:2])
+
+
+def _mix() -> tuple[np.ndarray, dict[str, list[int]]]:
+    """The landmark differences a frame needs, as rows of one matrix over the 33 landmarks
+    (so `_MIX @ landmarks` gives them all at once), and the rows of each group."""
+    rows: list[tuple[tuple[float, str], ...]] = []
+    groups: dict[str, list[int]] = {}
+
+    def add(group: str, *terms: tuple[float, str]) -> None:
+        groups.setdefault(group, []).append(len(rows))
+        rows.append(terms)
+
+    add("up", (0.5, "left_shoulder"), (0.5, "right_shoulder"), (-0.5, "left_hip"), (-0.5, "right_hip"))
+    add("across", (1.0, "left_hip"), (-1.0, "right_hip"))
+    add("across", (1.0, "left_shoulder"), (-1.0, "right_shoulder"))
+    # the frames' first and second directions: feet, hands by the body's points, head
+    for s in SIDES:
+        add("frame1", (1.0, f"{s}_foot_index"), (-1.0, f"{s}_heel"))
+    for s in SIDES:
+        add("frame1", (0.5, f"{s}_index"), (0.5, f"{s}_pinky"), (-1.0, f"{s}_wrist"))
+    add("frame1", (1.0, "left_ear"), (-1.0, "right_ear"))
+    for s in SIDES:
+        add("frame2", (1.0, f"{s}_ankle"), (-1.0, f"{s}_heel"))
+    for s in SIDES:
+        add("frame2", (1.0, f"{s}_index"), (-1.0, f"{s}_pinky"))
+    add("frame2", (1.0, "nose"), (-0.5, "left_ear"), (-0.5, "right_ear"))
+    names = {v: k for k, v in BODY.items()}
+    for up, low, end in zip(_LM_UPPER, _LM_LOWER, _LM_END, strict=True):  # the limbs' two bones
+        add("limb", (1.0, names[low]), (-1.0, names[up]))
+        add("lower", (1.0, names[end]), (-1.0, names[low]))
+    m = np.zeros((len(rows), N_BODY))
+    for i, terms in enumerate(rows):
+        for weight, name in terms:
+            m[i, BODY[name]] += weight
+    return m, groups
+
+
+_MIX, _MIX_ROWS = _mix()
+# the frames' first and second directions: the torso's two (pelvis, top of the spine: both
+# about the up), then feet, hands by the body's points and head
+_V_FRAME1 = [_MIX_ROWS["up"][0]] * 2 + _MIX_ROWS["frame1"]
+_V_FRAME2 = _MIX_ROWS["across"] + _MIX_ROWS["frame2"]
+_V_BONES = _MIX_ROWS["limb"] + _MIX_ROWS["lower"]
+
+
+def _occlusion_limbs() -> list[tuple[str, list[int], list[int]]]:
+    """Every limb the occlusion rule holds: its name, landmarks (LIMBS' own; the wrists'
+    and hands' visibility is worked out per frame), joints."""
+    out = [(name, [BODY[lm] for lm in lms], [J[j] for j in joints]) for name, (lms, joints) in LIMBS.items()]
+    out += [(f"{s}_wrist", [], [J[f"{s}_wrist"]]) for s in SIDES]
+    out += [(f"{s}_hand", [], [J[f"{s}_{f}{n}"] for f in HAND_FINGERS for n in (1, 2, 3)]) for s in SIDES]
+    return out
+
+
+_OCCLUSION_LIMBS = _occlusion_limbs()
+_LIMB_LM = np.array([lms + lms[-1:] * (3 - len(lms)) for _, lms, _ in _OCCLUSION_LIMBS[:len(LIMBS)]])
+_FOREARMS = [list(LIMBS).index(f"{s}_forearm") for s in SIDES]
+_OCC_JOINTS = np.array([j for _, _, joints in _OCCLUSION_LIMBS for j in joints])
+_OCC_LIMB = np.array([i for i, (_, _, joints) in enumerate(_OCCLUSION_LIMBS) for _ in joints])
+# as index arrays: numpy converts a list on every use, which costs more than the work on a few rows
+(_SPINE, _COLLARS, _SHOULDERS, _HIPS, _UPPER, _LOWER, _ANKLES, _FEET, _WRISTS, _FINGER_JOINTS, _HAND_LM,
+ _LM_END, _HEAD, _V_FRAME1, _V_FRAME2, _V_BONES) = (
+    np.array(x) for x in (_SPINE, _COLLARS, _SHOULDERS, _HIPS, _UPPER, _LOWER, _ANKLES, _FEET, _WRISTS,
+                          _FINGER_JOINTS, _HAND_LM, _LM_END, _HEAD, _V_FRAME1, _V_FRAME2, _V_BONES))
+_SOLE = np.concatenate([_ANKLES, _FEET])  # the rows whose lowest sets the floor
 
 
 def _power(R: np.ndarray, f: float) -> np.ndarray:
@@ -141,6 +215,17 @@ def _power(R: np.ndarray, f: float) -> np.ndarray:
                      [z * x * C - y * st, z * y * C + x * st, ct + z * z * C]])
 
 
+def _row_config(base: OneEuroConfig, special: OneEuroConfig, rows: list[int]) -> OneEuroConfig:
+    """One filter's settings per landmark row (33, 1): `special`'s on `rows`, `base`'s on
+    the others (the filter works element-wise, so this is two filters in one)."""
+    def col(name: str) -> np.ndarray:
+        v = np.full((N_BODY, 1), float(getattr(base, name)))
+        v[rows] = getattr(special, name)
+        return v
+
+    return OneEuroConfig(min_cutoff=col("min_cutoff"), beta=col("beta"), d_cutoff=col("d_cutoff"), order=base.order)
+
+
 def _src(first: np.ndarray, second: np.ndarray) -> np.ndarray:
     """The rest half of a triad (marrs.mocap.align.triad), computed once."""
     return np.swapaxes(frames(first, second), -1, -2)
@@ -160,20 +245,20 @@ class LandmarkFit:
         self._arm_n = [0, 0]
         self._dt = 1 / 30
         self._set_rest()
-        self._limbs = self._limb_table()
         self.reset()
 
     def reset(self) -> None:
         """Forget the past (the person was lost): filters, held limbs."""
         self._t: float | None = None
-        f = self.config.filter
+        f, h = self.config.filter, self.config.hand_points_filter
+        if f and h and f.order == h.order:  # one filter, the hand points' rows on their own settings
+            f, h = _row_config(f, h, _HAND_LM), None
         self._f_body = OneEuroFilter(1 / 30, f) if f else None
-        h = self.config.hand_points_filter
         self._f_hand_points = OneEuroFilter(1 / 30, h) if h else None
         self._hand_fit.reset()
         self._body_prev: np.ndarray | None = None
         self._held = np.zeros((N_JOINTS, 3))  # last seen local rotations (axis-angle)
-        self._seen: dict[str, float] = {}  # limb -> last time it was seen
+        self._seen = np.full(len(_OCCLUSION_LIMBS), np.nan)  # per limb: the last time it was seen
 
     @property
     def height(self) -> float:
@@ -204,17 +289,21 @@ class LandmarkFit:
         self.frame_src1 = np.concatenate([toe - heel, along_body, ears[None]])
         self.frame_src2 = np.concatenate([np.broadcast_to(-heel, (2, 3)), across, nose[None]])
         # the rest frames of the triads (transposed): torso, frames above, limbs
-        self.torso_src = _src(np.stack([self.rest_up, self.rest_up]), np.stack([self.rest_left, self.rest_shoulders]))
-        self.frame_src = _src(self.frame_src1, self.frame_src2)
+        self.frame_src = _src(np.concatenate([[self.rest_up, self.rest_up], self.frame_src1]),
+                              np.concatenate([[self.rest_left, self.rest_shoulders], self.frame_src2]))
         self.limb_src = _src(self.limb_a, self.limb_n)
         # the body's hand points in the wrist's frame (wrist, index and pinky knuckles)
-        self.hand_points = np.stack([[np.zeros(3), sk.offsets[J[f"{s}_index1"]], sk.offsets[J[f"{s}_pinky1"]]]
-                                     for s in SIDES])
+        # the body's hand points in the wrist's frame (wrist, index and pinky knuckles; the
+        # thumb's, row 3, is where each frame's hand landmarks put it)
+        self.hand_points = np.stack([[np.zeros(3), sk.offsets[J[f"{s}_index1"]], sk.offsets[J[f"{s}_pinky1"]],
+                                      np.zeros(3)] for s in SIDES])
         self._hand_fit.set_skeleton(sk)
-
-    def _limb_table(self) -> dict[str, tuple[list[int], np.ndarray]]:
-        return {name: ([BODY[lm] for lm in lms], np.array([J[j] for j in joints]))
-                for name, (lms, joints) in LIMBS.items()}
+        col = (lambda a, rows: a[rows, :, None])  # noqa: E731
+        self._r = {"spine": col(sk.offsets, _SPINE), "collars": sk.offsets[_COLLARS],
+                   "shoulder_dirs": self.dir[_SHOULDERS], "shoulders": col(sk.offsets, _SHOULDERS),
+                   "hips": sk.offsets[_HIPS], "lower": col(sk.offsets, _LOWER),
+                   "end_dirs": col(self.dir, _END), "ankles": col(sk.offsets, _ANKLES),
+                   "feet": col(sk.offsets, _FEET)}  # the rest skeleton's pieces _globals takes
 
     def _estimate_height(self, body: np.ndarray, ok: np.ndarray) -> None:
         if self.height_estimated or not all(ok[BODY[a]] for seg in SEGMENTS for a in seg[:2]):
@@ -248,15 +337,16 @@ class LandmarkFit:
         vis = np.ones(N_BODY) if visibility is None else np.asarray(visibility, dtype=np.float64)
         if vis.shape != (N_BODY,):
             raise MocapError(f"visibility of shape {vis.shape}; expected ({N_BODY},)")
-        ok = np.isfinite(body).all(1) & np.isfinite(vis) & (vis >= c.visible)
-        if not all(ok[BODY[n]] for n in TORSO):
+        finite = np.isfinite(body)
+        ok = finite.all(1) & np.isfinite(vis) & (vis >= c.visible)
+        if not (ok[_TORSO[0]] and ok[_TORSO[1]]):
             self.reset()
             return None
         dt = 1 / 30 if self._t is None else t - self._t
         if self._t is not None and not dt > 0:
             raise MocapError(f"landmark time {t} s is not after the last one ({self._t} s)")
         self._t, self._dt = t, dt
-        world = np.where(np.isfinite(body), body, 0.0) @ CAMERA_TO_WORLD.T
+        world = np.where(finite, body, 0.0) * _TO_WORLD
         if self._body_prev is not None:  # occluded landmarks stay where they were last seen
             world = np.where(ok[:, None], world, self._body_prev)
         raw = world
@@ -275,114 +365,97 @@ class LandmarkFit:
             if h.shape != (N_HAND, 3):
                 raise MocapError(f"{s} hand landmarks of shape {h.shape}; expected ({N_HAND}, 3)")
             if np.isfinite(h).all():
-                metric = (h * [aspect, 1.0, aspect]) @ CAMERA_TO_WORLD.T  # image units, on x's scale
+                metric = h * (_TO_WORLD * [aspect, 1.0, aspect])  # image units, on x's scale
                 pts[k] = metric - metric[0]
                 have[k] = True
         hand_rot, finger_local, hand_local = self._hand_fit.fit(pts, have, dt)
         G, P = self._globals(world, ok, have, hand_rot, finger_local, hand_local)
         local = np.empty((N_JOINTS, 3, 3))
         local[0] = G[0]
-        local[1:] = np.swapaxes(G[_PARENTS], -1, -2) @ G[1:]
+        local[1:] = G.take(_PARENTS, 0).swapaxes(-1, -2) @ G[1:]
         pose = np.zeros((N_ROWS, 3))
-        pose[:N_JOINTS] = matrix_to_axis_angle(local)
+        pose[:N_JOINTS] = axis_angles(local)
         self._occlusion(pose, ok, have, t)
-        sole = min(P[_ANKLES, 1].min(), P[_FEET, 1].min()) - 0.015 * self.skeleton.scale
+        sole = P[:, 1].take(_SOLE).min() - 0.015 * self.skeleton.scale
         pose[TRANSL_ROW, 1] = P[0, 1] - sole  # the lower foot on the floor
         return pose
 
     def _globals(self, w: np.ndarray, ok: np.ndarray, have: np.ndarray, hand_rot: np.ndarray,
                  finger_local: np.ndarray, hand_local: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """World rotations (55, 3, 3) and positions (55, 3) (hips' centre at the origin)."""
-        c, off, d = self.config, self.off, self.dir
+        """World rotations (55, 3, 3) and positions (55, 3) (hips' centre at the origin).
+
+        Written for numpy's cost per call: index arrays through `take`, the rest
+        skeleton's pieces cut once per skeleton (`_set_rest`), each group of joints in one
+        product."""
+        c, r = self.config, self._r
         G = np.empty((N_JOINTS, 3, 3))
         P = np.zeros((N_JOINTS, 3))
-        L = BODY
-        up = 0.5 * (w[L["left_shoulder"]] + w[L["right_shoulder"]]) - 0.5 * (w[L["left_hip"]] + w[L["right_hip"]])
-        torso = frames(np.stack([up, up]), np.stack([w[L["left_hip"]] - w[L["right_hip"]],
-                                                     w[L["left_shoulder"]] - w[L["right_shoulder"]]])) @ self.torso_src
-        G[0] = torso[0]
-        P[0] = -G[0] @ self.hip_centre  # the hips' centre is MediaPipe's origin
-        step = _power(G[0].T @ torso[1], 1 / 3)  # the spine shares the turn to the shoulders
-        for j in _SPINE:
-            p = PARENTS[j]
-            G[j] = G[p] @ step
-            P[j] = P[p] + G[p] @ off[j]
-        g3 = G[J["spine3"]]
+        V = _MIX @ w  # every landmark difference the frame needs, in one product (_MIX's rows)
+        F = frames(V.take(_V_FRAME1, 0), V.take(_V_FRAME2, 0)) @ self.frame_src  # pelvis, spine top; feet, hands, head
+        g0 = G[0] = F[0]
+        p0 = P[0] = -g0 @ self.hip_centre  # the hips' centre is MediaPipe's origin
+        step = _power(g0.T @ F[1], 1 / 3)  # the spine shares the turn to the shoulders
+        step2 = step @ step
+        spine = g0 @ np.stack([step, step2, step2 @ step])
+        G[_SPINE] = spine
+        ps = p0 + np.cumsum((np.stack([g0, spine[0], spine[1]]) @ r["spine"])[..., 0], 0)
+        P[_SPINE] = ps
+        g3 = spine[2]
         # collars: the shoulder onto its landmark; hips hang from the pelvis
-        P[_COLLARS] = P[J["spine3"]] + off[_COLLARS] @ g3.T
-        G[_COLLARS] = smallest_rotations(d[_SHOULDERS] @ g3.T, w[[L["left_shoulder"], L["right_shoulder"]]] - P[_COLLARS]) @ g3
-        P[_SHOULDERS] = P[_COLLARS] + np.einsum("nab,nb->na", G[_COLLARS], off[_SHOULDERS])
-        P[_HIPS] = P[0] + off[_HIPS] @ G[0].T
-        # frames: feet, hands (from the hand's landmarks, else the body's hand points), head
-        dst1, dst2, rows = [], [], []
-        for k, s in enumerate(SIDES):
-            heel = w[L[f"{s}_heel"]]
-            dst1.append(w[L[f"{s}_foot_index"]] - heel)
-            dst2.append(w[L[f"{s}_ankle"]] - heel)
-            rows.append(k)
-        body_hand = [all(ok[L[f"{s}_{p}"]] for p in ("wrist", "index", "pinky")) for s in SIDES]
-        for k, s in enumerate(SIDES):
-            if not have[k] and body_hand[k]:
-                idx, pky = w[L[f"{s}_index"]], w[L[f"{s}_pinky"]]
-                dst1.append(0.5 * (idx + pky) - w[L[f"{s}_wrist"]])
-                dst2.append(idx - pky)
-                rows.append(2 + k)
-        dst1.append(w[L["left_ear"]] - w[L["right_ear"]])
-        dst2.append(w[L["nose"]] - 0.5 * (w[L["left_ear"]] + w[L["right_ear"]]))
-        rows.append(4)
-        R = frames(np.array(dst1), np.array(dst2)) @ self.frame_src[rows]
-        hand = {row - 2: R[i] for i, row in enumerate(rows) if 2 <= row < 4}
-        hand.update({k: hand_rot[k] for k in range(2) if have[k]})
+        pc = ps[2] + r["collars"] @ g3.T
+        gc = smallest_rotations(r["shoulder_dirs"] @ g3.T, w.take(_LM_SHOULDERS, 0) - pc) @ g3
+        P[_COLLARS], G[_COLLARS] = pc, gc
+        P[_SHOULDERS] = pc + (gc @ r["shoulders"])[..., 0]
+        P[_HIPS] = p0 + r["hips"] @ g0.T
         # the four limbs: upper bone along its landmarks, bent in the plane of the lower one
-        parent = np.concatenate([G[_COLLARS], np.stack([G[0], G[0]])])
-        a = w[_LM_LOWER] - w[_LM_UPPER]  # the bones point where their landmarks point
-        lower = w[_LM_END] - w[_LM_LOWER]
-        for k in np.flatnonzero(have) if c.reach else ():  # a seen hand: the arm reaches for it
-            if ok[_LM_LOWER[k]] and ok[_LM_END[k]]:
-                a[k], lower[k] = self._reach(k, P[_SHOULDERS[k]], self._wrist_target(k, w, ok, hand[k], hand_local[k]),
-                                             w[_LM_LOWER[k]], a[k], lower[k])
-        n = cross(unit(a), unit(lower))
-        bent = (np.linalg.norm(n, axis=-1) > c.straight) & ok[_LM_END]  # a hidden end: no twist
-        upper = smallest_rotations(np.einsum("nab,nb->na", parent, self.limb_a), a) @ parent
-        if bent.any():
-            upper[bent] = frames(a[bent], n[bent]) @ self.limb_src[bent]
+        parent = np.stack([gc[0], gc[1], g0, g0])
+        bones = V.take(_V_BONES, 0)  # the four limbs' upper, then lower bones: where their landmarks point
+        a, lower = bones[:4], bones[4:]
+        if c.reach and np.count_nonzero(have):  # a seen hand: the arm reaches for it
+            targets = self._wrist_targets(w, ok, hand_rot, hand_local)
+            for k in np.flatnonzero(have & ok.take(_LM_ELBOWS) & ok.take(_LM_WRISTS)):
+                a[k], lower[k] = self._reach(k, P[_SHOULDERS[k]], targets[k], w[_LM_LOWER[k]], a[k], lower[k])
+        ub = unit(bones)
+        n = cross(ub[:4], ub[4:])
+        bent = (_sum(n * n, -1) > c.straight * c.straight) & ok.take(_LM_END)  # a hidden end: no twist
+        upper = smallest_rotations((parent @ self.limb_a[:, :, None])[..., 0], a) @ parent
+        if np.count_nonzero(bent):
+            np.copyto(upper, frames(a, n) @ self.limb_src, where=bent[:, None, None])
         G[_UPPER] = upper
-        P[_LOWER] = P[_UPPER] + np.einsum("nab,nb->na", upper, off[_LOWER])
-        G[_LOWER] = smallest_rotations(np.einsum("nab,nb->na", upper, d[_END]), lower) @ upper
-        P[_END] = P[_LOWER] + np.einsum("nab,nb->na", G[_LOWER], off[_END])
-        G[_ANKLES] = R[:2]
-        G[_FEET] = R[:2]
-        P[_FEET] = P[_ANKLES] + np.einsum("nab,nb->na", R[:2], off[_FEET])
-        G[_WRISTS] = G[_ELBOWS]
-        for k, r in hand.items():
-            G[_WRISTS[k]] = r
-        head = R[-1]
-        G[J["neck"]] = g3 @ _power(g3.T @ head, 0.5)
-        G[[J["head"], J["jaw"], J["left_eye"], J["right_eye"]]] = head
-        # fingers: the hand fit's local rotations down each chain; without a hand, at rest
-        g = np.repeat(G[_WRISTS], len(HAND_FINGERS), axis=0)  # (10, 3, 3)
+        pl = P.take(_UPPER, 0) + (upper @ r["lower"])[..., 0]
+        gl = smallest_rotations((upper @ r["end_dirs"])[..., 0], lower) @ upper
+        P[_LOWER], G[_LOWER] = pl, gl
+        pa = pl[2:] + (gl[2:] @ r["ankles"])[..., 0]
+        feet = F[2:4]
+        G[_ANKLES] = feet
+        G[_FEET] = feet
+        pf = pa + (feet @ r["feet"])[..., 0]
+        P[_ANKLES], P[_FEET] = pa, pf
+        # the wrists: the hand's landmarks' rotation, else the body's hand points', else the forearm
+        wrists = gl[:2].copy()
+        np.copyto(wrists, F[4:6], where=ok.take(_BODY_HAND_LM).all(1)[:, None, None])
+        np.copyto(wrists, hand_rot, where=have[:, None, None])
+        G[_WRISTS] = wrists
+        head = F[6]
+        G[_NECK] = g3 @ _power(g3.T @ head, 0.5)
+        G[_HEAD] = head
+        # fingers: the hand fit's local rotations down each chain (identities for a hand unseen)
+        g = wrists.take(_SIDE_PER_FINGER, 0)  # (10, 3, 3)
         chain = finger_local.reshape(10, 3, 3, 3)
-        hand_seen = np.repeat(have, len(HAND_FINGERS))
         for k in range(3):
-            if hand_seen.all():
-                g = g @ chain[:, k]
-            elif hand_seen.any():
-                g = np.where(hand_seen[:, None, None], g @ chain[:, k], g)
+            g = g @ chain[:, k]
             G[_FINGER_JOINTS[k]] = g
         return G, P
 
-    def _wrist_target(self, k: int, w: np.ndarray, ok: np.ndarray, rot: np.ndarray, local: np.ndarray
-                      ) -> np.ndarray:
-        """Where the wrist is by the body's wrist, index, pinky and thumb points together:
-        each seen one less its place in the hand's frame (`rot`; the thumb's knuckle where
-        the hand's landmarks `local`, in that frame, put it)."""
-        lms = [BODY[f"{SIDES[k]}_{p}"] for p in ("wrist", "index", "pinky", "thumb")]
-        seen = ok[lms]
-        if not seen.any():
-            return w[lms[0]]
-        place = np.concatenate([self.hand_points[k], local[2][None]])
-        est = w[lms] - place @ rot.T
-        return est[seen].mean(0)
+    def _wrist_targets(self, w: np.ndarray, ok: np.ndarray, rot: np.ndarray, local: np.ndarray) -> np.ndarray:
+        """Where each wrist (2, 3) is by the body's wrist, index, pinky and thumb points
+        together: each seen one less its place in the hand's frame (`rot`; the thumb's
+        knuckle where the hand's landmarks `local`, in that frame, put it)."""
+        self.hand_points[:, 3] = local[:, 2]
+        est = w.take(_HAND_LM, 0).reshape(2, 4, 3) - self.hand_points @ rot.swapaxes(1, 2)
+        seen = ok.take(_HAND_LM).reshape(2, 4, 1)
+        n = _sum(seen, 1)
+        return np.where(n > 0, _sum(est * seen, 1) / np.maximum(n, 1), w.take(_LM_WRISTS, 0))
 
     def _reach(self, k: int, shoulder: np.ndarray, wrist: np.ndarray, elbow: np.ndarray,
                upper: np.ndarray, lower: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -414,20 +487,16 @@ class LandmarkFit:
 
     def _occlusion(self, pose: np.ndarray, ok: np.ndarray, have: np.ndarray, t: float) -> None:
         """Limbs out of sight hold, then relax to rest (the rotation scaled towards zero);
-        the others are remembered."""
+        the others are remembered (_OCCLUSION_LIMBS: the limbs, their joints)."""
         c = self.config
-        seen = {name: (all(ok[i] for i in lms), joints) for name, (lms, joints) in self._limbs.items()}
-        for k, s in enumerate(SIDES):
-            arm = seen[f"{s}_forearm"][0]
-            body_hand = all(ok[BODY[f"{s}_{p}"]] for p in ("wrist", "index", "pinky"))
-            seen[f"{s}_wrist"] = (arm and (bool(have[k]) or body_hand), np.array([_WRISTS[k]]))
-            fingers = np.array([_FINGER_JOINTS[n][k * 5 + f] for f in range(5) for n in range(3)])
-            seen[f"{s}_hand"] = (arm and bool(have[k]), fingers)
-        for name, (visible, joints) in seen.items():
-            if visible:
-                self._seen[name] = t
-                self._held[joints] = pose[joints]
-            else:
-                since = t - self._seen.get(name, t)
-                relax = float(np.clip((since - c.hold_s) / c.relax_s, 0.0, 1.0))
-                pose[joints] = self._held[joints] * (1.0 - relax)
+        limbs = ok[_LIMB_LM].all(1)  # LIMBS' own landmarks, then each side's wrist and hand
+        forearm = limbs[_FOREARMS]
+        visible = np.concatenate([limbs, forearm & (have | ok[_BODY_HAND_LM].all(1)), forearm & have])
+        self._seen[visible] = t
+        since = t - np.where(np.isnan(self._seen), t, self._seen)
+        relax = np.minimum(np.maximum((since - c.hold_s) / c.relax_s, 0.0), 1.0)[_OCC_LIMB]
+        vis = visible[_OCC_LIMB][:, None]
+        now = pose[_OCC_JOINTS]
+        held = np.where(vis, now, self._held[_OCC_JOINTS])
+        self._held[_OCC_JOINTS] = held
+        pose[_OCC_JOINTS] = np.where(vis, now, held * (1.0 - relax[:, None]))

@@ -20,18 +20,20 @@ rotations on the project's skeleton (numpy, both hands at once).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from marrs.filtering import OneEuroConfig, OneEuroFilter
-from marrs.mocap.align import frames, smallest_rotations, unit
+from marrs.mocap.align import frames, smallest_rotations, solve3, unit
 from marrs.mocap.landmarks import HAND_FINGERS, fingertip_offset
 from marrs.skeleton import JOINT_INDEX, Skeleton
 
 SIDES = ("left", "right")
 FOUR = ("index", "middle", "ring", "pinky")
 PALM = [0, 1, 5, 9, 13, 17]  # wrist, thumb CMC, the four MCPs: rigid in the wrist's frame
+_PALM = np.array(PALM)
 PALMAR = np.array([0.0, -1.0, 0.0])  # the way fingers flex at rest (the palm faces -y)
 # Anatomical ranges [rad]: spread (abduction) at the MCP, flexion at MCP, PIP, DIP
 # (a little hyperextension allowed).
@@ -50,18 +52,12 @@ class HandFitConfig:
         default_factory=lambda: OneEuroConfig(min_cutoff=1.5, beta=0.5, d_cutoff=1.0))
 
 
-def _rz(angle: np.ndarray) -> np.ndarray:
-    c, s = np.cos(angle), np.sin(angle)
-    m = np.zeros(angle.shape + (3, 3))
-    m[..., 0, 0], m[..., 0, 1], m[..., 1, 0], m[..., 1, 1], m[..., 2, 2] = c, -s, s, c, 1.0
-    return m
-
-
-def _ry(angle: np.ndarray) -> np.ndarray:
-    c, s = np.cos(angle), np.sin(angle)
-    m = np.zeros(angle.shape + (3, 3))
-    m[..., 0, 0], m[..., 0, 2], m[..., 2, 0], m[..., 2, 2], m[..., 1, 1] = c, s, -s, c, 1.0
-    return m
+# Planar three-bone chains as row vectors times these: differences along the chain, sums
+# from its root, and the Jacobian's spans (bones j..k, flattened [i, (k, j)]).
+_I3 = np.eye(3)
+_DIFF = np.eye(3) - np.eye(3, k=1)  # x @ _DIFF: x_k - x_{k-1}
+_CUMSUM = np.triu(np.ones((3, 3)))  # x @ _CUMSUM: the sum over i <= k
+_SPANS = np.array([[[float(j <= i <= k) for j in range(3)] for k in range(3)] for i in range(3)]).reshape(3, 9)
 
 
 class HandFit:
@@ -90,6 +86,8 @@ class HandFit:
         tip = np.stack([[fingertip_offset(s, f, sk) for f in FOUR] for s in SIDES])
         self.length = np.stack([np.linalg.norm(b, axis=-1) for b in (*seg, tip)], -1)  # (2, 4, 3)
         self.d0 = unit(seg[0])
+        self._d0_angle = np.arctan2(self.d0[..., 2], self.d0[..., 0])  # its direction from x towards z
+        self._mcp_row = np.array([1.0, 0.0, 0.0])  # the spread turns the MCP alone
         self.hinge_sign = np.sign(np.cross(self.d0, PALMAR)[..., 2])  # flexion is about -+z
         self.lm = np.array([[HAND_FINGERS[f][1:] for f in FOUR]] * 2)  # (2, 4, 3) PIP, DIP, tip
         self._lm_flat = self.lm + 21 * np.arange(2)[:, None, None]  # into both hands' (42, 3)
@@ -103,107 +101,120 @@ class HandFit:
         self._rest_rot = np.broadcast_to(np.eye(3), (2, 3, 3))
         self._rest_fingers = np.broadcast_to(np.eye(3), (2, 5, 3, 3, 3))
         order = [names.index(f) for f in FOUR] + [names.index("thumb")]  # _fingers' rows
-        self._order = [order.index(j) for j in range(5)]  # -> HAND_FINGERS' order
+        self._order = np.array([order.index(j) for j in range(5)])  # -> HAND_FINGERS' order
 
     def reset(self) -> None:
         c = self.config
-        self._scale = np.full(2, np.nan)  # per hand: rest -> image units, smoothed
+        self._scale = [math.nan, math.nan]  # per hand: rest -> image units, smoothed
         self._f_rot = OneEuroFilter(1 / 30, c.rotation) if c.rotation else None
         self._f_shape = OneEuroFilter(1 / 30, c.shape) if c.shape else None
-        self._had = np.zeros(2, dtype=bool)  # the hands seen last frame
+        self._had = [False, False]  # the hands seen last frame
 
     def _palm(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Rotations (2, 3, 3), scales rest -> points (2,) and the points' palm centres."""
-        b = pts[:, PALM]
-        bc = b.mean(1, keepdims=True)
-        h = np.swapaxes(self.palm_a, 1, 2) @ (b - bc)  # sum of a_i b_i^T
+        b = pts.take(_PALM, 1)
+        bc = np.add.reduce(b, 1, keepdims=True) / len(PALM)
+        h = self.palm_a.swapaxes(1, 2) @ (b - bc)  # sum of a_i b_i^T
         u, s, vt = np.linalg.svd(h)
-        d = np.sign(np.linalg.det(np.swapaxes(vt, 1, 2) @ np.swapaxes(u, 1, 2)))
+        d = np.sign(np.linalg.det(vt.swapaxes(1, 2) @ u.swapaxes(1, 2)))
         s[:, 2] *= d
         vt[:, 2] *= d[:, None]
-        r = np.swapaxes(vt, 1, 2) @ np.swapaxes(u, 1, 2)
-        return r, s.sum(-1) / self.palm_var, bc
+        r = vt.swapaxes(1, 2) @ u.swapaxes(1, 2)
+        return r, np.add.reduce(s, -1) / self.palm_var, bc
 
     def fit(self, pts: np.ndarray, have: np.ndarray, dt: float):
         c = self.config
         if not have.any():
-            self._had[:] = False
+            self._had = [False, False]
             return self._rest_rot, self._rest_fingers, np.zeros_like(pts)
         r_raw, scale, centre = self._palm(pts)
-        bad = ~(np.isfinite(scale) & (scale > 0))
-        scale[bad] = np.where(np.isnan(self._scale[bad]), 1.0, self._scale[bad])
-        fresh = have & ~self._had  # a hand (back) in view starts its filters afresh
-        old = np.where(fresh | np.isnan(self._scale), scale, self._scale)
-        scale = old * (scale / old) ** (dt / (c.scale_s + dt)) if c.scale_s > 0 else scale  # log-smoothed
-        self._scale = np.where(have, scale, self._scale)
-        self._had = have.copy()
-        local = (pts - centre) @ r_raw / scale[:, None, None] + self.palm_c
+        seen = have.tolist()
+        fresh = [h and not was for h, was in zip(seen, self._had, strict=True)]  # back in view: filters afresh
+        scales = []
+        for k, x in enumerate(scale.tolist()):  # the image-to-metre scale, log-smoothed
+            prev = self._scale[k]
+            if not (math.isfinite(x) and x > 0):
+                x = 1.0 if math.isnan(prev) else prev
+            old = x if fresh[k] or math.isnan(prev) else prev
+            if c.scale_s > 0:
+                x = old * (x / old) ** (dt / (c.scale_s + dt))
+            if seen[k]:
+                self._scale[k] = x
+            scales.append(x)
+        self._had = seen
+        local = (pts - centre) @ r_raw / np.array(scales)[:, None, None] + self.palm_c
         rot = r_raw
+        restart = any(fresh)
         if self._f_rot is not None:
-            self._f_rot.restart(r_raw, fresh)
+            if restart:
+                self._f_rot.restart(r_raw, fresh)
             m = self._f_rot(r_raw, dt)
             rot = frames(m[..., 0], m[..., 1])
         if self._f_shape is not None:
-            self._f_shape.restart(local, fresh)
+            if restart:
+                self._f_shape.restart(local, fresh)
             local = self._f_shape(local, dt)
-        return rot, self._fingers(local), local
+        fingers = self._fingers(local)
+        if not all(seen):  # a hand out of view: its fingers at rest
+            fingers = np.where(have[:, None, None, None, None], fingers, _I3)
+        return rot, fingers, local
 
     def _fingers(self, q: np.ndarray) -> np.ndarray:
         """Local rotations (2, 5, 3, 3, 3) of each finger's three joints from landmarks in
         the wrist's frame."""
         out = np.empty((2, 5, 3, 3, 3))
         # the four fingers: the plane through the MCP (spread), then the flexions in it
-        t = q.reshape(-1, 3)[self._lm_flat] - self.mcp[:, :, None]  # (2, 4, 3, 3)
+        t = q.reshape(-1, 3).take(self._lm_flat, 0) - self.mcp[:, :, None]  # (2, 4, 3, 3)
         xz = t[..., ::2]
-        m = np.swapaxes(xz, -1, -2) @ xz + self._prior
-        major = 0.5 * np.arctan2(2 * m[..., 0, 1], m[..., 0, 0] - m[..., 1, 1])
-        e1 = np.stack([np.cos(major), np.zeros_like(major), np.sin(major)], -1)
-        e1 *= np.sign((e1 * self.d0).sum(-1, keepdims=True) + 1e-12)
-        # the spread: the angle about y from the rest direction to e1 (R_y(psi) d0 = e1)
-        psi = np.arctan2(self.d0[..., 2] * e1[..., 0] - self.d0[..., 0] * e1[..., 2], (self.d0 * e1).sum(-1))
-        ry = _ry(np.clip(psi, -SPREAD_LIMIT, SPREAD_LIMIT))
-        e1 = np.einsum("sfij,sfj->sfi", ry, self.d0)
-        u, v = (t * e1[:, :, None]).sum(-1), (t * PALMAR).sum(-1)  # in-plane coordinates (2, 4, 3)
-        theta = self._chain(u, v)
-        flex = _rz(self.hinge_sign[..., None] * theta)  # rotation by theta about the hinge
-        out[:, :4, 0] = ry @ flex[:, :, 0]
-        out[:, :4, 1:] = flex[:, :, 1:]
+        m = xz.swapaxes(-1, -2) @ xz + self._prior
+        # the plane's in-palm direction is at `major` from x towards z; the spread is the
+        # turn about y from the rest direction's (R_y(psi) d0 = e1), within a quarter turn
+        major = 0.5 * np.arctan2(2.0 * m[..., 0, 1], m[..., 0, 0] - m[..., 1, 1])
+        psi = np.minimum(np.maximum((self._d0_angle - major + 0.5 * np.pi) % np.pi - 0.5 * np.pi, -SPREAD_LIMIT),
+                         SPREAD_LIMIT)
+        # in-plane coordinates (2, 4, 3): along e1 = R_y(psi) d0, and palmar (-y)
+        cs, sn = np.cos(psi), np.sin(psi)
+        e1x = cs * self.d0[..., 0] + sn * self.d0[..., 2]
+        e1z = cs * self.d0[..., 2] - sn * self.d0[..., 0]
+        u = t[..., 0] * e1x[..., None] + t[..., 1] * self.d0[..., 1:2] + t[..., 2] * e1z[..., None]
+        theta = self._chain(u, -t[..., 1])
+        # R_y(psi) R_z(phi) at the MCP (psi = 0 at the PIP and DIP), phi the signed flexion
+        phi = self.hinge_sign[..., None] * theta
+        cp, sp = np.cos(phi), np.sin(phi)
+        c0, s0 = cs[..., None] * self._mcp_row, sn[..., None] * self._mcp_row
+        c0 += 1.0 - self._mcp_row  # cos 0 at the PIP and DIP
+        f = out[:, :4]
+        f[..., 0, 0], f[..., 0, 1], f[..., 0, 2] = c0 * cp, -c0 * sp, s0
+        f[..., 1, 0], f[..., 1, 1], f[..., 1, 2] = sp, cp, 0.0
+        f[..., 2, 0], f[..., 2, 1], f[..., 2, 2] = -s0 * cp, s0 * sp, c0
         # the thumb, bone by bone
         tl = HAND_FINGERS["thumb"]
         prev = smallest_rotations(self.thumb_dirs[0], q[:, tl[1]] - self.thumb_base)
         out[:, 4, 0] = prev
-        pos = self.thumb_base + np.einsum("sab,sb->sa", prev, self.thumb_bones[0])
+        pos = self.thumb_base + (prev @ self.thumb_bones[0][..., None])[..., 0]
         for k in (1, 2):
-            cur = smallest_rotations(np.einsum("sab,sb->sa", prev, self.thumb_dirs[k]), q[:, tl[k + 1]] - pos) @ prev
-            out[:, 4, k] = np.swapaxes(prev, 1, 2) @ cur
+            cur = smallest_rotations((prev @ self.thumb_dirs[k][..., None])[..., 0], q[:, tl[k + 1]] - pos) @ prev
+            out[:, 4, k] = prev.swapaxes(1, 2) @ cur
             if k == 1:
-                pos = pos + np.einsum("sab,sb->sa", cur, self.thumb_bones[k])
+                pos = pos + (cur @ self.thumb_bones[k][..., None])[..., 0]
             prev = cur
-        return out[:, self._order]
+        return out.take(self._order, 1)
 
     def _chain(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Joint flexions (2, 4, 3) of three-bone planar chains from the origin whose
-        joint ends best meet (u, v) (2, 4, 3), within FLEX_LIMITS."""
-        L = self.length
+        joint ends best meet (u, v) (2, 4, 3), within FLEX_LIMITS. In complex numbers:
+        joint k is at sum over bones i <= k of L_i exp(i phi_i), phi_i = sum over j <= i of
+        theta_j, so d p_k / d theta_j = i sum over bones j <= i <= k of L_i exp(i phi_i)."""
         lo, hi = FLEX_LIMITS[:, 0], FLEX_LIMITS[:, 1]
+        target = u + 1j * v
         # start: each bone towards its landmark from the last one
-        du = np.diff(u, prepend=0.0, axis=-1)
-        dv = np.diff(v, prepend=0.0, axis=-1)
-        phi = np.arctan2(dv, du)
-        theta = np.clip(np.diff(phi, prepend=0.0, axis=-1), lo, hi)
-        tri = np.tril(np.ones((3, 3)))  # point k depends on joints j <= k
+        d = target @ _DIFF
+        theta = np.minimum(np.maximum(np.arctan2(d.imag, d.real) @ _DIFF, lo), hi)
         for _ in range(self.config.iterations):
-            phi = np.cumsum(theta, -1)
-            cu, sv = L * np.cos(phi), L * np.sin(phi)
-            pu, pv = np.cumsum(cu, -1), np.cumsum(sv, -1)
-            ru, rv = pu - u, pv - v
-            # d p_k / d theta_j = sum over bones i in j..k of L_i (-sin, cos)(phi_i)
-            su = np.cumsum(-sv[..., ::-1], -1)[..., ::-1]  # sum over i >= j
-            cv = np.cumsum(cu[..., ::-1], -1)[..., ::-1]
-            # J[k, j] for k >= j: (tail sum from j) - (tail sum from k + 1)
-            ju = (su[..., None, :] - np.concatenate([su[..., 1:], np.zeros(su.shape[:-1] + (1,))], -1)[..., :, None]) * tri
-            jv = (cv[..., None, :] - np.concatenate([cv[..., 1:], np.zeros(cv.shape[:-1] + (1,))], -1)[..., :, None]) * tri
-            jtj = np.swapaxes(ju, -1, -2) @ ju + np.swapaxes(jv, -1, -2) @ jv + 1e-6 * np.eye(3)
-            jtr = np.einsum("...kj,...k->...j", ju, ru) + np.einsum("...kj,...k->...j", jv, rv)
-            theta = np.clip(theta - np.linalg.solve(jtj, jtr[..., None])[..., 0], lo, hi)
+            z = self.length * np.exp(1j * (theta @ _CUMSUM))  # the bones
+            jac = 1j * (z @ _SPANS).reshape(z.shape[:-1] + (3, 3))  # [k, j]
+            jh = jac.swapaxes(-1, -2).conj()
+            jtj = (jh @ jac).real + 1e-6 * _I3
+            jtr = (jh @ (z @ _CUMSUM - target)[..., None]).real[..., 0]
+            theta = np.minimum(np.maximum(theta - solve3(jtj, jtr), lo), hi)
         return theta
