@@ -48,7 +48,9 @@ def errors(out, pose, skeleton):
             "body_deg": np.degrees(rot[:, body].mean()), "kept": len(keep)}
 
 
-UNFILTERED = FitConfig(filter=None, height=1.70, hands=HandFitConfig(rotation=None, shape=None, scale_s=0.0))
+# no filters, nor the hand fit's other look back (last frame's fingers in the palm's fit)
+UNFILTERED = FitConfig(filter=None, hand_points_filter=None, height=1.70,
+                       hands=HandFitConfig(rotation=None, shape=None, scale_s=0.0, finger_weight=0.0))
 
 
 def test_exact_landmarks_fit_to_a_few_millimetres():
@@ -74,7 +76,7 @@ def test_the_hand_fit_recovers_wrist_and_fingers_at_any_turn_and_image_scale():
     sk = Skeleton.default()
     pose = clips()[0]
     rng = np.random.default_rng(3)
-    hf = HandFit(sk, HandFitConfig(rotation=None, shape=None, scale_s=0.0, spread_prior=0.0))
+    hf = HandFit(sk, HandFitConfig(rotation=None, shape=None, scale_s=0.0, spread_prior=0.0, finger_weight=0.0))
     rows = [[JOINT_INDEX[f"{s}_{f}{n}"] for f in FOUR for n in (1, 2, 3)] for s in ("left", "right")]
     four = [list(HAND_FINGERS).index(f) for f in FOUR]
     for t in (0, 40, 80, 116):
@@ -177,8 +179,8 @@ def test_the_finger_fit_equals_a_straightforward_reference(iterations):
 def test_noisy_landmarks_with_dropouts_fit_within_the_targets(noise):
     """Landmarks +-1 and +-2 cm (every one, hands too), vanishing for 3-15 frames at random,
     on a 1.80 m subject whose height the fit estimates: body joints <= 3 cm mean, finger
-    joints about their wrist <= 2 cm mean; in the world, where the wrist's error adds,
-    1.2-1.3 cm at 1 cm noise and 2.2-2.6 cm at 2 cm (docs/inputs.md)."""
+    joints <= 2 cm mean, about their wrist and in the world, where the wrist's error adds
+    (the fit's settings chosen on other clips: docs/inputs.md)."""
     sk = Skeleton.default(1.80)
     for pose in clips():
         fit, out = run_fit(pose, sk, noise=noise, dropout=0.0005)
@@ -186,7 +188,7 @@ def test_noisy_landmarks_with_dropouts_fit_within_the_targets(noise):
         assert fit.height == pytest.approx(1.80, abs=0.05)
         assert e["body_cm"] <= 3.0, e
         assert e["fingers_wrist_cm"] <= 2.0, e
-        assert e["fingers_cm"] <= 1.45 if noise <= 0.01 else e["fingers_cm"] <= 2.8, e
+        assert e["fingers_cm"] <= (1.2 if noise <= 0.01 else 2.0), e
         assert e["kept"] >= 0.9 * len(pose)
 
 

@@ -11,7 +11,7 @@ Bone directions give each joint's swing, neighbouring landmarks its twist:
 - the hand and fingers from the hand's landmarks (marrs.mocap.hand_fit: a rigid palm,
   fingers in their planes within anatomical limits), or the hand from the body's wrist,
   index and pinky points; a seen hand also places its wrist with those body points (the
-  arm reaches it on the landmarks' own arm lengths, a median over the last frames); the
+  arm reaches it on the skeleton's arm lengths, so the fitted wrist lands on it); the
   feet from heel -> toe and heel -> ankle; the head from the ears and the nose, the neck
   taking half of its turn.
 
@@ -77,10 +77,9 @@ class FitConfig:
         default_factory=lambda: OneEuroConfig(min_cutoff=0.5, beta=6.0, d_cutoff=1.0))
     # the body's wrist, index, pinky and thumb points (None: as the others)
     hand_points_filter: OneEuroConfig | None = field(
-        default_factory=lambda: OneEuroConfig(min_cutoff=1.0, beta=40.0, d_cutoff=1.0))
+        default_factory=lambda: OneEuroConfig(min_cutoff=1.0, beta=20.0, d_cutoff=1.0))
     hands: HandFitConfig = field(default_factory=HandFitConfig)  # the hand landmarks' fit
     reach: bool = True  # an arm whose hand is seen reaches for the wrist the body's hand points give
-    arm_frames: int = 90  # the last frames whose median landmark lengths the reaching arm takes
 
 
 # Limbs: the landmarks that must be visible, the joints whose rotations they drive.
@@ -240,9 +239,6 @@ class LandmarkFit:
         self._heights: list[float] = []
         self.height_estimated = self.config.height is not None
         self._hand_fit = HandFit(self.skeleton, self.config.hands)
-        self._arm = np.full((2, 2), np.nan)  # per arm: its landmarks' upper arm, forearm [m]
-        self._arm_seen = np.zeros((2, self.config.arm_frames, 2))  # ... the last frames' lengths
-        self._arm_n = [0, 0]
         self._dt = 1 / 30
         self._set_rest()
         self.reset()
@@ -298,6 +294,8 @@ class LandmarkFit:
         self.hand_points = np.stack([[np.zeros(3), sk.offsets[J[f"{s}_index1"]], sk.offsets[J[f"{s}_pinky1"]],
                                       np.zeros(3)] for s in SIDES])
         self._hand_fit.set_skeleton(sk)
+        self._arm_lengths = [np.linalg.norm(sk.offsets[[J[f"{s}_{j}"] for s in SIDES]], axis=-1)
+                             for j in ("elbow", "wrist")]  # upper arms, forearms (2,) each [m]
         col = (lambda a, rows: a[rows, :, None])  # noqa: E731
         self._r = {"spine": col(sk.offsets, _SPINE), "collars": sk.offsets[_COLLARS],
                    "shoulder_dirs": self.dir[_SHOULDERS], "shoulders": col(sk.offsets, _SHOULDERS),
@@ -368,7 +366,8 @@ class LandmarkFit:
                 metric = h * (_TO_WORLD * [aspect, 1.0, aspect])  # image units, on x's scale
                 pts[k] = metric - metric[0]
                 have[k] = True
-        hand_rot, finger_local, hand_local = self._hand_fit.fit(pts, have, dt)
+        hand_rot, finger_local, hand_local = self._hand_fit.fit(
+            pts, have, dt, world.take(_HAND_LM, 0).reshape(2, 4, 3), ok.take(_HAND_LM).reshape(2, 4))
         G, P = self._globals(world, ok, have, hand_rot, finger_local, hand_local)
         local = np.empty((N_JOINTS, 3, 3))
         local[0] = G[0]
@@ -413,8 +412,10 @@ class LandmarkFit:
         a, lower = bones[:4], bones[4:]
         if c.reach and np.count_nonzero(have):  # a seen hand: the arm reaches for it
             targets = self._wrist_targets(w, ok, hand_rot, hand_local)
-            for k in np.flatnonzero(have & ok.take(_LM_ELBOWS) & ok.take(_LM_WRISTS)):
-                a[k], lower[k] = self._reach(k, P[_SHOULDERS[k]], targets[k], w[_LM_LOWER[k]], a[k], lower[k])
+            upper_arm, forearm, fine = self._reach(P.take(_SHOULDERS, 0), targets, w.take(_LM_ELBOWS, 0))
+            use = (have & ok.take(_LM_ELBOWS) & ok.take(_LM_WRISTS) & fine)[:, None]
+            np.copyto(a[:2], upper_arm, where=use)
+            np.copyto(lower[:2], forearm, where=use)
         ub = unit(bones)
         n = cross(ub[:4], ub[4:])
         bent = (_sum(n * n, -1) > c.straight * c.straight) & ok.take(_LM_END)  # a hidden end: no twist
@@ -457,33 +458,23 @@ class LandmarkFit:
         n = _sum(seen, 1)
         return np.where(n > 0, _sum(est * seen, 1) / np.maximum(n, 1), w.take(_LM_WRISTS, 0))
 
-    def _reach(self, k: int, shoulder: np.ndarray, wrist: np.ndarray, elbow: np.ndarray,
-               upper: np.ndarray, lower: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Upper arm and forearm (bone vectors) of arm `k` from its shoulder landmark to
-        `wrist`, the elbow on the side of its landmark, on the arm's landmark lengths
-        (`upper`, `lower` this frame's bones) smoothed over time: the landmarks' own
-        proportions, so the bones keep pointing where the landmarks do."""
-        n = self._arm_n[k]
-        self._arm_seen[k, n % len(self._arm_seen[k])] = (math.sqrt(float(upper @ upper)),
-                                                       math.sqrt(float(lower @ lower)))
-        self._arm_n[k] = n = n + 1
-        if n <= 15 or n % 10 == 0:  # the median of the last frames' lengths, now and then
-            self._arm[k] = np.median(self._arm_seen[k, :min(n, len(self._arm_seen[k]))], axis=0)
-        l1, l2 = float(self._arm[k, 0]), float(self._arm[k, 1])
+    def _reach(self, shoulder: np.ndarray, wrist: np.ndarray, elbow: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Upper arms and forearms (bone vectors, (2, 3) each) from the fit's shoulders to
+        the `wrist` targets on the skeleton's own arm lengths (so the fitted wrist lands on
+        its target where the arm reaches), each elbow on the side of its landmark; and the
+        rows where that is defined (a target off the shoulder, an elbow off the line)."""
+        l1, l2 = self._arm_lengths
         dv = wrist - shoulder
-        dist = math.sqrt(float(dv @ dv))
-        if dist < 1e-6 or l1 < 1e-3 or l2 < 1e-3:
-            return upper, lower
-        axis = dv / dist
-        dist = min(max(dist, abs(l1 - l2) + 1e-4), (l1 + l2) * (1.0 - 1e-4))
-        x = (l1 * l1 - l2 * l2 + dist * dist) / (2.0 * dist)
-        r = math.sqrt(max(l1 * l1 - x * x, 0.0))
-        pole = (elbow - shoulder) - float((elbow - shoulder) @ axis) * axis
-        pn = math.sqrt(float(pole @ pole))
-        if pn < 1e-6:
-            return upper, lower
-        at = x * axis + r * pole / pn
-        return at, dist * axis - at
+        dist = np.sqrt(_sum(dv * dv, -1))
+        axis = dv / np.maximum(dist, 1e-12)[:, None]
+        reach = np.minimum(np.maximum(dist, np.abs(l1 - l2) + 1e-4), (l1 + l2) * (1.0 - 1e-4))
+        x = (l1 * l1 - l2 * l2 + reach * reach) / (2.0 * reach)  # the elbow along the axis ...
+        r = np.sqrt(np.maximum(l1 * l1 - x * x, 0.0))  # ... and off it
+        e = elbow - shoulder
+        pole = e - _sum(e * axis, -1)[:, None] * axis
+        pn = np.sqrt(_sum(pole * pole, -1))
+        upper = x[:, None] * axis + (r / np.maximum(pn, 1e-12))[:, None] * pole
+        return upper, reach[:, None] * axis - upper, (dist > 1e-6) & (pn > 1e-6)
 
     def _occlusion(self, pose: np.ndarray, ok: np.ndarray, have: np.ndarray, t: float) -> None:
         """Limbs out of sight hold, then relax to rest (the rotation scaled towards zero);

@@ -3,11 +3,16 @@ rotations on the project's skeleton (numpy, both hands at once).
 
 - The palm is rigid: the wrist and the five finger bases (thumb CMC, the four MCPs) are
   fixed in the wrist's frame, so the wrist's rotation and the hand's image-to-metre scale
-  are the best-fit similarity (Umeyama) of those six landmarks onto the skeleton's rest
-  palm. The scale (which changes only with the hand's distance from the camera) is
-  smoothed over time; the rotation is One-Euro filtered.
-- The landmarks are then taken into the wrist's frame, where they move only as the
-  fingers do, and filtered there (fingers move slower than the hand turns).
+  are a best-fit similarity (Umeyama) of the landmarks onto the hand's model: the palm's
+  six at weight 1, the fingers' fifteen where last frame's fit put them at
+  `finger_weight` (they reach further from the wrist than the palm, so they steady its
+  turn; a hand just back in view takes its palm alone), and the body's wrist, index,
+  pinky and thumb points (metric, on last frame's scale) at `body_weight`. The scale
+  (which changes only with the hand's distance from the camera) is smoothed over time;
+  the rotation is One-Euro filtered.
+- The landmarks are then taken into the wrist's frame as that filtered rotation turns
+  it, where they move only as the fingers do, and filtered there (fingers move slower
+  than the hand turns).
 - The four fingers: the MCP joint swings (spread, about the palm's normal) and flexes,
   the PIP and DIP joints are hinges, so a finger lies in one plane through its MCP: the
   spread is that plane's best fit (its in-palm direction, pulled towards rest when the
@@ -16,6 +21,8 @@ rotations on the project's skeleton (numpy, both hands at once).
   within anatomical limits).
 - The thumb bone by bone: each joint the smallest swing from where its chain has reached
   to its next landmark.
+- The fitted hand's 21 points in the wrist's frame (`_model`) go back with the
+  rotations: they place the wrist against the body's hand points (marrs.mocap.fit).
 """
 
 from __future__ import annotations
@@ -33,7 +40,7 @@ from marrs.skeleton import JOINT_INDEX, Skeleton
 SIDES = ("left", "right")
 FOUR = ("index", "middle", "ring", "pinky")
 PALM = [0, 1, 5, 9, 13, 17]  # wrist, thumb CMC, the four MCPs: rigid in the wrist's frame
-_PALM = np.array(PALM)
+_ANCHORS = np.array([0, 5, 17, 2])  # the hand landmarks the body's wrist, index, pinky and thumb points are
 PALMAR = np.array([0.0, -1.0, 0.0])  # the way fingers flex at rest (the palm faces -y)
 # Anatomical ranges [rad]: spread (abduction) at the MCP, flexion at MCP, PIP, DIP
 # (a little hyperextension allowed).
@@ -45,11 +52,13 @@ FLEX_LIMITS = np.array([[-0.5, 1.65], [-0.1, 1.95], [-0.2, 1.6]])
 class HandFitConfig:
     scale_s: float = 0.2  # [s] time constant of the image-to-metre scale's smoothing
     spread_prior: float = 0.04  # [m] pull of the rest direction in the finger-plane fit
-    iterations: int = 1  # Gauss-Newton steps of the finger chains (from the bone-by-bone start)
+    iterations: int = 2  # Gauss-Newton steps of the finger chains (from the bone-by-bone start)
+    finger_weight: float = 0.1  # weight of the fingers' points (last frame's fit) in the palm's, the palm's 1
+    body_weight: float = 0.15  # weight of the body's hand points [per m^2 against the hand's per image unit^2]
     rotation: OneEuroConfig | None = field(
         default_factory=lambda: OneEuroConfig(min_cutoff=2.0, beta=0.5, d_cutoff=1.0))
     shape: OneEuroConfig | None = field(
-        default_factory=lambda: OneEuroConfig(min_cutoff=1.5, beta=0.5, d_cutoff=1.0))
+        default_factory=lambda: OneEuroConfig(min_cutoff=1.0, beta=0.5, d_cutoff=1.0))
 
 
 # Planar three-bone chains as row vectors times these: differences along the chain, sums
@@ -61,10 +70,12 @@ _SPANS = np.array([[[float(j <= i <= k) for j in range(3)] for k in range(3)] fo
 
 
 class HandFit:
-    """`fit(points, have, dt)`: points (2, 21, 3) each hand's landmarks about its wrist in
-    world axes (any common unit: image units), have (2,) which hands were seen ->
-    (wrist rotations (2, 3, 3), finger local rotations (2, 5, 3, 3, 3) in HAND_FINGERS'
-    order, landmarks in the wrist's frame [m] (2, 21, 3))."""
+    """`fit(points, have, dt, anchors, anchor_seen)`: points (2, 21, 3) each hand's
+    landmarks about its wrist in world axes (any common unit: image units), have (2,)
+    which hands were seen, optionally the body's wrist, index, pinky and thumb points
+    (2, 4, 3) [m, world axes] and which of them are seen (2, 4) -> (wrist rotations
+    (2, 3, 3), finger local rotations (2, 5, 3, 3, 3) in HAND_FINGERS' order, the fitted
+    hand's landmarks in the wrist's frame [m] (2, 21, 3))."""
 
     def __init__(self, skeleton: Skeleton, config: HandFitConfig | None = None):
         self.config = config or HandFitConfig()
@@ -74,12 +85,6 @@ class HandFit:
     def set_skeleton(self, sk: Skeleton) -> None:
         off = sk.offsets
         names = list(HAND_FINGERS)
-        self.palm = np.stack([np.concatenate([np.zeros((1, 3)), off[[JOINT_INDEX[f"{s}_{f}1"] for f in
-                                                                       ("thumb", "index", "middle", "ring", "pinky")]]])
-                              for s in SIDES])  # (2, 6, 3) in PALM's order
-        self.palm_c = self.palm.mean(1, keepdims=True)
-        self.palm_a = self.palm - self.palm_c
-        self.palm_var = (self.palm_a ** 2).sum((1, 2))
         # the four fingers, (2, 4, ...): MCP position, bone lengths, rest direction, hinge
         self.mcp = np.stack([off[[JOINT_INDEX[f"{s}_{f}1"] for f in FOUR]] for s in SIDES])
         seg = [np.stack([off[[JOINT_INDEX[f"{s}_{f}{n}"] for f in FOUR]] for s in SIDES]) for n in (2, 3)]
@@ -102,6 +107,17 @@ class HandFit:
         self._rest_fingers = np.broadcast_to(np.eye(3), (2, 5, 3, 3, 3))
         order = [names.index(f) for f in FOUR] + [names.index("thumb")]  # _fingers' rows
         self._order = np.array([order.index(j) for j in range(5)])  # -> HAND_FINGERS' order
+        # each finger's chain (HAND_FINGERS' order): its base in the wrist's frame, then its
+        # bones in their joints' frames, for the hand's model points (_model)
+        self._base = np.stack([[off[JOINT_INDEX[f"{s}_{f}1"]] for f in HAND_FINGERS] for s in SIDES])
+        self._bones = [np.stack([[off[JOINT_INDEX[f"{s}_{f}{n}"]] for f in HAND_FINGERS] for s in SIDES])[..., None]
+                       for n in (2, 3)]
+        self._bones.append(np.stack([[fingertip_offset(s, f, sk) for f in HAND_FINGERS] for s in SIDES])[..., None])
+        self._rest_model = self._model(self._rest_fingers)
+        w = np.full(21, self.config.finger_weight)
+        w[PALM] = 1.0
+        fresh = np.where(np.isin(np.arange(21), PALM), 1.0, 0.0)  # a hand just back in view: its palm alone
+        self._weights = np.stack([w / w.sum(), fresh / fresh.sum()])[..., None]  # (2: followed, fresh; 21, 1)
 
     def reset(self) -> None:
         c = self.config
@@ -109,27 +125,64 @@ class HandFit:
         self._f_rot = OneEuroFilter(1 / 30, c.rotation) if c.rotation else None
         self._f_shape = OneEuroFilter(1 / 30, c.shape) if c.shape else None
         self._had = [False, False]  # the hands seen last frame
+        self._last_model = self._rest_model.copy()  # the hands' model points last fitted
 
-    def _palm(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Rotations (2, 3, 3), scales rest -> points (2,) and the points' palm centres."""
-        b = pts.take(_PALM, 1)
-        bc = np.add.reduce(b, 1, keepdims=True) / len(PALM)
-        h = self.palm_a.swapaxes(1, 2) @ (b - bc)  # sum of a_i b_i^T
+    def _model(self, fingers: np.ndarray) -> np.ndarray:
+        """The hand's 21 landmarks (2, 21, 3) in the wrist's frame [m] for finger local
+        rotations (2, 5, 3, 3, 3) in HAND_FINGERS' order."""
+        g = fingers[:, :, 0]
+        p2 = self._base + (g @ self._bones[0])[..., 0]
+        g = g @ fingers[:, :, 1]
+        p3 = p2 + (g @ self._bones[1])[..., 0]
+        tip = p3 + ((g @ fingers[:, :, 2]) @ self._bones[2])[..., 0]
+        m = np.zeros((2, 21, 3))
+        m[:, 1::4], m[:, 2::4], m[:, 3::4], m[:, 4::4] = self._base, p2, p3, tip
+        return m
+
+    def _palm(self, pts: np.ndarray, w: np.ndarray, anchors: np.ndarray | None = None,
+              aw: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The best-fit similarity (Umeyama, weights w (2, 21, 1) summing to 1) of the hand's model points
+        onto `pts`: rotations (2, 3, 3), scales model -> points (2,), the points' and the
+        model's weighted centres (2, 1, 3). `anchors` (2, 4, 3): the body's wrist, index,
+        pinky and thumb points [m] (ANCHORS of the model), weights aw (2, 4), join the
+        rotation's fit (each set about its own centre, the hand's on last frame's scale)."""
+        m = self._last_model
+        mc, pc = np.add.reduce(w * m, 1, keepdims=True), np.add.reduce(w * pts, 1, keepdims=True)
+        a = w * (m - mc)
+        h = a.swapaxes(1, 2) @ (pts - pc)  # sum of w_i a_i b_i^T
+        if anchors is not None:
+            ma = m.take(_ANCHORS, 1)
+            n = np.maximum(np.add.reduce(aw, 1), 1e-12)[:, None, None]
+            wa = aw[..., None]
+            qa = anchors - np.add.reduce(wa * anchors, 1, keepdims=True) / n
+            ha = (wa * (ma - np.add.reduce(wa * ma, 1, keepdims=True) / n)).swapaxes(1, 2) @ qa
+            hand = h / np.array(self._scale)[:, None, None]
+            h = np.where((n > 1e-12), hand + ha, h)  # a hand without anchors: its own points alone
         u, s, vt = np.linalg.svd(h)
         d = np.sign(np.linalg.det(vt.swapaxes(1, 2) @ u.swapaxes(1, 2)))
-        s[:, 2] *= d
         vt[:, 2] *= d[:, None]
         r = vt.swapaxes(1, 2) @ u.swapaxes(1, 2)
-        return r, np.add.reduce(s, -1) / self.palm_var, bc
+        # the scale that best takes the model, so turned, onto the points
+        scale = np.add.reduce((a @ r.swapaxes(1, 2)) * (pts - pc), (1, 2)) / np.add.reduce(a * (m - mc), (1, 2))
+        return r, scale, pc, mc
 
-    def fit(self, pts: np.ndarray, have: np.ndarray, dt: float):
+    def fit(self, pts: np.ndarray, have: np.ndarray, dt: float, anchors: np.ndarray | None = None,
+            anchor_seen: np.ndarray | None = None):
         c = self.config
         if not have.any():
             self._had = [False, False]
             return self._rest_rot, self._rest_fingers, np.zeros_like(pts)
-        r_raw, scale, centre = self._palm(pts)
         seen = have.tolist()
         fresh = [h and not was for h, was in zip(seen, self._had, strict=True)]  # back in view: filters afresh
+        if any(fresh):
+            self._last_model[fresh] = self._rest_model[fresh]
+        aw = None
+        if anchors is not None and c.body_weight > 0:  # the body's hand points join the rotation's fit
+            aw = c.body_weight * anchor_seen * (have & ~np.array(fresh))[:, None]  # not a hand just back
+            if not np.count_nonzero(aw):
+                aw = None
+        r_raw, scale, centre, model_c = self._palm(pts, self._weights.take(np.array(fresh, dtype=np.intp), 0),
+                                                   None if aw is None else anchors, aw)
         scales = []
         for k, x in enumerate(scale.tolist()):  # the image-to-metre scale, log-smoothed
             prev = self._scale[k]
@@ -142,7 +195,6 @@ class HandFit:
                 self._scale[k] = x
             scales.append(x)
         self._had = seen
-        local = (pts - centre) @ r_raw / np.array(scales)[:, None, None] + self.palm_c
         rot = r_raw
         restart = any(fresh)
         if self._f_rot is not None:
@@ -150,14 +202,18 @@ class HandFit:
                 self._f_rot.restart(r_raw, fresh)
             m = self._f_rot(r_raw, dt)
             rot = frames(m[..., 0], m[..., 1])
+        # into the wrist's frame as the output turns it: the fingers then fit the points where they are seen
+        local = (pts - centre) @ rot / np.array(scales)[:, None, None] + model_c
         if self._f_shape is not None:
             if restart:
                 self._f_shape.restart(local, fresh)
             local = self._f_shape(local, dt)
         fingers = self._fingers(local)
+        model = self._model(fingers)  # the fitted hand: the wrist's placement, the next frame's palm fit
+        self._last_model = model
         if not all(seen):  # a hand out of view: its fingers at rest
             fingers = np.where(have[:, None, None, None, None], fingers, _I3)
-        return rot, fingers, local
+        return rot, fingers, model
 
     def _fingers(self, q: np.ndarray) -> np.ndarray:
         """Local rotations (2, 5, 3, 3, 3) of each finger's three joints from landmarks in
