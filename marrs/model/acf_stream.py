@@ -34,23 +34,31 @@ Linear = tuple[torch.Tensor, torch.Tensor]  # (G, in, out) weights, (G, 1, out) 
 
 
 class KVCache:
-    """Keys and values of the last positions of one attention, all units: kv
-    (2, G, B, H, S, dh) and their positions (S consecutive or not, as stored)."""
+    """Keys and values of the last `size` positions of one attention, all units: kv
+    (2, G, B, H, size, dh) and their positions. It starts full of placeholder slots (zero
+    keys and values at position `EMPTY`, which every query's band mask hides), so its
+    shape never changes and every step of a stream after the first has the same shapes
+    (what lets `marrs.model.capture` run the step as one captured graph)."""
 
-    def __init__(self) -> None:
-        self.kv: torch.Tensor | None = None
-        self.pos: tuple[int, ...] = ()
+    def __init__(self, size: int) -> None:
+        self.size = size
+        self.kv: torch.Tensor | None = None  # made at the first keys (their shape)
+        self.pos: tuple[int, ...] = (EMPTY,) * size
 
     def extended(self, kv: torch.Tensor) -> torch.Tensor:
-        return kv if self.kv is None else torch.cat([self.kv, kv], -2)
+        if self.kv is None:  # the placeholders, shaped like the first keys
+            self.kv = kv.new_zeros(kv.shape[:-2] + (self.size, kv.shape[-1]))
+        return torch.cat([self.kv, kv], -2)
 
-    def store(self, kv: torch.Tensor, pos: tuple[int, ...], keep: int) -> None:
-        """Keep the last `keep` of kv (whose positions are `pos`)."""
-        n = kv.shape[-2]
-        self.kv, self.pos = kv[..., n - min(keep, n):, :], pos[len(pos) - min(keep, len(pos)):]
+    def store(self, kv: torch.Tensor, pos: tuple[int, ...]) -> None:
+        """Keep the last len(pos) of kv, whose positions those are."""
+        self.kv, self.pos = kv[..., kv.shape[-2] - len(pos):, :], pos
 
     def nbytes(self) -> int:
         return 0 if self.kv is None else self.kv.numel() * self.kv.element_size()
+
+
+EMPTY = -(10 ** 9)  # a placeholder slot's position: further than any window from every query
 
 
 def stack_linears(mods: list[nn.Linear]) -> Linear:
@@ -141,10 +149,10 @@ class _Layer:
     def actor(self, y: torch.Tensor, bias: torch.Tensor, cache: KVCache | None = None,
               keys: tuple[int, ...] = ()) -> tuple[torch.Tensor, torch.Tensor]:
         """The actor branch (Eq. 3) on y (G, B, L, w) -> (y', the cross-attention's keys and
-        values of y'); with a cache, the keys at `keys` enter it."""
+        values of y'); with a cache, it keeps the last len(keys) keys, at positions `keys`."""
         y, kv = self._self_attn(y, self.a_qkv, self.a_proj, "a_norm1", cache, bias)
         if cache is not None:
-            cache.store(kv, keys, self.window)
+            cache.store(kv, keys)
         y = _residual(y, self.a_fc2, F.gelu(apply_stacked(self.a_fc1, self._ln(y, "a_norm2"))))
         return y, self._split(apply_stacked(self.c_kv, self._ln(y, "c_norm")), 2)
 
@@ -159,29 +167,32 @@ class _Layer:
         x, _ = self._self_attn(x, self.r_qkv, self.r_proj, "r_norm1", None, biases["r_self"])
         return self.reactor_rest(x, ckv, biases["r_cross"])
 
-    def step(self, y: torch.Tensor, x: torch.Tensor, n_known: int, cache: dict[str, KVCache],
-             geo: StepGeometry, biases: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+    def step(self, y: torch.Tensor, x: torch.Tensor, cache: dict[str, KVCache], geo: StepGeometry,
+             biases: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
         """New actor tokens y (G, B, Ly, w) and reactor tokens x (G, B, Lx, w); the first
-        `n_known` of x are final and enter the reactor cache, the rest are queries only."""
-        y, ckv = self.actor(y, biases["a_attn"], cache["actor"], geo.actor_keys)
-        ckv = cache["cross"].extended(ckv)
-        cache["cross"].store(ckv, geo.cross_keys, self.window + 1)  # the known reactor token i-1 needs actor i-w
+        `geo.n_known` of x are final and enter the reactor cache, the rest are queries only."""
+        y, ckv = self.actor(y, biases["a_attn"], cache["actor"], geo.actor_kept)
+        cache["cross"].store(cache["cross"].extended(ckv), geo.cross_keys)
         x, kv = self._self_attn(x, self.r_qkv, self.r_proj, "r_norm1", cache["reactor"], biases["r_self"])
-        keep = len(geo.reactor_keys) - len(geo.x_pos) + n_known
-        cache["reactor"].store(kv[..., :keep, :], geo.reactor_keys[:keep], self.window)
+        cache["reactor"].store(kv[..., :geo.reactor_known, :], geo.reactor_kept)
         return y, self.reactor_rest(x, cache["cross"].kv, biases["r_cross"])
 
 
 class StepGeometry:
     """The positions of one streaming step: queries and, per attention, the keys after
-    this step's tokens join the caches (mirrors the cache updates of `_Layer.step`)."""
+    this step's tokens join the caches, and the positions each cache keeps after it (the
+    last `window` actor and known reactor keys; `window + 1` for the cross-attention,
+    whose known reactor token i-1 needs actor token i-w)."""
 
     def __init__(self, cache: dict[str, KVCache], y_pos: tuple[int, ...], x_pos: tuple[int, ...],
-                 window: int):
-        self.y_pos, self.x_pos = y_pos, x_pos
+                 n_known: int, window: int):
+        self.y_pos, self.x_pos, self.n_known = y_pos, x_pos, n_known
         self.actor_keys = cache["actor"].pos + y_pos
         self.reactor_keys = cache["reactor"].pos + x_pos
         self.cross_keys = (cache["cross"].pos + y_pos)[-(window + 1):]
+        self.actor_kept = self.actor_keys[-window:]
+        self.reactor_known = len(self.reactor_keys) - len(x_pos) + n_known
+        self.reactor_kept = self.reactor_keys[:self.reactor_known][-window:]
         p = x_pos[-1]
         self.key = tuple(tuple(q - p for q in ps) for ps in (y_pos, x_pos, self.actor_keys,
                                                               self.reactor_keys, self.cross_keys))
@@ -196,6 +207,21 @@ class StreamCache(list):
         super().__init__(layers)
         self.acf, self.embed = acf, embed
 
+    NAMES = ("actor", "cross", "reactor")
+
+    def tensors(self) -> list[torch.Tensor | None]:
+        """Every cache's keys/values, layer by layer (None before the first step)."""
+        return [c[n].kv for c in self for n in self.NAMES]
+
+    def load(self, kvs: list[torch.Tensor], geo: StepGeometry) -> None:
+        """Take the keys/values a step computed outside (`tensors()` order) and the
+        positions its geometry says the caches keep."""
+        pos = dict(zip(self.NAMES, (geo.actor_kept, geo.cross_keys, geo.reactor_kept), strict=True))
+        it = iter(kvs)
+        for c in self:
+            for n in self.NAMES:
+                c[n].kv, c[n].pos = next(it), pos[n]
+
 
 class StackedACF:
     """G units' ACF stacks as one; inference only (weights are detached copies)."""
@@ -208,7 +234,8 @@ class StackedACF:
         self._biases: dict[tuple, list[dict[str, torch.Tensor]]] = {}
 
     def new_cache(self, embed: object = None) -> StreamCache:
-        return StreamCache([{"actor": KVCache(), "cross": KVCache(), "reactor": KVCache()}
+        w = self.window
+        return StreamCache([{"actor": KVCache(w), "cross": KVCache(w + 1), "reactor": KVCache(w)}
                             for _ in self.layers], self, embed)
 
     def biases(self, geo: StepGeometry | int, batch: int, device: torch.device) -> list[dict[str, torch.Tensor]]:
@@ -252,10 +279,16 @@ class StackedACF:
             x = layer.reactor(x, ckv, b)
         return x
 
+    def plan(self, cache: StreamCache, y_pos: tuple[int, ...], x_pos: tuple[int, ...], n_known: int,
+             batch: int, device: torch.device) -> tuple[StepGeometry, list[dict[str, torch.Tensor]]]:
+        """A step's geometry and its attention biases (kept per geometry)."""
+        geo = StepGeometry(cache[0], y_pos, x_pos, n_known, self.window)
+        return geo, self.biases(geo, batch, device)
+
     def step(self, y: torch.Tensor, x: torch.Tensor, n_known: int, cache: StreamCache,
-             y_pos: tuple[int, ...], x_pos: tuple[int, ...]) -> torch.Tensor:
-        geo = StepGeometry(cache[0], y_pos, x_pos, self.window)
-        biases = self.biases(geo, y.shape[1], y.device)
+             y_pos: tuple[int, ...], x_pos: tuple[int, ...],
+             plan: tuple[StepGeometry, list[dict[str, torch.Tensor]]] | None = None) -> torch.Tensor:
+        geo, biases = plan or self.plan(cache, y_pos, x_pos, n_known, y.shape[1], y.device)
         for layer, c, b in zip(self.layers, cache, biases, strict=True):
-            y, x = layer.step(y, x, n_known, c, geo, b)
+            y, x = layer.step(y, x, c, geo, b)
         return x

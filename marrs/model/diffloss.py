@@ -167,16 +167,32 @@ class GroupedSampler:
             self.w_out, b_out = _stack_linear([h.final.linear for h in heads])
             self.x0_bias = [s.x0_eps * b_out for s in self.plan]  # (G, 1, d) per step
 
-    def __call__(self, z: torch.Tensor, generator: torch.Generator | None) -> torch.Tensor:
-        """Tokens (G, N, d) for conditions z (G, N, c)."""
+    def noise(self, generator: torch.Generator | None, n: int, device: torch.device,
+              dtype: torch.dtype) -> list[torch.Tensor]:
+        """The N(0, 1) draws of one call for n conditions per head, in the order the
+        sampling loop would draw them: the initial noise, then each noisy step's."""
+        shape = (len(self.time), n, self.token_dim)
+        return [torch.randn(shape, generator=generator, device=device, dtype=dtype) for _ in range(self.n_draws)]
+
+    @property
+    def n_draws(self) -> int:
+        """The tensors `noise()` gives: the initial noise and one per noisy step."""
+        return 1 + sum(1 for s in self.plan if s.noise)
+
+    def __call__(self, z: torch.Tensor, generator: torch.Generator | None,
+                 noise: list[torch.Tensor] | None = None) -> torch.Tensor:
+        """Tokens (G, N, d) for conditions z (G, N, c); the noise (`noise()`) is drawn
+        from `generator` unless given."""
         g, n, _ = z.shape
+        if noise is None:
+            noise = self.noise(generator, n, z.device, z.dtype)
         steps, width = len(self.plan), self.time.shape[-1]
         c = F.silu(self.time + torch.baddbmm(self.cond[1], z, self.cond[0])[:, None])  # (G, S, N, w)
         mods = torch.baddbmm(self.mod[1], c.view(g, steps * n, width), self.mod[0])
         mods = mods.view(g, steps, n, self.parts, width).permute(1, 3, 0, 2, 4).contiguous()
         per_step = [m.unbind(0) for m in mods.unbind(0)]  # [step][part] -> (G, N, w)
-        x = initial_noise((g, n, self.token_dim), self.method, self.temperature, generator,
-                          z.device, z.dtype)
+        x = initial_noise(noise[0], self.method, self.temperature)
+        step_noise = iter(noise[1:])
         w_in, mlp, ln = self.w_in, self.mlp, (width,)
         for s, m, x0_bias in zip(self.plan, per_step, self.x0_bias, strict=True):
             h = torch.baddbmm(w_in[1], x, w_in[0])
@@ -186,7 +202,7 @@ class GroupedSampler:
                 h = torch.addcmul(h, m[3 * i + 2], u)
             u = torch.addcmul(m[-1], F.layer_norm(h, ln, eps=1e-6), m[-2])
             x0 = torch.baddbmm(x, u, self.w_out, beta=s.x0_x, alpha=s.x0_eps).add_(x0_bias)
-            x = advance(x, x0, s, generator)
+            x = advance(x, x0, s, generator, next(step_noise) if s.noise else None)
         return x
 
 

@@ -100,19 +100,22 @@ def steps_of(schedule: Schedule, method: str, steps: int, temperature: float) ->
     return out
 
 
-def initial_noise(shape: tuple[int, ...], method: str, temperature: float,
-                  generator: torch.Generator | None, device: torch.device, dtype: torch.dtype) -> torch.Tensor:
-    """x at the noisiest step; temperature scales it for DDIM (DDPM: the step noise)."""
-    x = torch.randn(shape, generator=generator, device=device, dtype=dtype)
-    return x.mul_(temperature) if method == "ddim" else x
+def initial_noise(noise: torch.Tensor, method: str, temperature: float) -> torch.Tensor:
+    """x at the noisiest step from an N(0, 1) draw: temperature scales it for DDIM (DDPM:
+    the step noise)."""
+    return noise * temperature if method == "ddim" else noise
 
 
-def advance(x: torch.Tensor, x0: torch.Tensor, s: Step, generator: torch.Generator | None) -> torch.Tensor:
-    """x at the next step from x and the (unclipped) x0 estimate; clips x0 in place."""
+def advance(x: torch.Tensor, x0: torch.Tensor, s: Step, generator: torch.Generator | None,
+            noise: torch.Tensor | None = None) -> torch.Tensor:
+    """x at the next step from x and the (unclipped) x0 estimate; clips x0 in place. The
+    step's N(0, 1) noise (where it has any) is drawn from `generator` unless given."""
     x0.clamp_(-X0_CLIP, X0_CLIP)
     x = torch.add(x.mul(s.keep_x), x0, alpha=s.keep_x0)
     if s.noise:
-        x.add_(torch.randn(x.shape, generator=generator, device=x.device, dtype=x.dtype), alpha=s.noise)
+        if noise is None:
+            noise = torch.randn(x.shape, generator=generator, device=x.device, dtype=x.dtype)
+        x.add_(noise, alpha=s.noise)
     return x
 
 
@@ -121,7 +124,7 @@ def sample(eps_fn: EpsFn, schedule: Schedule, shape: tuple[int, ...], *, method:
            device: torch.device, dtype: torch.dtype) -> torch.Tensor:
     """Draw x_0 of `shape` from noise in `steps` respaced steps (`schedule.respaced`)."""
     plan = steps_of(schedule, method, steps, temperature)
-    x = initial_noise(shape, method, temperature, generator, device, dtype)
+    x = initial_noise(torch.randn(shape, generator=generator, device=device, dtype=dtype), method, temperature)
     for s in plan:
         eps = eps_fn(x, torch.full((shape[0],), s.t, device=device, dtype=torch.long), s.k)
         x = advance(x, torch.add(x.mul(s.x0_x), eps, alpha=s.x0_eps), s, generator)

@@ -22,7 +22,13 @@ from torch import nn
 
 from marrs.model.ablations import ConcatFuse, L2Head
 from marrs.model.acf import ACF
-from marrs.model.acf_stream import StackedACF, StreamCache, apply_stacked, stack_linears
+from marrs.model.acf_stream import (
+    StackedACF,
+    StepGeometry,
+    StreamCache,
+    apply_stacked,
+    stack_linears,
+)
 from marrs.model.aum import AUM
 from marrs.model.config import UNITS, GeneratorConfig
 from marrs.model.diffloss import DiffusionHead
@@ -31,6 +37,7 @@ from marrs.model.masking import training_mask
 from marrs.model.weights_cache import cached
 
 Tokens = dict[str, torch.Tensor]  # unit -> (B, L, d)
+StepPlan = tuple[StepGeometry, list[dict[str, torch.Tensor]]]  # `StackedACF.plan`
 
 
 class GeneratorOutput(NamedTuple):
@@ -163,8 +170,15 @@ class Generator(nn.Module):
         b[..., : b.shape[-1] // 2] += 1.0  # the scale half (chunk order: scale, shift)
         return w, b, self.aum.norm_body.eps
 
+    def step_plan(self, cache: StreamCache, pos: int, known_prev: bool, batch: int,
+                  device: torch.device) -> StepPlan:
+        """The geometry and attention biases of `step` at `pos` (with or without the
+        reactor's token at pos - 1); computed by `step` unless given."""
+        x_pos = tuple(range(pos - known_prev, pos + 1))
+        return cache.acf.plan(cache, (pos,), x_pos, len(x_pos) - 1, batch, device)
+
     def step(self, cache: StreamCache, actor: Tokens | None, pos: int, reactor_prev: Tokens | None,
-             batch: int = 1) -> Tokens:
+             batch: int = 1, plan: StepPlan | None = None) -> Tokens:
         """Conditions (B, w) for the masked reactor token at `pos`, given the actor token that
         conditions it, (B, d): the actor's token at pos, or with anticipation at pos - 1
         (None at pos 0: the start embedding, for `batch` streams); and the reactor's
@@ -180,8 +194,9 @@ class Generator(nn.Module):
         m = e.mask.to(y.dtype).expand(-1, y.shape[1], -1, -1)
         x = m if reactor_prev is None else torch.cat(
             [apply_stacked(e.reactor_in, torch.stack([reactor_prev[u] for u in self.units])[:, :, None]), m], 2)
-        x_pos = tuple(range(pos - (reactor_prev is not None), pos + 1))
-        fused = cache.acf.step(y, x, x.shape[2] - 1, cache, (pos,), x_pos)[:, :, -1]  # (G, B, w)
+        plan = plan or self.step_plan(cache, pos, reactor_prev is not None, y.shape[1], y.device)
+        geo = plan[0]
+        fused = cache.acf.step(y, x, geo.n_known, cache, geo.y_pos, geo.x_pos, plan)[:, :, -1]  # (G, B, w)
         return self._modulate_stacked(fused, e)
 
 

@@ -48,12 +48,24 @@ class TokenDraw:
             self.grouped = cached(model.generator, key, self.heads,
                                   lambda: GroupedSampler(self.heads, o.method, o.steps, o.temperature))
 
-    def __call__(self, z: Tokens, generator: torch.Generator | None) -> Tokens:
+    def noise(self, generator: torch.Generator | None, n: int, device: torch.device,
+              dtype: torch.dtype) -> list[torch.Tensor]:
+        """The random draws of one call for n rows (none for the L2 ablation's heads)."""
+        return [] if self.grouped is None else self.grouped.noise(generator, n, device, dtype)
+
+    @property
+    def n_draws(self) -> int:
+        """How many tensors `noise()` gives."""
+        return 0 if self.grouped is None else self.grouped.n_draws
+
+    def __call__(self, z: Tokens, generator: torch.Generator | None,
+                 noise: list[torch.Tensor] | None = None) -> Tokens:
+        """`noise` (from `noise()`) replaces the draws from `generator`."""
         o = self.o
-        if self.grouped is None:  # the L2 ablation
+        if self.grouped is None:  # the L2 ablation: deterministic
             return {u: h.sample(z[u], method=o.method, steps=o.steps, temperature=o.temperature,
                                 generator=generator) for u, h in zip(self.units, self.heads, strict=True)}
-        out = self.grouped(torch.stack([z[u] for u in self.units]), generator)
+        out = self.grouped(torch.stack([z[u] for u in self.units]), generator, noise)
         return dict(zip(self.units, out.unbind(0), strict=True))
 
 

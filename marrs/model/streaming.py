@@ -27,6 +27,7 @@ import numpy as np
 import torch
 
 from marrs.model.blend import blend
+from marrs.model.capture import captured_step
 from marrs.model.config import UNITS
 from marrs.model.conv import StreamState
 from marrs.model.model import MARRS, stacked_vae
@@ -40,7 +41,7 @@ FADE_S = 1.0  # [s] over which a re-anchoring's root gap is faded out
 
 class StreamingReactor:
     def __init__(self, model: MARRS, seed: int = 0, reanchor_distance: float | None = 1.5,
-                 **overrides):
+                 capture: bool = True, **overrides):
         if not model.cfg.generator.causal:
             raise ValueError(f"model {model.cfg.name!r} is offline (non-causal); streaming "
                              "needs a causal model")
@@ -57,6 +58,7 @@ class StreamingReactor:
         self.history_frames += (-self.history_frames) % self.r
         p = next(model.parameters())
         self.device, self.dtype = p.device, p.dtype
+        self.capture = capture
         self.reset()
 
     def reset(self) -> None:
@@ -77,6 +79,9 @@ class StreamingReactor:
         self.reanchors = 0
         self.root_offset = np.zeros(3)  # [m] root gap at the last re-anchoring, being faded out
         self.fade_done = 0  # frames emitted since then
+        # The steady-state token step as one captured graph (`marrs.model.capture`), built
+        # once per weights, options and dtype; None: every step runs eagerly.
+        self.captured = captured_step(self) if self.capture else None
 
     # -- public ----------------------------------------------------------------------------
     @property
@@ -107,7 +112,7 @@ class StreamingReactor:
             if self.anchor is None:  # a stream's first frame
                 self.anchor = frame[TRANSL_ROW].astype(np.float64)
                 if self.lead:  # token 0 needs no actor token: out at once
-                    out.append(self._emit(None))
+                    out.append(self._emit(*self._compute(None)))
             self.pending.append(frame)
             self.frames_in += 1
             if len(self.pending) == self.r:
@@ -129,19 +134,30 @@ class StreamingReactor:
         if self.token > self.lead and self._drifted(chunk):
             self._reanchor()
         self.actor_hist = np.concatenate([self.actor_hist, chunk])[-self.history_frames:]
-        actor = {u: t[:, -1] for u, t in self.vae.encode(self._feats(chunk), self.enc_state).items()}
-        return self._emit(actor)
+        feats = self._feats(chunk)
+        if self.captured is not None and self.captured.ready(self):
+            return self._emit(*self.captured(self, feats))
+        return self._emit(*self._compute(feats))
 
-    def _emit(self, actor: dict[str, torch.Tensor] | None) -> np.ndarray:
-        """The next reactor token's r frames, conditioned on the actor token `actor`
-        ((1, d) per unit; None for an anticipating model's token 0)."""
+    def _compute(self, feats: dict[str, torch.Tensor] | None, noise: list[torch.Tensor] | None = None,
+                 plan=None) -> tuple[dict[str, torch.Tensor], dict[str, torch.Tensor]]:
+        """The tensor work of one token: the actor chunk's features (1, r, D) per data unit
+        (None for an anticipating model's token 0) -> (the next reactor token's decoded,
+        blended features (1, r, D) per data unit, the token (1, d) per model unit); the
+        VAE, key/value and blend state advance. `noise` and `plan` replace the sampler's
+        draws and the step's geometry (the captured step passes them in)."""
         m = self.model
-        z = m.generator.step(self.cache, actor, self.token, self.prev)
-        tok = self.draw(z, self.generator)  # (1, d) per unit
-        feats = self.vae.decode({u: tok[u][:, None] for u in m.units}, self.dec_state)
+        actor = None if feats is None else {u: t[:, -1] for u, t in self.vae.encode(feats, self.enc_state).items()}
+        z = m.generator.step(self.cache, actor, self.token, self.prev, plan=plan)
+        tok = self.draw(z, self.generator, noise)  # (1, d) per unit
+        out = self.vae.decode({u: tok[u][:, None] for u in m.units}, self.dec_state)
         if self.opts.blend:
-            feats, self.decoded_tail = blend(feats, self.r, self.decoded_tail)
-        pose = m.features_to_pose(feats, self.anchor[None])[0]  # (r, 56, 3)
+            out, self.decoded_tail = blend(out, self.r, self.decoded_tail)
+        return out, tok
+
+    def _emit(self, feats: dict[str, torch.Tensor], tok: dict[str, torch.Tensor]) -> np.ndarray:
+        """The poses (r, 56, 3) of the reactor token `tok` with decoded features `feats`."""
+        pose = self.model.features_to_pose(feats, self.anchor[None])[0]  # (r, 56, 3)
         if self.root_offset.any():
             pose = self._continue_root(pose)
         self.reactor_hist = np.concatenate([self.reactor_hist, pose])[-self.history_frames:]

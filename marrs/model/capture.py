@@ -1,0 +1,192 @@
+"""The streaming reactor's steady-state token step as one captured graph.
+
+At streaming sizes a token costs per-op overhead (about a thousand small torch calls),
+not arithmetic. After a stream's first token every step has the same shapes (the
+key/value caches are fixed-size, `acf_stream.KVCache`; the conv caches always were), so
+the tensor work of a step (VAE encoder chunk -> ACF step -> both diffusion heads -> VAE
+decoder chunk -> blend) is traced once with `torch.jit.trace` and frozen (the weights
+become constants of the graph): the graph runs without Python between the ops. What
+varies between steps goes in as inputs: the actor chunk, the previous token, every cache,
+the sampler's noise (drawn from the stream's generator in the order the eager step draws
+it, so a seeded stream gives the same frames either way) and the step geometry's
+attention biases (the caches' fill level changes the band mask for the first tokens).
+
+The graph is built once per weights, sampling options, dtype and device (a fraction of a
+second for nano), checked against the eager step on the same inputs, and warmed up before
+it is handed out. Where it cannot be built or does not agree (no TorchScript in this
+torch, an op the tracer refuses) the stream runs eagerly and a one-line warning says why.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import warnings
+from typing import TYPE_CHECKING
+
+import numpy as np
+import torch
+from torch import nn
+
+from marrs.model.config import UNITS
+from marrs.model.conv import StreamState
+from marrs.model.weights_cache import cached
+
+if TYPE_CHECKING:
+    from marrs.model.streaming import StreamingReactor
+
+ATTENTIONS = ("a_attn", "r_self", "r_cross")
+WARM_UP = 2  # graph runs before use
+
+
+class CaptureWarning(RuntimeWarning):
+    """The token step could not be captured: the stream runs eagerly."""
+
+
+class _Layout:
+    """How a step's state flattens into the graph's inputs and outputs."""
+
+    def __init__(self, s: StreamingReactor):
+        self.units, self.blend = s.model.units, s.opts.blend
+        self.enc_keys, self.dec_keys = list(s.enc_state), list(s.dec_state)
+        self.n_noise = s.draw.n_draws
+        self.n_layers = len(s.cache)
+
+    def inputs(self, s: StreamingReactor, feats: dict[str, torch.Tensor], noise: list[torch.Tensor],
+               biases: list[dict[str, torch.Tensor]]) -> list[torch.Tensor]:
+        tail = [s.decoded_tail[u] for u in UNITS] if self.blend else []
+        return [*(feats[u] for u in UNITS), *(s.prev[u] for u in self.units), *tail, *noise,
+                *(b[n] for b in biases for n in ATTENTIONS), *(s.enc_state[k] for k in self.enc_keys),
+                *(s.dec_state[k] for k in self.dec_keys), *s.cache.tensors()]
+
+    def split_inputs(self, flat: tuple[torch.Tensor, ...]) -> dict:
+        it = iter(flat)
+        take = lambda n: [next(it) for _ in range(n)]  # noqa: E731
+        return {"feats": dict(zip(UNITS, take(len(UNITS)), strict=True)),
+                "prev": dict(zip(self.units, take(len(self.units)), strict=True)),
+                "tail": dict(zip(UNITS, take(len(UNITS)), strict=True)) if self.blend else None,
+                "noise": take(self.n_noise),
+                "biases": [dict(zip(ATTENTIONS, take(3), strict=True)) for _ in range(self.n_layers)],
+                "enc": take(len(self.enc_keys)), "dec": take(len(self.dec_keys)),
+                "kvs": take(3 * self.n_layers)}
+
+    def outputs(self, s: StreamingReactor, out: dict[str, torch.Tensor],
+                tok: dict[str, torch.Tensor]) -> tuple[torch.Tensor, ...]:
+        tail = [s.decoded_tail[u] for u in UNITS] if self.blend else []
+        return (*(out[u] for u in UNITS), *tail, *(tok[u] for u in self.units),
+                *(s.enc_state[k] for k in self.enc_keys), *(s.dec_state[k] for k in self.dec_keys),
+                *s.cache.tensors())
+
+    def split_outputs(self, flat: tuple[torch.Tensor, ...]) -> dict:
+        it = iter(flat)
+        take = lambda n: [next(it) for _ in range(n)]  # noqa: E731
+        return {"out": dict(zip(UNITS, take(len(UNITS)), strict=True)),
+                "tail": dict(zip(UNITS, take(len(UNITS)), strict=True)) if self.blend else None,
+                "tok": dict(zip(self.units, take(len(self.units)), strict=True)),
+                "enc": take(len(self.enc_keys)), "dec": take(len(self.dec_keys)),
+                "kvs": take(3 * self.n_layers)}
+
+
+class _EagerStep(nn.Module):
+    """The step as a function of the flat inputs, on a template stream whose state it
+    replaces by them on every call (what is traced)."""
+
+    def __init__(self, template: StreamingReactor, layout: _Layout):
+        super().__init__()
+        self.template, self.layout = template, layout
+        self.geo = template.model.generator.step_plan(template.cache, template.token, True, 1,
+                                                      template.device)[0]
+
+    def forward(self, *flat: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        s, x = self.template, self.layout.split_inputs(flat)
+        s.prev, s.decoded_tail = x["prev"], x["tail"]
+        s.enc_state = StreamState(zip(self.layout.enc_keys, x["enc"], strict=True))
+        s.dec_state = StreamState(zip(self.layout.dec_keys, x["dec"], strict=True))
+        s.cache.load(x["kvs"], self.geo)
+        out, tok = s._compute(x["feats"], x["noise"], (self.geo, x["biases"]))
+        return self.layout.outputs(s, out, tok)
+
+
+class CapturedStep:
+    """A stream's steady-state token step through the frozen graph."""
+
+    def __init__(self, graph, layout: _Layout):
+        self.graph, self.layout = graph, layout
+
+    def ready(self, s: StreamingReactor) -> bool:
+        """Whether the stream is in the steady state the graph was traced in (a token
+        before, every cache there)."""
+        return (s.prev is not None and (s.decoded_tail is not None or not self.layout.blend)
+                and all(k in s.enc_state for k in self.layout.enc_keys)
+                and all(k in s.dec_state for k in self.layout.dec_keys)
+                and all(t is not None for t in s.cache.tensors()))
+
+    def __call__(self, s: StreamingReactor, feats: dict[str, torch.Tensor]):
+        """As `StreamingReactor._compute(feats)` (same draws from the stream's generator)."""
+        plan = s.model.generator.step_plan(s.cache, s.token, True, 1, s.device)
+        noise = s.draw.noise(s.generator, 1, s.device, s.dtype)
+        with torch.jit.optimized_execution(False):  # the frozen graph as it is: no profiling runs
+            y = self.layout.split_outputs(self.graph(*self.layout.inputs(s, feats, noise, plan[1])))
+        s.decoded_tail = y["tail"]
+        s.enc_state.update(zip(self.layout.enc_keys, y["enc"], strict=True))
+        s.dec_state.update(zip(self.layout.dec_keys, y["dec"], strict=True))
+        s.cache.load(y["kvs"], plan[0])
+        return y["out"], y["tok"]
+
+
+def _build(s: StreamingReactor) -> CapturedStep | str:
+    """The captured step for streams like `s`, or why there is none."""
+    from marrs.model.streaming import StreamingReactor
+    from marrs.skeleton import N_ROWS, TRANSL_ROW
+
+    if not hasattr(torch, "jit") or not hasattr(torch.jit, "trace") or not hasattr(torch.jit, "freeze"):
+        return f"torch {torch.__version__} has no torch.jit.trace/freeze"
+    tmpl = StreamingReactor(s.model, seed=s.seed, reanchor_distance=None, capture=False,
+                            **dataclasses.asdict(s.opts))
+    rest = np.zeros((2 * tmpl.r, N_ROWS, 3), np.float32)
+    rest[:, TRANSL_ROW, 1] = 0.9
+    rest[tmpl.r:, :TRANSL_ROW] = 0.1  # a second token unlike the first
+    tmpl.push(rest)  # two tokens: the template is now at a steady step
+    layout = _Layout(tmpl)
+    plan = tmpl.model.generator.step_plan(tmpl.cache, tmpl.token, True, 1, tmpl.device)
+    feats = tmpl._feats(rest[tmpl.r:])
+    example = [t.clone() for t in layout.inputs(tmpl, feats, tmpl.draw.noise(tmpl.generator, 1, tmpl.device,
+                                                                             tmpl.dtype), plan[1])]
+    step = _EagerStep(tmpl, layout)
+    # Modules the step runs as they are (one-way AUM, the L2 head) bring their parameters
+    # into the graph as constants, which the tracer takes only without requires_grad.
+    grads = [(p, p.requires_grad) for p in s.model.parameters()]
+    try:
+        for p, _ in grads:
+            p.requires_grad_(False)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the tracer's notes and the API's deprecation
+            graph = torch.jit.freeze(torch.jit.trace(step, tuple(example), check_trace=False).eval())
+        want = step(*example)
+        with torch.jit.optimized_execution(False):
+            for _ in range(WARM_UP):
+                got = graph(*example)
+    except Exception as e:  # noqa: BLE001 -- any failure to capture means: run eagerly
+        return f"{type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}"
+    finally:
+        for p, g in grads:
+            p.requires_grad_(g)
+    tol = 1e-4 if s.dtype == torch.float32 else 1e-9
+    for w, g in zip(want, got, strict=True):
+        if w.shape != g.shape or not torch.allclose(w, g, rtol=0, atol=tol):
+            return f"the captured step differs from the eager one (max {float((w - g).abs().max()):.3g})"
+    return CapturedStep(graph, layout)
+
+
+def captured_step(s: StreamingReactor) -> CapturedStep | None:
+    """The captured steady-state step for the stream `s` (None, with a warning, where it
+    cannot be built: the stream then runs eagerly)."""
+    if s.model.cfg.generator.fuse != "acf":
+        return None  # streaming refuses the concatenate fuse anyway
+    o = s.opts
+    key = ("captured", o.method, o.steps, o.temperature, o.blend, s.dtype, str(s.device))
+    with torch.inference_mode():
+        hit = cached(s.model, key, [s.model], lambda: _build(s))
+    if isinstance(hit, str):
+        warnings.warn(f"token step not captured ({hit}); streaming runs eagerly", CaptureWarning, stacklevel=3)
+        return None
+    return hit

@@ -1,0 +1,132 @@
+"""The captured token step (`marrs.model.capture`): a stream through the frozen graph gives
+the frames the eager step gives and whole-clip causal sampling gives, for every variant a
+stream runs, and falls back to the eager step (with a warning) where it cannot be built."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from model_util import micro_config, random_model, random_motion
+
+import marrs.model.capture as capture
+from marrs.model import checkpoint
+from marrs.model.sampling import generate
+from marrs.model.streaming import StreamingReactor, stream_clip
+
+torch.set_num_threads(1)
+SHIPPED = Path(__file__).resolve().parents[1] / "marrs" / "weights" / "nano"
+
+
+def counted(s: StreamingReactor) -> list[int]:
+    """Count the stream's captured steps (graph runs)."""
+    n, graph = [0], s.captured.graph
+
+    def run(*a):
+        n[0] += 1
+        return graph(*a)
+
+    s.captured.graph = run
+    return n
+
+
+VARIANTS = {
+    "ddpm": {},
+    "ddim": {"sampling": {"method": "ddim"}},
+    "anticipation": {"gen": {"condition": "past"}},
+    "no blend": {"sampling": {"blend": False}},
+    "one-way aum": {"gen": {"aum": "hands_to_body"}},
+    "one unit": {"gen": {"aum": "none"}, "units": "whole"},
+    "l2 head": {"gen": {"head": "l2"}},
+}
+
+
+@pytest.mark.parametrize("name", list(VARIANTS))
+def test_captured_stream_equals_eager_stream_and_whole_clip(name):
+    v = VARIANTS[name]
+    cfg = micro_config(**v.get("gen", {}))
+    if "units" in v:
+        cfg = cfg.replace(units=v["units"])
+    m = random_model(cfg)
+    over = v.get("sampling", {})
+    actor = random_motion(84, seed=5)  # 21 tokens: past the 6-token context
+    s = StreamingReactor(m, seed=7, reanchor_distance=None, **over)
+    assert s.captured is not None
+    runs = counted(s)
+    captured = stream_clip(s, actor, chunk=5)
+    eager = stream_clip(StreamingReactor(m, seed=7, reanchor_distance=None, capture=False, **over), actor)
+    whole = generate(m, actor, "causal", seed=7, **over)
+    assert runs[0] == 21 - 1  # every actor token after the first ran the graph
+    np.testing.assert_allclose(captured, eager, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(captured, whole, rtol=0, atol=1e-8)
+
+
+def test_captured_stream_is_deterministic_under_its_seed():
+    m = random_model()
+    actor = random_motion(40, seed=1)
+    a = stream_clip(StreamingReactor(m, seed=3), actor)
+    b = stream_clip(StreamingReactor(m, seed=3), actor)
+    c = stream_clip(StreamingReactor(m, seed=4), actor)
+    np.testing.assert_array_equal(a, b)
+    assert not np.allclose(a, c)
+
+
+def test_captured_stream_through_reanchoring_equals_the_eager_one():
+    m = random_model()
+    actor = random_motion(300, seed=2, walk=0.01)
+    s = StreamingReactor(m, seed=1, reanchor_distance=1.0)
+    runs = counted(s)
+    captured = stream_clip(s, actor, chunk=4)
+    e = StreamingReactor(m, seed=1, reanchor_distance=1.0, capture=False)
+    eager = stream_clip(e, actor, chunk=4)
+    assert s.reanchors == e.reanchors >= 1 and runs[0] >= 70 - 2
+    np.testing.assert_allclose(captured, eager, rtol=0, atol=1e-10)
+
+
+def test_new_weights_get_a_new_graph():
+    """The graph holds the weights as constants: a stream after a weight change must not
+    run the old one."""
+    m = random_model()
+    actor = random_motion(24, seed=4)
+    before = stream_clip(StreamingReactor(m, seed=0), actor)
+    with torch.no_grad():
+        for p in m.generator.heads.parameters():
+            p.mul_(1.5)
+    after = stream_clip(StreamingReactor(m, seed=0), actor)
+    eager = stream_clip(StreamingReactor(m, seed=0, capture=False), actor)
+    np.testing.assert_allclose(after, eager, rtol=0, atol=1e-10)
+    assert not np.allclose(before, after)
+
+
+@pytest.mark.parametrize("fault", ["no_jit", "trace_fails", "disagrees"])
+def test_without_a_capture_the_stream_runs_eagerly_and_says_so(fault, monkeypatch):
+    m = random_model(seed=1)
+    if fault == "no_jit":
+        monkeypatch.delattr(torch.jit, "freeze")
+    elif fault == "trace_fails":
+        def refuse(*a, **k):
+            raise RuntimeError("tracer refused an op")
+        monkeypatch.setattr(torch.jit, "trace", refuse)
+    else:  # a graph that computes something else must be caught by the check
+        real = torch.jit.freeze
+
+        def wrong(mod):
+            frozen = real(mod)
+            return lambda *a: tuple(t + 1.0 for t in frozen(*a))
+        monkeypatch.setattr(torch.jit, "freeze", wrong)
+    with pytest.warns(capture.CaptureWarning, match="streaming runs eagerly"):
+        s = StreamingReactor(m, seed=2, reanchor_distance=None)
+    assert s.captured is None
+    actor = random_motion(40, seed=3)
+    np.testing.assert_allclose(stream_clip(s, actor), generate(m, actor, "causal", seed=2), rtol=0, atol=1e-8)
+
+
+def test_shipped_nano_captured_stream_equals_the_eager_one_in_float32():
+    m = checkpoint.load(SHIPPED)[0]
+    actor = random_motion(120, seed=6)
+    s = StreamingReactor(m, seed=7, reanchor_distance=None)
+    runs = counted(s)
+    captured = stream_clip(s, actor)
+    eager = stream_clip(StreamingReactor(m, seed=7, reanchor_distance=None, capture=False), actor)
+    assert runs[0] == 120 // 4 - 1
+    np.testing.assert_allclose(captured, eager, rtol=0, atol=1e-5)
