@@ -17,3 +17,11 @@ def test_bench_model_reports_wall_and_cpu_time_per_token(capsys):
     assert r["stream_runs"][0]["token_cpu_p50"] == cpu["p50"]
     assert r["flops_per_token"] > 0 and r["torch_calls_per_token"] > 100 and 0 < r["matmul_fraction_cpu"] < 1
     assert r["offline"]["batch_1"]["clip_ms_p50"] > 0
+    assert r["captured"] and r["graph_ops_per_token"] > 100  # the streams ran the captured step
+
+
+def test_bench_model_eager_streams_without_the_captured_step(capsys):
+    assert main(["bench", "model", "--sizes", "nano", "--threads", "1", "--tokens", "4", "--runs", "1",
+                 "--repeats", "1", "--batches", "1", "--frames", "8", "--eager"]) == 0
+    r = json.loads(capsys.readouterr().out)["results"][0]
+    assert r["captured"] is False and r["graph_ops_per_token"] is None and r["flops_per_token"] > 0

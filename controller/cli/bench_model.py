@@ -6,7 +6,10 @@ costs, without the time other processes held the core), offline samples
 per second at batch 1 and 64 (60-frame clips), FLOPs per streamed token (torch's flop
 counter) and the achieved fraction of the machine's measured fp32 matmul throughput
 (by wall time, and by CPU time: the token's CPU time against the matmul's), and the
-torch calls (ops and tensor methods) one streamed token makes.
+torch calls (ops and tensor methods) one streamed token makes eagerly. Streams run the
+captured token step (`marrs.model.capture`) unless --eager; `captured` says whether it
+was built, `graph_ops_per_token` counts the aten ops it runs per token (the FLOPs and the
+eager calls are counted on an eager stream: the arithmetic is the same).
 Weights are random unless --model points at a checkpoint (speed does not depend on them).
 """
 
@@ -31,6 +34,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--batches", default="1,64", help="offline batch sizes (default: 1,64)")
     p.add_argument("--frames", type=int, default=60, help="offline clip length (default: 60)")
     p.add_argument("--device", default="cpu")
+    p.add_argument("--eager", action="store_true",
+                   help="stream without the captured token step (every op from Python)")
     p.set_defaults(func=run)
 
 
@@ -84,9 +89,10 @@ def bench_one(model, args, peak: float, peak_cpu: float) -> dict:
     frames = args.tokens * r + 8 * r
     actor = (rng.normal(size=(frames, 56, 3)) * 0.05).astype(np.float32)
     actor[:, 55] = [0.0, 0.9, 0.0]
-    runs = []
+    runs, captured = [], None
     for k in range(args.runs):
-        s = StreamingReactor(model, seed=k, reanchor_distance=None)
+        s = StreamingReactor(model, seed=k, reanchor_distance=None, capture=not args.eager)
+        captured = s.captured
         for f in actor[: 8 * r]:  # warm-up
             s.push(f)
         per_frame, per_token, cpu_token = [], [], []
@@ -103,13 +109,16 @@ def bench_one(model, args, peak: float, peak_cpu: float) -> dict:
         runs.append({"token_p50": _pct(per_token, 50), "token_p99": _pct(per_token, 99),
                      "token_cpu_p50": _pct(cpu_token, 50), "token_cpu_p99": _pct(cpu_token, 99),
                      "frame_p50": _pct(per_frame, 50), "frame_p99": _pct(per_frame, 99)})
+    e = StreamingReactor(model, seed=0, reanchor_distance=None, capture=False)
+    for f in actor[: 8 * r]:
+        e.push(f)
     with FlopCounterMode(display=False) as fc:
         for f in actor[:r]:
-            s.push(f)
+            e.push(f)
     flops = fc.get_total_flops()
     with _call_counter() as calls:  # the per-op overhead the time goes to
         for f in actor[r:2 * r]:
-            s.push(f)
+            e.push(f)
     med = {k: round(float(np.median([x[k] for x in runs])), 3) for k in runs[0]}
     p50 = med["token_p50"] / 1e3
     offline = {}
@@ -138,6 +147,8 @@ def bench_one(model, args, peak: float, peak_cpu: float) -> dict:
         "offline": offline,
         "flops_per_token": int(flops),
         "torch_calls_per_token": calls.n,
+        "captured": captured is not None,
+        "graph_ops_per_token": captured.op_count() if captured is not None else None,
         "achieved_gflops": round(flops / p50 / 1e9, 3),
         "matmul_fraction": round(flops / p50 / 1e9 / peak, 4),
         "matmul_fraction_cpu": round(flops / (med["token_cpu_p50"] / 1e3) / 1e9 / peak_cpu, 4),

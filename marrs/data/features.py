@@ -55,8 +55,10 @@ def from_features(body: np.ndarray, hands: np.ndarray, anchor: np.ndarray) -> np
                          f"got {body.shape} and {hands.shape}")
     lead = body.shape[:-1]
     pose = np.zeros(lead + (N_ROWS, 3))
-    pose[..., BODY_JOINTS, :] = sixd_to_axis_angle(body[..., :-3].reshape(lead + (-1, 6)))
-    pose[..., HAND_JOINTS, :] = sixd_to_axis_angle(hands.reshape(lead + (-1, 6)))
+    # both units' rotations in one conversion (a stream converts 4 frames at a time: the
+    # numpy calls, not the arithmetic, are the cost)
+    rot6 = np.concatenate([body[..., :-3].reshape(lead + (-1, 6)), hands.reshape(lead + (-1, 6))], -2)
+    pose[..., BODY_JOINTS + HAND_JOINTS, :] = sixd_to_axis_angle(rot6)
     pose[..., TRANSL_ROW, :] = body[..., -3:] + np.asarray(anchor)[..., None, :]
     return pose.astype(np.float32)
 

@@ -112,6 +112,10 @@ class CapturedStep:
     def __init__(self, graph, layout: _Layout):
         self.graph, self.layout = graph, layout
 
+    def op_count(self) -> int:
+        """The aten ops one run of the graph dispatches."""
+        return sum(1 for n in self.graph.graph.nodes() if n.kind().startswith("aten::"))
+
     def ready(self, s: StreamingReactor) -> bool:
         """Whether the stream is in the steady state the graph was traced in (a token
         before, every cache there)."""
