@@ -130,3 +130,33 @@ def test_shipped_nano_captured_stream_equals_the_eager_one_in_float32():
     eager = stream_clip(StreamingReactor(m, seed=7, reanchor_distance=None, capture=False), actor)
     assert runs[0] == 120 // 4 - 1
     np.testing.assert_allclose(captured, eager, rtol=0, atol=1e-5)
+
+
+@pytest.mark.parametrize("gen", [{}, {"condition": "past"}, {"causal": False}, {"fuse": "concat"}, {"head": "l2"}])
+def test_captured_offline_sampling_equals_the_eager_one(gen):
+    m = random_model(micro_config(**gen))
+    actor = np.stack([random_motion(36, seed=1), random_motion(36, seed=2)])  # batch 2, 9 tokens
+    eager = generate(m, actor, "offline", seed=5)
+    captured = generate(m, actor, "offline", seed=5, capture=True)
+    graphs = m._weights_cache[next(k for k in m._weights_cache if k[0] == "captured_offline")][1]
+    assert list(graphs) == [(2, 36)] and isinstance(graphs[(2, 36)], capture.CapturedOffline)
+    np.testing.assert_allclose(captured, eager, rtol=0, atol=1e-10)
+    # another seed: new draws through the same graph (the reveal order is an input)
+    np.testing.assert_allclose(generate(m, actor, "offline", seed=6, capture=True),
+                               generate(m, actor, "offline", seed=6), rtol=0, atol=1e-10)
+    # another shape: a graph of its own
+    np.testing.assert_allclose(generate(m, actor[0, :20], "offline", seed=5, capture=True),
+                               generate(m, actor[0, :20], "offline", seed=5), rtol=0, atol=1e-10)
+    assert len(graphs) == 2
+
+
+def test_offline_capture_falls_back_with_a_warning(monkeypatch):
+    m = random_model(seed=2)
+    actor = random_motion(24, seed=3)
+
+    def refuse(*a, **k):
+        raise RuntimeError("tracer refused an op")
+    monkeypatch.setattr(torch.jit, "trace", refuse)
+    with pytest.warns(capture.CaptureWarning, match="offline sampling not captured .*tracer refused"):
+        out = generate(m, actor, "offline", seed=1, capture=True)
+    np.testing.assert_array_equal(out, generate(m, actor, "offline", seed=1))

@@ -7,9 +7,10 @@ per second at batch 1 and 64 (60-frame clips), FLOPs per streamed token (torch's
 counter) and the achieved fraction of the machine's measured fp32 matmul throughput
 (by wall time, and by CPU time: the token's CPU time against the matmul's), and the
 torch calls (ops and tensor methods) one streamed token makes eagerly. Streams run the
-captured token step (`marrs.model.capture`) unless --eager; `captured` says whether it
-was built, `graph_ops_per_token` counts the aten ops it runs per token (the FLOPs and the
-eager calls are counted on an eager stream: the arithmetic is the same).
+captured token step and offline clips the captured sampler (`marrs.model.capture`, each
+built before timing) unless --eager; `captured` says whether the step was built,
+`graph_ops_per_token` counts the aten ops it runs per token (the FLOPs and the eager
+calls are counted on an eager stream: the arithmetic is the same).
 Weights are random unless --model points at a checkpoint (speed does not depend on them).
 """
 
@@ -35,7 +36,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--frames", type=int, default=60, help="offline clip length (default: 60)")
     p.add_argument("--device", default="cpu")
     p.add_argument("--eager", action="store_true",
-                   help="stream without the captured token step (every op from Python)")
+                   help="without the captured token step and offline sampler (every op from Python)")
     p.set_defaults(func=run)
 
 
@@ -125,11 +126,11 @@ def bench_one(model, args, peak: float, peak_cpu: float) -> dict:
     clip = actor[: args.frames]
     for b in [int(x) for x in args.batches.split(",") if x]:
         batch = np.repeat(clip[None], b, 0)
-        generate(model, batch, "offline", seed=0)
+        generate(model, batch, "offline", seed=0, capture=not args.eager)  # warm-up (builds the graph)
         times = []
         for k in range(args.repeats):
             t0 = time.perf_counter()
-            generate(model, batch, "offline", seed=k)
+            generate(model, batch, "offline", seed=k, capture=not args.eager)
             times.append(time.perf_counter() - t0)
         offline[f"batch_{b}"] = {"samples_per_s": round(b / float(np.median(times)), 2),
                                  "clip_ms_p50": round(float(np.median(times)) * 1e3, 2)}

@@ -265,7 +265,7 @@ class StackedACF:
         cross-attention keys and values (2, G, B, H, L, dh). They do not depend on the
         reactor, so sampling computes them once per clip; a causal model's first L' of
         them are those of the clip's first L' tokens."""
-        out, biases = [], self.biases(y.shape[2], y.shape[1], y.device)
+        out, biases = [], self.biases(int(y.shape[2]), int(y.shape[1]), y.device)  # ints, also when traced
         for layer, b in zip(self.layers, biases, strict=True):
             y, ckv = layer.actor(y, b["a_attn"])
             out.append(ckv)
@@ -274,7 +274,7 @@ class StackedACF:
     def reactor_whole(self, x: torch.Tensor, ckvs: list[torch.Tensor]) -> torch.Tensor:
         """The reactor branch over whole sequences x (G, B, L, w) given `actor_whole`'s keys
         and values of the same L positions -> fusion embeddings (G, B, L, w)."""
-        biases = self.biases(x.shape[2], x.shape[1], x.device)
+        biases = self.biases(int(x.shape[2]), int(x.shape[1]), x.device)
         for layer, ckv, b in zip(self.layers, ckvs, biases, strict=True):
             x = layer.reactor(x, ckv, b)
         return x

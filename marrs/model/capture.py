@@ -137,28 +137,14 @@ class CapturedStep:
         return y["out"], y["tok"]
 
 
-def _build(s: StreamingReactor) -> CapturedStep | str:
-    """The captured step for streams like `s`, or why there is none."""
-    from marrs.model.streaming import StreamingReactor
-    from marrs.skeleton import N_ROWS, TRANSL_ROW
-
+def _trace(step: nn.Module, example: list[torch.Tensor], params: list[nn.Parameter]):
+    """`step` traced on `example`, frozen, checked against `step` itself and warmed up;
+    or why not (a string). `params`: the model's, kept out of autograd while tracing
+    (modules run as they are, e.g. one-way AUM or the L2 head, bring their parameters
+    in as constants, which the tracer takes only without requires_grad)."""
     if not hasattr(torch, "jit") or not hasattr(torch.jit, "trace") or not hasattr(torch.jit, "freeze"):
         return f"torch {torch.__version__} has no torch.jit.trace/freeze"
-    tmpl = StreamingReactor(s.model, seed=s.seed, reanchor_distance=None, capture=False,
-                            **dataclasses.asdict(s.opts))
-    rest = np.zeros((2 * tmpl.r, N_ROWS, 3), np.float32)
-    rest[:, TRANSL_ROW, 1] = 0.9
-    rest[tmpl.r:, :TRANSL_ROW] = 0.1  # a second token unlike the first
-    tmpl.push(rest)  # two tokens: the template is now at a steady step
-    layout = _Layout(tmpl)
-    plan = tmpl.model.generator.step_plan(tmpl.cache, tmpl.token, True, 1, tmpl.device)
-    feats = tmpl._feats(rest[tmpl.r:])
-    example = [t.clone() for t in layout.inputs(tmpl, feats, tmpl.draw.noise(tmpl.generator, 1, tmpl.device,
-                                                                             tmpl.dtype), plan[1])]
-    step = _EagerStep(tmpl, layout)
-    # Modules the step runs as they are (one-way AUM, the L2 head) bring their parameters
-    # into the graph as constants, which the tracer takes only without requires_grad.
-    grads = [(p, p.requires_grad) for p in s.model.parameters()]
+    grads = [(p, p.requires_grad) for p in params]
     try:
         for p, _ in grads:
             p.requires_grad_(False)
@@ -174,11 +160,31 @@ def _build(s: StreamingReactor) -> CapturedStep | str:
     finally:
         for p, g in grads:
             p.requires_grad_(g)
-    tol = 1e-4 if s.dtype == torch.float32 else 1e-9
+    tol = 1e-4 if example[0].dtype == torch.float32 else 1e-9
     for w, g in zip(want, got, strict=True):
         if w.shape != g.shape or not torch.allclose(w, g, rtol=0, atol=tol):
-            return f"the captured step differs from the eager one (max {float((w - g).abs().max()):.3g})"
-    return CapturedStep(graph, layout)
+            return f"the captured graph differs from the eager code (max {float((w - g).abs().max()):.3g})"
+    return graph
+
+
+def _build(s: StreamingReactor) -> CapturedStep | str:
+    """The captured step for streams like `s`, or why there is none."""
+    from marrs.model.streaming import StreamingReactor
+    from marrs.skeleton import N_ROWS, TRANSL_ROW
+
+    tmpl = StreamingReactor(s.model, seed=s.seed, reanchor_distance=None, capture=False,
+                            **dataclasses.asdict(s.opts))
+    rest = np.zeros((2 * tmpl.r, N_ROWS, 3), np.float32)
+    rest[:, TRANSL_ROW, 1] = 0.9
+    rest[tmpl.r:, :TRANSL_ROW] = 0.1  # a second token unlike the first
+    tmpl.push(rest)  # two tokens: the template is now at a steady step
+    layout = _Layout(tmpl)
+    plan = tmpl.model.generator.step_plan(tmpl.cache, tmpl.token, True, 1, tmpl.device)
+    feats = tmpl._feats(rest[tmpl.r:])
+    example = [t.clone() for t in layout.inputs(tmpl, feats, tmpl.draw.noise(tmpl.generator, 1, tmpl.device,
+                                                                             tmpl.dtype), plan[1])]
+    graph = _trace(_EagerStep(tmpl, layout), example, list(s.model.parameters()))
+    return graph if isinstance(graph, str) else CapturedStep(graph, layout)
 
 
 def captured_step(s: StreamingReactor) -> CapturedStep | None:
@@ -192,5 +198,60 @@ def captured_step(s: StreamingReactor) -> CapturedStep | None:
         hit = cached(s.model, key, [s.model], lambda: _build(s))
     if isinstance(hit, str):
         warnings.warn(f"token step not captured ({hit}); streaming runs eagerly", CaptureWarning, stacklevel=3)
+        return None
+    return hit
+
+
+class _OfflineCore(nn.Module):
+    """`sampling.sample_features` (offline mode) as a function of flat tensors: the actor's
+    features per data unit, then the draws (`sampling.offline_draws`)."""
+
+    def __init__(self, model, o):
+        super().__init__()
+        self.m, self.o = [model], o  # in a list: not a submodule (its weights are constants)
+
+    def forward(self, *flat: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        from marrs.model.sampling import sample_features
+
+        feats = dict(zip(UNITS, flat[: len(UNITS)], strict=True))
+        out = sample_features(self.m[0], feats, "offline", None, self.o, list(flat[len(UNITS):]))
+        return tuple(out[u] for u in UNITS)
+
+
+class CapturedOffline:
+    """Offline sampling of clips of one shape through a frozen graph."""
+
+    def __init__(self, graph):
+        self.graph = graph
+
+    def __call__(self, feats: dict[str, torch.Tensor], draws: list[torch.Tensor]) -> dict[str, torch.Tensor]:
+        with torch.jit.optimized_execution(False):
+            return dict(zip(UNITS, self.graph(*(feats[u] for u in UNITS), *draws), strict=True))
+
+
+MAX_OFFLINE_SHAPES = 8  # graphs kept per model and options (one per clip shape)
+
+
+def captured_offline(model, o, feats: dict[str, torch.Tensor]) -> CapturedOffline | None:
+    """The captured offline sampler for clips shaped like `feats` ((B, T, D) per data unit)
+    with options `o`, built on first use; None, with a warning, where it cannot be built."""
+    from marrs.model.sampling import offline_draws
+
+    first = feats[UNITS[0]]
+    key = ("captured_offline", o, first.dtype, str(first.device))
+    graphs = cached(model, key, [model], dict)
+    shape = tuple(first.shape[:2])
+    hit = graphs.get(shape)
+    if hit is None:
+        if len(graphs) >= MAX_OFFLINE_SHAPES:
+            graphs.clear()
+        g = torch.Generator(device=first.device).manual_seed(0)
+        example = [*(torch.randn(feats[u].shape, generator=g, dtype=first.dtype).to(first.device) for u in UNITS),
+                   *offline_draws(model, o, shape[0], shape[1] // model.r, g, first.device, first.dtype)]
+        with torch.inference_mode():
+            graph = _trace(_OfflineCore(model, o), example, list(model.parameters()))
+        hit = graphs[shape] = graph if isinstance(graph, str) else CapturedOffline(graph)
+    if isinstance(hit, str):
+        warnings.warn(f"offline sampling not captured ({hit}); it runs eagerly", CaptureWarning, stacklevel=3)
         return None
     return hit

@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -97,30 +98,54 @@ def sample_causal(model: MARRS, actor: Tokens, generator: torch.Generator | None
     return reactor
 
 
-@torch.inference_mode()
-def sample_offline(model: MARRS, actor: Tokens, generator: torch.Generator | None = None,
-                   **overrides) -> Tokens:
-    """Reactor tokens (B, L, d) by MAR's iterative masked decoding in random order."""
-    o = _opts(model, **overrides)
-    b, length, d = next(iter(actor.values())).shape
-    dev = next(iter(actor.values())).device
-    reactor = {u: actor[u].new_zeros(b, length, d) for u in model.units}
-    rank = torch.rand(b, length, generator=generator, device=dev).argsort(1).argsort(1)
-    n_masked = length
-    iterations = max(1, min(o.iterations, length))
-    whole = model.generator.whole_clip(actor)
-    states = model.generator.actor_states(actor) if whole is None else None
-    draw = TokenDraw(model, o)
+def reveal_schedule(length: int, iterations: int) -> list[tuple[int, int]]:
+    """MAR's cosine schedule over `length` tokens: per iteration, the tokens still masked
+    before it and after it (at least one revealed per iteration, none left at the end)."""
+    out, n_masked = [], length
+    iterations = max(1, min(iterations, length))
     for k in range(iterations):
         n_next = int(math.floor(length * math.cos(math.pi / 2 * (k + 1) / iterations)))
         n_next = 0 if k == iterations - 1 else max(0, min(n_next, n_masked - 1))
+        out.append((n_masked, n_next))
+        n_masked = n_next
+    return out
+
+
+def offline_draws(model: MARRS, o: SamplingConfig, batch: int, length: int,
+                  generator: torch.Generator | None, device: torch.device,
+                  dtype: torch.dtype) -> list[torch.Tensor]:
+    """Every random draw of `sample_offline`, in its order: the uniforms (B, L) that fix
+    the reveal order, then each iteration's sampler noise."""
+    draw = TokenDraw(model, o)
+    out = [torch.rand(batch, length, generator=generator, device=device)]
+    for n_masked, n_next in reveal_schedule(length, o.iterations):
+        out += draw.noise(generator, batch * (n_masked - n_next), device, dtype)
+    return out
+
+
+@torch.inference_mode()
+def sample_offline(model: MARRS, actor: Tokens, generator: torch.Generator | None = None,
+                   draws: list[torch.Tensor] | None = None, **overrides) -> Tokens:
+    """Reactor tokens (B, L, d) by MAR's iterative masked decoding in random order; the
+    random draws (`offline_draws`) are taken from `generator` unless given."""
+    o = _opts(model, **overrides)
+    b, length, d = next(iter(actor.values())).shape
+    first = next(iter(actor.values()))
+    if draws is None:
+        draws = offline_draws(model, o, b, length, generator, first.device, first.dtype)
+    reactor = {u: actor[u].new_zeros(b, length, d) for u in model.units}
+    rank = draws[0].argsort(1).argsort(1)
+    whole = model.generator.whole_clip(actor)
+    states = model.generator.actor_states(actor) if whole is None else None
+    draw = TokenDraw(model, o)
+    noise = iter(draws[1:])
+    for n_masked, n_next in reveal_schedule(length, o.iterations):
         masked = rank < n_masked
         z = whole.fuse(reactor, masked) if whole is not None else model.generator.fuse(actor, reactor, masked, states)
         reveal = masked & (rank >= n_next)
-        tok = draw({u: z[u][reveal] for u in model.units}, generator)
+        tok = draw({u: z[u][reveal] for u in model.units}, generator, [next(noise) for _ in range(draw.n_draws)])
         for u in model.units:
             reactor[u][reveal] = tok[u]
-        n_masked = n_next
     return reactor
 
 
@@ -140,12 +165,16 @@ def check_actor(actor: np.ndarray, field: str = "actor") -> np.ndarray:
 
 @torch.inference_mode()
 def generate(model: MARRS, actor: np.ndarray, mode: str = "causal", seed: int = 0,
-             generator: torch.Generator | None = None, **overrides) -> np.ndarray:
+             generator: torch.Generator | None = None, capture: bool = False, **overrides) -> np.ndarray:
     """Reactor poses (B, T, 56, 3) for actor poses (B, T, 56, 3) (or unbatched (T, 56, 3)).
 
     The clip is padded to whole tokens by repeating its last frame; the anchor is the
-    actor's frame-0 root, as in training.
+    actor's frame-0 root, as in training. `capture` (offline mode): run the sampling as one
+    captured graph (`marrs.model.capture.captured_offline`), built on the first call for
+    each clip shape (worth it for many clips of one shape, such as fixed windows).
     """
+    if mode not in ("causal", "offline"):
+        raise InputError(f"sampling mode {mode!r} is not one of: causal, offline")
     a = check_actor(actor).astype(np.float32)
     single = a.ndim == 3
     if single:
@@ -161,18 +190,35 @@ def generate(model: MARRS, actor: np.ndarray, mode: str = "causal", seed: int = 
     anchor = a[:, 0, TRANSL_ROW]
     feats = {u: torch.as_tensor(f, device=p.device, dtype=p.dtype)
              for u, f in model.pose_features(a, anchor).items()}
+    o = _opts(model, **overrides)
+    graph = None
+    if capture and mode == "offline":
+        from marrs.model.capture import captured_offline
+
+        graph = captured_offline(model, o, feats)
+    if graph is not None:
+        b, length = a.shape[0], a.shape[1] // r
+        feats = graph(feats, offline_draws(model, o, b, length, generator, p.device, p.dtype))
+    else:
+        feats = sample_features(model, feats, mode, generator, o)
+    pose = model.features_to_pose(feats, anchor)[:, :t]
+    return pose[0] if single else pose
+
+
+def sample_features(model: MARRS, feats: dict[str, torch.Tensor], mode: str, generator: torch.Generator | None,
+                    o: SamplingConfig, draws: list[torch.Tensor] | None = None) -> dict[str, torch.Tensor]:
+    """`generate`'s tensor work: the actor's normalised features (B, T, D) per data unit ->
+    the reactor's decoded (and blended) ones. `draws` (offline mode): `offline_draws`."""
     # A causal VAE runs as the stream's stacked module (one chunk from an empty state is
     # the whole clip with its zero padding); a centred one as its modules.
     vae = stacked_vae(model) if model.cfg.vae.causal else None
     tokens = model.encode(feats) if vae is None else vae.encode(feats, StreamState())
+    over = dataclasses.asdict(o)
     if mode == "causal":
-        out = sample_causal(model, tokens, generator, **overrides)
-    elif mode == "offline":
-        out = sample_offline(model, tokens, generator, **overrides)
+        out = sample_causal(model, tokens, generator, **over)
     else:
-        raise InputError(f"sampling mode {mode!r} is not one of: causal, offline")
+        out = sample_offline(model, tokens, generator, draws, **over)
     feats = model.decode(out) if vae is None else vae.decode(out, StreamState())
-    if _opts(model, **overrides).blend:
-        feats, _ = blend(feats, r)
-    pose = model.features_to_pose(feats, anchor)[:, :t]
-    return pose[0] if single else pose
+    if o.blend:
+        feats, _ = blend(feats, model.r)
+    return feats
