@@ -15,9 +15,8 @@ from sim.servo import Feedforward, Servos
 FF_ROBOTS = ("humanoid", "g1", "h1")
 
 
-def stand(name: str, feedforward: bool, seconds: float = 3.0):
-    """The robot's stand pose held, free root, 125 Hz commands x 4 steps; -> (tilt of the
-    root [deg] at the end, the worst joint error [rad] over the last second, physics)."""
+def on_its_stand(name: str):
+    """(robot, its stand pose, a scene without actor, physics standing on that pose)."""
     robot = load_robot(name)
     rest = rest_frame(robot, "stand")
     scene = build_scene(robot, actor=False)
@@ -25,6 +24,13 @@ def stand(name: str, feedforward: bool, seconds: float = 3.0):
     p.set_joint_positions(rest.q)
     p.pin_root(rest.root_pos, rest.root_quat)
     p.forward()
+    return robot, rest, scene, p
+
+
+def stand(name: str, feedforward: bool, seconds: float = 3.0):
+    """The robot's stand pose held, free root, 125 Hz commands x 4 steps; -> (tilt of the
+    root [deg] at the end, the worst joint error [rad] over the last second, physics)."""
+    robot, rest, scene, p = on_its_stand(name)
     servos = Servos(scene, p, free=True)
     if not feedforward:
         servos.ff = None
@@ -67,13 +73,7 @@ def test_the_body_maps_say_which_robots_take_a_torque():
 
 
 def test_the_feed_forward_carries_the_weight_on_the_loaded_feet_and_nothing_in_the_air():
-    robot = load_robot("humanoid")
-    rest = rest_frame(robot, "stand")
-    scene = build_scene(robot, actor=False)
-    p = Physics(scene.model, robot)
-    p.set_joint_positions(rest.q)
-    p.pin_root(rest.root_pos, rest.root_quat)
-    p.forward()
+    robot, rest, scene, p = on_its_stand("humanoid")
     ff = Feedforward(scene, p)
     tau = ff.torques()
     # the legs carry the body: ankle and hip pitch torques are the big ones, a finger's
@@ -87,13 +87,7 @@ def test_the_feed_forward_carries_the_weight_on_the_loaded_feet_and_nothing_in_t
 
 
 def test_torque_off_relaxes_the_servos_and_drops_the_feed_forward():
-    robot = load_robot("humanoid")
-    rest = rest_frame(robot, "stand")
-    scene = build_scene(robot, actor=False)
-    p = Physics(scene.model, robot)
-    p.set_joint_positions(rest.q)
-    p.pin_root(rest.root_pos, rest.root_quat)
-    p.forward()
+    robot, rest, scene, p = on_its_stand("humanoid")
     servos = Servos(scene, p, free=True)
     servos.command(rest.q)
     assert p.data.qfrc_applied.any()
