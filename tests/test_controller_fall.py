@@ -119,13 +119,19 @@ def test_reactor_run_exits_5_on_a_fall_and_says_when_and_why(monkeypatch, capsys
     np.savez(tmp_path / "a.npz", actor=actor[:90])
     rc = main(["run", "--source", str(tmp_path / "a.npz"), "--robot", "op3", "--sim-mode", "free",
                "--legs", "stand", "--fast", "--no-model-process", "--rt-priority", "0",
-               "--report", str(tmp_path / "r.json")])
+               "--report", str(tmp_path / "r.json"), "--record", str(tmp_path / "s.jsonl")])
     out = capsys.readouterr()
     assert rc == 5
     rep = json.loads((tmp_path / "r.json").read_text())
     assert rep["exit_status"] == 5 and rep["stopped_by"].startswith("fall: sim: root ")
     assert "reactor run: fall: sim: root " in out.err and "(robot stopped, torque off)" in out.err
     assert rep["sinks"][0]["mode"] == "free" and rep["sinks"][0]["fell"]
+    from controller.sinks.recorder import read_recording
+
+    rec = read_recording(tmp_path / "s.jsonl")  # the recording keeps the stop, its kind and why
+    stops = [e for e in rec.events if e["what"] == "stop"]
+    assert [(e["stop_kind"], e["reason"]) for e in stops] == [("fall", rep["stopped_by"].removeprefix("fall: "))]
+    assert rec.end["exit_status"] == 5
 
 
 def test_free_root_and_the_robots_legs_are_the_defaults(tmp_path):

@@ -96,6 +96,10 @@ class Recorder:
         self.write(rec)
 
     def event(self, t: float, what: str, **info) -> None:
+        """An event line; an event's own `kind` (a stop's: estop, fault, fall) is written
+        as `stop_kind`, so it does not take the place of the line's kind."""
+        if "kind" in info:
+            info["stop_kind"] = info.pop("kind")
         self.write({"kind": "event", "t": round(t, 6), "what": what, **info})
 
     def _fsync_loop(self, every: float) -> None:

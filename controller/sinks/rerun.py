@@ -98,7 +98,7 @@ def write_rrd(recording, out: str | Path, every: int = 1) -> dict:
     # the actor frame that had last arrived when each command went out
     a_idx = (np.clip(np.searchsorted(rec.actor_t, rec.q_t, side="right") - 1, 0, len(rec.actor) - 1)
              if actor_world is not None else None)
-    stopped = {e["t"]: e for e in rec.events if e.get("what") == "estop"}
+    stopped = {e["t"]: e for e in rec.events if e.get("what") == "stop"}
     estop_t = min(stopped) if stopped else None
     last_mode = None
     for n in range(len(rec.q)):
