@@ -6,8 +6,8 @@ torque only by missing its target: holding a 35-70 kg robot up on its feet, the 
 and hips sag by 0.02-0.1 rad, the body leans, the lean needs more torque, and the
 humanoid, the G1 and the H1 tip over standing still on their standing pose (measured:
 docs/retarget.md, "Balance"). Their real joint controllers are not bare position servos:
-Unitree's (G1, H1) and Booster's (T1) low-level command is q, dq, kp, kd and a torque
-tau per joint, and a standing controller sends the static torques of the pose as tau.
+Unitree's (G1, H1) low-level command is q, dq, kp, kd and a torque tau per joint, and a
+standing controller sends the static torques of the pose as tau.
 
 `Feedforward` does that on the measured state (joint encoders, the root's orientation as
 an IMU gives it, which feet touch the floor): the generalized gravity force of the

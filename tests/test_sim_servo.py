@@ -69,7 +69,7 @@ def test_with_the_feed_forward_it_stands_still_on_its_pose(name):
 
 def test_the_body_maps_say_which_robots_take_a_torque():
     assert {n: load_robot(n).body_map.torque_feedforward for n in ("op3", "g1", "h1", "t1", "humanoid")} == {
-        "op3": False, "g1": True, "h1": True, "t1": True, "humanoid": True}
+        "op3": False, "g1": True, "h1": True, "t1": False, "humanoid": True}
 
 
 def test_the_feed_forward_carries_the_weight_on_the_loaded_feet_and_nothing_in_the_air():
