@@ -140,6 +140,7 @@ def test_bench_capture_fit_only_runs_without_mediapipe():
     hands = out["fit_alone_with_hands"]
     assert hands["frames_per_run"] == 234 and hands["runs"] == 2 and len(hands["runs_ms_p99"]) == 2
     assert 0 < hands["ms_p50"] <= hands["ms_p99"]
+    assert 0 < hands["cpu_ms_p50_best_run"] <= hands["cpu_ms_p50"]
 
 
 def test_the_capture_process_needs_no_python_osc():

@@ -1,6 +1,8 @@
 """Camera landmarks -> SMPL-X: landmarks made from project clips by forward kinematics in
 MediaPipe's topology (noise, dropouts) are fitted back; errors in joint positions."""
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -267,3 +269,19 @@ def test_one_euro_restart_starts_rows_afresh():
     y = f(np.full((2, 3), 5.0))
     np.testing.assert_allclose(y[0], 5.0)
     assert 0 < y[1, 0] < 5.0
+
+
+def test_degenerate_hand_landmarks_give_finite_poses():
+    """A hand's landmarks all at one point, at a huge or a vanishing scale, or with a NaN
+    (dropped: the hand counts as unseen), with the other hand coming and going: every
+    pose finite, and no numpy warning (division by zero, an SVD of nothing)."""
+    pose = clips()[0][:40]
+    body, vis, hands = synthetic_landmarks(pose, rng=np.random.default_rng(0), noise=0.01)
+    bad = {5: np.zeros((21, 3)), 6: np.full((21, 3), 0.5), 7: hands[7, 0] * 1e6, 8: hands[8, 0] * 1e-9,
+           9: np.where(np.arange(21)[:, None] == 3, np.nan, hands[9, 0])}
+    fit = LandmarkFit()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for t in range(len(pose)):
+            out = fit.fit(t / 30, body[t], vis[t], (bad.get(t, hands[t, 0]), hands[t, 1] if t % 7 else None))
+            assert out is not None and np.isfinite(out).all(), t

@@ -21,7 +21,8 @@ def fit_with_hands(repeats: int, passes: int) -> dict:
     """The fit alone on landmarks with both hands in view (the photographs show none):
     MediaPipe's topology made from the demo clip's actor and reactor by forward
     kinematics, 1 cm of noise; each run fits both `passes` times (a fresh fit each), and
-    its p50 and p99 per frame are taken; the medians over the runs."""
+    its p50 and p99 per frame are taken; the medians over the runs, and the best run's
+    CPU p50 (on a shared machine the run the others disturbed least)."""
     from controller.data import DEMO_CLIP
     from marrs.data.regennet import list_keys, read_clip
     from marrs.mocap.fit import FitConfig, LandmarkFit
@@ -48,4 +49,5 @@ def fit_with_hands(repeats: int, passes: int) -> dict:
         cpu.append(float(np.median(cpu_ms)))
     return {"frames_per_run": n, "runs": repeats, "ms_p50": round(float(np.median(p50)), 3),
             "ms_p99": round(float(np.median(p99)), 3), "cpu_ms_p50": round(float(np.median(cpu)), 3),
+            "cpu_ms_p50_best_run": round(float(min(cpu)), 3),  # the run least disturbed by a shared machine
             "runs_ms_p50": [round(x, 3) for x in p50], "runs_ms_p99": [round(x, 3) for x in p99]}
