@@ -160,3 +160,28 @@ def test_offline_capture_falls_back_with_a_warning(monkeypatch):
     with pytest.warns(capture.CaptureWarning, match="offline sampling not captured .*tracer refused"):
         out = generate(m, actor, "offline", seed=1, capture=True)
     np.testing.assert_array_equal(out, generate(m, actor, "offline", seed=1))
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_model_pose_conversions_equal_the_data_features(dtype):
+    """Streams, whole clips and the captured step convert poses with the torch twins; they
+    give what marrs.data.features (numpy, what the data were made with) gives."""
+    from marrs.data.features import from_features, to_features
+
+    m = random_model(dtype=dtype)
+    g = torch.Generator().manual_seed(0)
+    for u in ("body", "hands"):  # non-trivial feature statistics
+        getattr(m, f"feat_mean_{u}").copy_(torch.randn(getattr(m, f"feat_mean_{u}").shape, generator=g))
+        getattr(m, f"feat_std_{u}").copy_(0.5 + torch.rand(getattr(m, f"feat_std_{u}").shape, generator=g))
+    pose = np.stack([random_motion(12, seed=1), random_motion(12, seed=2, walk=0.05)])
+    pose[0, 3, 7] = [np.pi, 0, 0]  # a half turn
+    anchor = pose[:, 0, -1].astype(np.float64) + 0.3
+    ref = to_features(pose, anchor)
+    got = m.pose_features(pose, anchor)
+    for u in ("body", "hands"):
+        mean, std = (getattr(m, f"feat_{k}_{u}").numpy() for k in ("mean", "std"))
+        np.testing.assert_allclose(got[u], ((getattr(ref, u) - mean) / std).astype(np.float32), rtol=0, atol=1e-5)
+    feats = {u: torch.randn(2, 12, d, generator=g, dtype=dtype) for u, d in (("body", 153), ("hands", 180))}
+    want = from_features(*((feats[u].double() * getattr(m, f"feat_std_{u}").double()
+                            + getattr(m, f"feat_mean_{u}").double()).numpy() for u in ("body", "hands")), anchor)
+    np.testing.assert_allclose(m.features_to_pose(feats, anchor), want, rtol=0, atol=1e-5)

@@ -94,3 +94,23 @@ def test_torch_twins_match_numpy(scale):
     np.testing.assert_allclose(RT.matrix_to_6d(mt).numpy(), R.matrix_to_6d(m), atol=1e-10)
     d6 = rng.normal(size=(50, 6))
     np.testing.assert_allclose(RT.sixd_to_matrix(torch.tensor(d6)).numpy(), R.sixd_to_matrix(d6), atol=1e-10)
+
+
+@pytest.mark.parametrize("scale", [0.0, 1e-9, 1e-8, 1.0, np.pi - 1e-6, np.pi])
+def test_torch_axis_angle_and_6d_conversions_match_numpy(scale):
+    """The model's pose <-> feature conversions run on these twins (streams and whole
+    clips alike); they must give numpy's answer, at 0 and at half turns too."""
+    rng = np.random.default_rng(3)
+    aa = rng.normal(size=(4, 60, 3))
+    aa = aa / np.linalg.norm(aa, axis=-1, keepdims=True) * scale
+    aa[0, :3] = [[np.pi, 0, 0], [0, np.pi, 0], [0, 0, -np.pi]]  # Shepperd picks x, y, z
+    m = R.axis_angle_to_matrix(aa)
+    np.testing.assert_allclose(RT.axis_angle_to_6d(torch.tensor(aa)).numpy(), R.axis_angle_to_6d(aa), atol=1e-12)
+    np.testing.assert_allclose(RT.matrix_to_quaternion(torch.tensor(m)).numpy(), R.matrix_to_quaternion(m),
+                               atol=1e-12)
+    d6 = R.matrix_to_6d(m) + rng.normal(size=(4, 60, 6)) * 0.05  # model output: not orthonormal
+    np.testing.assert_allclose(RT.sixd_to_axis_angle(torch.tensor(d6)).numpy(), R.sixd_to_axis_angle(d6),
+                               atol=1e-10)
+    q = R.axis_angle_to_quaternion(aa)
+    np.testing.assert_allclose(RT.quaternion_to_axis_angle(torch.tensor(q)).numpy(), R.quaternion_to_axis_angle(q),
+                               atol=1e-12)

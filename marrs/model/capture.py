@@ -51,17 +51,18 @@ class _Layout:
         self.n_noise = s.draw.n_draws
         self.n_layers = len(s.cache)
 
-    def inputs(self, s: StreamingReactor, feats: dict[str, torch.Tensor], noise: list[torch.Tensor],
+    def inputs(self, s: StreamingReactor, chunk: np.ndarray, noise: list[torch.Tensor],
                biases: list[dict[str, torch.Tensor]]) -> list[torch.Tensor]:
         tail = [s.decoded_tail[u] for u in UNITS] if self.blend else []
-        return [*(feats[u] for u in UNITS), *(s.prev[u] for u in self.units), *tail, *noise,
+        return [torch.from_numpy(chunk[None]), torch.from_numpy(s.anchor[None]),
+                *(s.prev[u] for u in self.units), *tail, *noise,
                 *(b[n] for b in biases for n in ATTENTIONS), *(s.enc_state[k] for k in self.enc_keys),
                 *(s.dec_state[k] for k in self.dec_keys), *s.cache.tensors()]
 
     def split_inputs(self, flat: tuple[torch.Tensor, ...]) -> dict:
         it = iter(flat)
         take = lambda n: [next(it) for _ in range(n)]  # noqa: E731
-        return {"feats": dict(zip(UNITS, take(len(UNITS)), strict=True)),
+        return {"chunk": next(it), "anchor": next(it),
                 "prev": dict(zip(self.units, take(len(self.units)), strict=True)),
                 "tail": dict(zip(UNITS, take(len(UNITS)), strict=True)) if self.blend else None,
                 "noise": take(self.n_noise),
@@ -69,17 +70,17 @@ class _Layout:
                 "enc": take(len(self.enc_keys)), "dec": take(len(self.dec_keys)),
                 "kvs": take(3 * self.n_layers)}
 
-    def outputs(self, s: StreamingReactor, out: dict[str, torch.Tensor],
+    def outputs(self, s: StreamingReactor, pose: torch.Tensor,
                 tok: dict[str, torch.Tensor]) -> tuple[torch.Tensor, ...]:
         tail = [s.decoded_tail[u] for u in UNITS] if self.blend else []
-        return (*(out[u] for u in UNITS), *tail, *(tok[u] for u in self.units),
+        return (pose, *tail, *(tok[u] for u in self.units),
                 *(s.enc_state[k] for k in self.enc_keys), *(s.dec_state[k] for k in self.dec_keys),
                 *s.cache.tensors())
 
     def split_outputs(self, flat: tuple[torch.Tensor, ...]) -> dict:
         it = iter(flat)
         take = lambda n: [next(it) for _ in range(n)]  # noqa: E731
-        return {"out": dict(zip(UNITS, take(len(UNITS)), strict=True)),
+        return {"pose": next(it),
                 "tail": dict(zip(UNITS, take(len(UNITS)), strict=True)) if self.blend else None,
                 "tok": dict(zip(self.units, take(len(self.units)), strict=True)),
                 "enc": take(len(self.enc_keys)), "dec": take(len(self.dec_keys)),
@@ -102,8 +103,9 @@ class _EagerStep(nn.Module):
         s.enc_state = StreamState(zip(self.layout.enc_keys, x["enc"], strict=True))
         s.dec_state = StreamState(zip(self.layout.dec_keys, x["dec"], strict=True))
         s.cache.load(x["kvs"], self.geo)
-        out, tok = s._compute(x["feats"], x["noise"], (self.geo, x["biases"]))
-        return self.layout.outputs(s, out, tok)
+        feats = s.model.pose_features_t(x["chunk"], x["anchor"])
+        out, tok = s._compute(feats, x["noise"], (self.geo, x["biases"]))
+        return self.layout.outputs(s, s.model.features_to_pose_t(out, x["anchor"])[0], tok)
 
 
 class CapturedStep:
@@ -124,17 +126,18 @@ class CapturedStep:
                 and all(k in s.dec_state for k in self.layout.dec_keys)
                 and all(t is not None for t in s.cache.tensors()))
 
-    def __call__(self, s: StreamingReactor, feats: dict[str, torch.Tensor]):
-        """As `StreamingReactor._compute(feats)` (same draws from the stream's generator)."""
+    def __call__(self, s: StreamingReactor, chunk: np.ndarray) -> tuple[np.ndarray, dict[str, torch.Tensor]]:
+        """As `StreamingReactor._decoded` of the actor chunk (r, 56, 3) float32 (the same
+        draws from the stream's generator): the reactor token's poses and the token."""
         plan = s.model.generator.step_plan(s.cache, s.token, True, 1, s.device)
         noise = s.draw.noise(s.generator, 1, s.device, s.dtype)
         with torch.jit.optimized_execution(False):  # the frozen graph as it is: no profiling runs
-            y = self.layout.split_outputs(self.graph(*self.layout.inputs(s, feats, noise, plan[1])))
+            y = self.layout.split_outputs(self.graph(*self.layout.inputs(s, chunk, noise, plan[1])))
         s.decoded_tail = y["tail"]
         s.enc_state.update(zip(self.layout.enc_keys, y["enc"], strict=True))
         s.dec_state.update(zip(self.layout.dec_keys, y["dec"], strict=True))
         s.cache.load(y["kvs"], plan[0])
-        return y["out"], y["tok"]
+        return y["pose"].numpy(), y["tok"]
 
 
 def _trace(step: nn.Module, example: list[torch.Tensor], params: list[nn.Parameter]):
@@ -160,7 +163,7 @@ def _trace(step: nn.Module, example: list[torch.Tensor], params: list[nn.Paramet
     finally:
         for p, g in grads:
             p.requires_grad_(g)
-    tol = 1e-4 if example[0].dtype == torch.float32 else 1e-9
+    tol = 1e-4 if params[0].dtype == torch.float32 else 1e-9
     for w, g in zip(want, got, strict=True):
         if w.shape != g.shape or not torch.allclose(w, g, rtol=0, atol=tol):
             return f"the captured graph differs from the eager code (max {float((w - g).abs().max()):.3g})"
@@ -180,9 +183,8 @@ def _build(s: StreamingReactor) -> CapturedStep | str:
     tmpl.push(rest)  # two tokens: the template is now at a steady step
     layout = _Layout(tmpl)
     plan = tmpl.model.generator.step_plan(tmpl.cache, tmpl.token, True, 1, tmpl.device)
-    feats = tmpl._feats(rest[tmpl.r:])
-    example = [t.clone() for t in layout.inputs(tmpl, feats, tmpl.draw.noise(tmpl.generator, 1, tmpl.device,
-                                                                             tmpl.dtype), plan[1])]
+    noise = tmpl.draw.noise(tmpl.generator, 1, tmpl.device, tmpl.dtype)
+    example = [t.clone() for t in layout.inputs(tmpl, rest[tmpl.r:], noise, plan[1])]
     graph = _trace(_EagerStep(tmpl, layout), example, list(s.model.parameters()))
     return graph if isinstance(graph, str) else CapturedStep(graph, layout)
 
@@ -203,19 +205,20 @@ def captured_step(s: StreamingReactor) -> CapturedStep | None:
 
 
 class _OfflineCore(nn.Module):
-    """`sampling.sample_features` (offline mode) as a function of flat tensors: the actor's
-    features per data unit, then the draws (`sampling.offline_draws`)."""
+    """Offline `generate` after its input checks as a function of tensors: the actor's
+    poses (B, T, 56, 3) float32, the anchors (B, 3) float64, then the draws
+    (`sampling.offline_draws`) -> the reactor's poses (B, T, 56, 3)."""
 
     def __init__(self, model, o):
         super().__init__()
         self.m, self.o = [model], o  # in a list: not a submodule (its weights are constants)
 
-    def forward(self, *flat: torch.Tensor) -> tuple[torch.Tensor, ...]:
+    def forward(self, pose: torch.Tensor, anchor: torch.Tensor, *draws: torch.Tensor) -> torch.Tensor:
         from marrs.model.sampling import sample_features
 
-        feats = dict(zip(UNITS, flat[: len(UNITS)], strict=True))
-        out = sample_features(self.m[0], feats, "offline", None, self.o, list(flat[len(UNITS):]))
-        return tuple(out[u] for u in UNITS)
+        m = self.m[0]
+        out = sample_features(m, m.pose_features_t(pose, anchor), "offline", None, self.o, list(draws))
+        return m.features_to_pose_t(out, anchor)
 
 
 class CapturedOffline:
@@ -224,30 +227,32 @@ class CapturedOffline:
     def __init__(self, graph):
         self.graph = graph
 
-    def __call__(self, feats: dict[str, torch.Tensor], draws: list[torch.Tensor]) -> dict[str, torch.Tensor]:
+    def __call__(self, pose: np.ndarray, anchor: np.ndarray, draws: list[torch.Tensor]) -> np.ndarray:
+        """Actor poses (B, T, 56, 3) float32 and anchors (B, 3) -> reactor poses."""
         with torch.jit.optimized_execution(False):
-            return dict(zip(UNITS, self.graph(*(feats[u] for u in UNITS), *draws), strict=True))
+            return self.graph(torch.from_numpy(pose), torch.from_numpy(anchor), *draws).numpy()
 
 
 MAX_OFFLINE_SHAPES = 8  # graphs kept per model and options (one per clip shape)
 
 
-def captured_offline(model, o, feats: dict[str, torch.Tensor]) -> CapturedOffline | None:
-    """The captured offline sampler for clips shaped like `feats` ((B, T, D) per data unit)
-    with options `o`, built on first use; None, with a warning, where it cannot be built."""
+def captured_offline(model, o, pose: np.ndarray) -> CapturedOffline | None:
+    """The captured offline sampler for actor clips shaped like `pose` (B, T, 56, 3), T a
+    multiple of r, with options `o`, built on first use; None, with a warning, where it
+    cannot be built."""
     from marrs.model.sampling import offline_draws
 
-    first = feats[UNITS[0]]
-    key = ("captured_offline", o, first.dtype, str(first.device))
-    graphs = cached(model, key, [model], dict)
-    shape = tuple(first.shape[:2])
+    p = next(model.parameters())
+    graphs = cached(model, ("captured_offline", o, p.dtype, str(p.device)), [model], dict)
+    shape = tuple(pose.shape[:2])
     hit = graphs.get(shape)
     if hit is None:
         if len(graphs) >= MAX_OFFLINE_SHAPES:
             graphs.clear()
-        g = torch.Generator(device=first.device).manual_seed(0)
-        example = [*(torch.randn(feats[u].shape, generator=g, dtype=first.dtype).to(first.device) for u in UNITS),
-                   *offline_draws(model, o, shape[0], shape[1] // model.r, g, first.device, first.dtype)]
+        g = torch.Generator(device=p.device).manual_seed(0)
+        example = torch.from_numpy(np.ascontiguousarray(pose, np.float32)).clone()
+        example = [example, example[:, 0, -1].double(),
+                   *offline_draws(model, o, shape[0], shape[1] // model.r, g, p.device, p.dtype)]
         with torch.inference_mode():
             graph = _trace(_OfflineCore(model, o), example, list(model.parameters()))
         hit = graphs[shape] = graph if isinstance(graph, str) else CapturedOffline(graph)

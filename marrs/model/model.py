@@ -12,7 +12,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from marrs.data.features import UNIT_DIMS, from_features, to_features
+from marrs import rotations_torch as RT
+from marrs.data.features import UNIT_DIMS
 from marrs.data.stats import FeatureStats
 from marrs.model.config import UNITS, ModelConfig
 from marrs.model.conv import StreamState
@@ -21,6 +22,11 @@ from marrs.model.generator import Generator
 from marrs.model.vae import UDVAE, from_units, to_units
 from marrs.model.vae_stream import StackedVAE
 from marrs.model.weights_cache import cached
+from marrs.skeleton import BODY_JOINTS, HAND_JOINTS, TRANSL_ROW
+
+# The features' rotations are the body's joints, then the hands': rows 0..54 in order.
+if BODY_JOINTS + HAND_JOINTS != tuple(range(TRANSL_ROW)):
+    raise ImportError("marrs.skeleton's units no longer list the rotation rows in order")
 
 Feats = dict[str, torch.Tensor]  # unit -> (B, T, D) normalised features
 
@@ -62,24 +68,42 @@ class MARRS(nn.Module):
             getattr(self, f"latent_mean_{u}").copy_(mean[u])
             getattr(self, f"latent_std_{u}").copy_(std[u])
 
-    def normalise_features(self, unit: str, x: np.ndarray) -> np.ndarray:
-        m, s = (getattr(self, f"feat_{k}_{unit}").cpu().numpy() for k in ("mean", "std"))
-        return (x - m) / s
-
     def pose_features(self, pose: np.ndarray, anchor: np.ndarray) -> dict[str, np.ndarray]:
         """Poses (..., T, 56, 3) -> normalised unit features (..., T, D) float32."""
-        f = to_features(pose, anchor)
-        return {u: self.normalise_features(u, getattr(f, u)).astype(np.float32) for u in UNITS}
+        f = self.pose_features_t(torch.as_tensor(pose), torch.as_tensor(anchor))
+        return {u: x.float().cpu().numpy() for u, x in f.items()}
 
     def features_to_pose(self, feats: Feats, anchor: np.ndarray) -> np.ndarray:
         """Normalised features (B, T, D) -> poses (B, T, 56, 3) float32 (numpy)."""
-        out = {}
-        for u in UNITS:
-            x = feats[u].detach().double()
-            m = getattr(self, f"feat_mean_{u}").double()
-            s = getattr(self, f"feat_std_{u}").double()
-            out[u] = (x * s + m).cpu().numpy()
-        return from_features(out["body"], out["hands"], anchor)
+        return self.features_to_pose_t(feats, torch.as_tensor(anchor)).cpu().numpy()
+
+    def pose_features_t(self, pose: torch.Tensor, anchor: torch.Tensor) -> Feats:
+        """`pose_features` on tensors: poses (..., T, 56, 3), anchors (..., 3) -> normalised
+        unit features (..., T, D) in the model's dtype and device. The torch twin of
+        `marrs.data.features.to_features` (float64, rounded to float32 as the data files
+        are) and the normalisation: what streams and whole clips use, so that a captured
+        token step (`marrs.model.capture`) holds it too."""
+        ref = self.feat_mean_body
+        p = pose.to(ref.device, torch.float64)
+        rot6 = RT.axis_angle_to_6d(p[..., :TRANSL_ROW, :])  # (..., T, 55, 6)
+        lead = p.shape[:-2]
+        transl = p[..., TRANSL_ROW, :] - anchor.to(ref.device, torch.float64)[..., None, :]
+        f = {"body": torch.cat([rot6[..., : len(BODY_JOINTS), :].reshape(lead + (-1,)), transl], -1),
+             "hands": rot6[..., len(BODY_JOINTS):, :].reshape(lead + (-1,))}
+        dtype = next(self.parameters()).dtype
+        return {u: ((f[u].float().to(ref.dtype) - getattr(self, f"feat_mean_{u}")) / getattr(self, f"feat_std_{u}"))
+                .float().to(dtype) for u in UNITS}
+
+    def features_to_pose_t(self, feats: Feats, anchor: torch.Tensor) -> torch.Tensor:
+        """`features_to_pose` on tensors: normalised features (..., T, D), anchors (..., 3)
+        -> poses (..., T, 56, 3) float32 (the twin of `marrs.data.features.from_features`)."""
+        x = {u: feats[u].double() * getattr(self, f"feat_std_{u}").double() + getattr(self, f"feat_mean_{u}").double()
+             for u in UNITS}
+        body, hands = x["body"], x["hands"]
+        lead = body.shape[:-1]
+        rot6 = torch.cat([body[..., :-3].reshape(lead + (-1, 6)), hands.reshape(lead + (-1, 6))], -2)
+        root = body[..., -3:] + anchor.to(body.device, torch.float64)[..., None, :]
+        return torch.cat([RT.sixd_to_axis_angle(rot6), root[..., None, :]], -2).float()
 
     # -- tokens ----------------------------------------------------------------------------
     def encode(self, feats: Feats, state: StreamState | None = None) -> dict[str, torch.Tensor]:

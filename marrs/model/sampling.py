@@ -187,21 +187,20 @@ def generate(model: MARRS, actor: np.ndarray, mode: str = "causal", seed: int = 
     p = next(model.parameters())
     if generator is None:
         generator = torch.Generator(device=p.device).manual_seed(seed)
-    anchor = a[:, 0, TRANSL_ROW]
-    feats = {u: torch.as_tensor(f, device=p.device, dtype=p.dtype)
-             for u, f in model.pose_features(a, anchor).items()}
+    anchor = a[:, 0, TRANSL_ROW].astype(np.float64)
     o = _opts(model, **overrides)
     graph = None
     if capture and mode == "offline":
         from marrs.model.capture import captured_offline
 
-        graph = captured_offline(model, o, feats)
+        graph = captured_offline(model, o, a)
     if graph is not None:
-        b, length = a.shape[0], a.shape[1] // r
-        feats = graph(feats, offline_draws(model, o, b, length, generator, p.device, p.dtype))
+        draws = offline_draws(model, o, a.shape[0], a.shape[1] // r, generator, p.device, p.dtype)
+        pose = graph(a, anchor, draws)[:, :t]
     else:
-        feats = sample_features(model, feats, mode, generator, o)
-    pose = model.features_to_pose(feats, anchor)[:, :t]
+        feats = sample_features(model, model.pose_features_t(torch.from_numpy(a), torch.from_numpy(anchor)),
+                                mode, generator, o)
+        pose = model.features_to_pose(feats, anchor)[:, :t]
     return pose[0] if single else pose
 
 

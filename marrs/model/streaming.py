@@ -28,7 +28,6 @@ import torch
 
 from marrs.model.blend import blend
 from marrs.model.capture import captured_step
-from marrs.model.config import UNITS
 from marrs.model.conv import StreamState
 from marrs.model.model import MARRS, stacked_vae
 from marrs.model.sampling import TokenDraw, _opts, check_actor
@@ -112,7 +111,7 @@ class StreamingReactor:
             if self.anchor is None:  # a stream's first frame
                 self.anchor = frame[TRANSL_ROW].astype(np.float64)
                 if self.lead:  # token 0 needs no actor token: out at once
-                    out.append(self._emit(*self._compute(None)))
+                    out.append(self._emit(*self._decoded(None)))
             self.pending.append(frame)
             self.frames_in += 1
             if len(self.pending) == self.r:
@@ -127,17 +126,20 @@ class StreamingReactor:
 
     # -- internals -------------------------------------------------------------------------
     def _feats(self, pose: np.ndarray) -> dict[str, torch.Tensor]:
-        f = self.model.pose_features(pose[None], self.anchor[None])
-        return {u: torch.as_tensor(f[u], device=self.device, dtype=self.dtype) for u in UNITS}  # data units
+        return self.model.pose_features_t(torch.from_numpy(pose[None]), torch.from_numpy(self.anchor[None]))
 
     def _token_step(self, chunk: np.ndarray) -> np.ndarray:
         if self.token > self.lead and self._drifted(chunk):
             self._reanchor()
         self.actor_hist = np.concatenate([self.actor_hist, chunk])[-self.history_frames:]
-        feats = self._feats(chunk)
         if self.captured is not None and self.captured.ready(self):
-            return self._emit(*self.captured(self, feats))
-        return self._emit(*self._compute(feats))
+            return self._emit(*self.captured(self, chunk))
+        return self._emit(*self._decoded(self._feats(chunk)))
+
+    def _decoded(self, feats: dict[str, torch.Tensor] | None) -> tuple[np.ndarray, dict[str, torch.Tensor]]:
+        """The eager step: `_compute`, then the poses (r, 56, 3) of its features."""
+        out, tok = self._compute(feats)
+        return self.model.features_to_pose(out, self.anchor[None])[0], tok
 
     def _compute(self, feats: dict[str, torch.Tensor] | None, noise: list[torch.Tensor] | None = None,
                  plan=None) -> tuple[dict[str, torch.Tensor], dict[str, torch.Tensor]]:
@@ -155,9 +157,8 @@ class StreamingReactor:
             out, self.decoded_tail = blend(out, self.r, self.decoded_tail)
         return out, tok
 
-    def _emit(self, feats: dict[str, torch.Tensor], tok: dict[str, torch.Tensor]) -> np.ndarray:
-        """The poses (r, 56, 3) of the reactor token `tok` with decoded features `feats`."""
-        pose = self.model.features_to_pose(feats, self.anchor[None])[0]  # (r, 56, 3)
+    def _emit(self, pose: np.ndarray, tok: dict[str, torch.Tensor]) -> np.ndarray:
+        """Emit the poses (r, 56, 3) of the reactor token `tok`."""
         if self.root_offset.any():
             pose = self._continue_root(pose)
         self.reactor_hist = np.concatenate([self.reactor_hist, pose])[-self.history_frames:]
