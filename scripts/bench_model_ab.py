@@ -34,6 +34,8 @@ def figures(out: dict) -> dict:
         f["token_cpu_p99_ms"] = r["stream_token_cpu_ms"]["p99"]
     for k, v in r["offline"].items():
         f[f"clip_{k}_ms"] = v["clip_ms_p50"]
+        if "clip_cpu_ms_p50" in v:
+            f[f"clip_{k}_cpu_ms"] = v["clip_cpu_ms_p50"]
     return f
 
 

@@ -17,6 +17,7 @@ def test_bench_model_reports_wall_and_cpu_time_per_token(capsys):
     assert r["stream_runs"][0]["token_cpu_p50"] == cpu["p50"]
     assert r["flops_per_token"] > 0 and r["torch_calls_per_token"] > 100 and 0 < r["matmul_fraction_cpu"] < 1
     assert r["offline"]["batch_1"]["clip_ms_p50"] > 0
+    assert 0 < r["offline"]["batch_1"]["clip_cpu_ms_p50"] <= r["offline"]["batch_1"]["clip_ms_p50"] + 0.02
     assert r["captured"] and r["graph_ops_per_token"] > 100  # the streams ran the captured step
 
 

@@ -3,8 +3,8 @@
 Per size: streaming latency per token and per pushed frame (p50, p99; medians over
 --runs fresh streams, every run listed), the thread CPU time per token (what the token
 costs, without the time other processes held the core), offline samples
-per second at batch 1 and 64 (60-frame clips), FLOPs per streamed token (torch's flop
-counter) and the achieved fraction of the machine's measured fp32 matmul throughput
+per second at batch 1 and 64 (60-frame clips; a clip's wall and thread CPU time), FLOPs
+per streamed token (torch's flop counter) and the achieved fraction of the machine's measured fp32 matmul throughput
 (by wall time, and by CPU time: the token's CPU time against the matmul's), and the
 torch calls (ops and tensor methods) one streamed token makes eagerly. Streams run the
 captured token step and offline clips the captured sampler (`marrs.model.capture`, each
@@ -127,13 +127,16 @@ def bench_one(model, args, peak: float, peak_cpu: float) -> dict:
     for b in [int(x) for x in args.batches.split(",") if x]:
         batch = np.repeat(clip[None], b, 0)
         generate(model, batch, "offline", seed=0, capture=not args.eager)  # warm-up (builds the graph)
-        times = []
+        times, cpu = [], []
         for k in range(args.repeats):
             t0 = time.perf_counter()
+            c0 = time.thread_time()
             generate(model, batch, "offline", seed=k, capture=not args.eager)
+            cpu.append(time.thread_time() - c0)
             times.append(time.perf_counter() - t0)
         offline[f"batch_{b}"] = {"samples_per_s": round(b / float(np.median(times)), 2),
-                                 "clip_ms_p50": round(float(np.median(times)) * 1e3, 2)}
+                                 "clip_ms_p50": round(float(np.median(times)) * 1e3, 2),
+                                 "clip_cpu_ms_p50": round(float(np.median(cpu)) * 1e3, 2)}
     o = model.cfg.sampling
     return {
         "size": model.cfg.name,
