@@ -63,16 +63,13 @@ class RateLimiter:
         err = np.clip(target, self.lo, self.hi) - self.q
         adt = a * dt
         h = max(dt, self.dt_max)  # the stopping rule's step: the longest coming step
-        # the stopping speeds toward the target, the upper and the lower limit in one call
-        # (elementwise: the same numbers as three; the bus driver runs this every cycle)
-        to_target, to_hi, to_lo = _v_stop(np.stack([np.abs(err), self.hi - self.q, self.q - self.lo]), a * h, h)
-        v_want = np.sign(err) * np.minimum(np.abs(err) / dt, to_target)
+        v_want = np.sign(err) * np.minimum(np.abs(err) / dt, _v_stop(np.abs(err), a * h, h))
         v = np.clip(v_want, v_prev - adt, v_prev + adt)
         v = np.clip(v, -vmax, vmax)
         # never approach a joint limit faster than the acceleration cap can stop at it (a
         # target may jump closer than its stopping distance; a limit never does)
-        v = np.minimum(v, to_hi)
-        v = np.maximum(v, -to_lo)
+        v = np.minimum(v, _v_stop(self.hi - self.q, a * h, h))
+        v = np.maximum(v, -_v_stop(self.q - self.lo, a * h, h))
         limited = bool(np.any(np.abs(v - v_want) > 1e-9))
         q = np.clip(self.q + v * dt, self.lo, self.hi)
         return q, (q - self.q) / dt, limited
