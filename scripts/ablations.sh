@@ -3,16 +3,19 @@
 # 2 (the generator) with one budget on the shipped UD-VAE (marrs/weights/nano, taken with
 # `reactor train generator --vae`); "whole" (no unit division) first trains its own
 # whole-body VAE with the shipped VAE's budget (1200 steps), per seed. Finished runs are
-# skipped, interrupted ones resumed. Runs: runs/ablation/ROW/sSEED.
+# skipped, interrupted ones resumed. Runs: RUNS/ROW/sSEED (RUNS: runs/ablation).
 # Usage: scripts/ablations.sh [ROW ...]        train (default: every row, every seed)
 #        scripts/ablations.sh eval [ROW ...]   evaluate trained runs not yet evaluated, merge
-#                                              them into runs/ablation/table.{md,json} (one row
-#                                              per run) and runs/ablation/seeds.{md,json} (one
+#                                              them into RUNS/table.{md,json} (one row
+#                                              per run) and RUNS/seeds.{md,json} (one
 #                                              row per ablation: mean over seeds, intervals over
 #                                              seeds and over sampling)
 # Environment: SEEDS (default "0 1 2"), STEPS (generator steps, default 2800: the shipped
-# recipe's), VAE (default marrs/weights/nano), REACTOR, DATA.
-# Evaluation: 1000 samples x 5 repeats per split (2 with APE/AVE and success), seed 0,
+# recipe's), VAE (default marrs/weights/nano), RUNS (default runs/ablation), SAMPLES, REPEATS
+# and KREPEATS (the protocol below), WHOLE_VAE=shared (the whole-body row trains one VAE,
+# with seed 0, and every seed's generator uses it: the seeds then vary the generator only,
+# like the other rows, whose VAE is the shipped one), REACTOR, DATA.
+# Evaluation: SAMPLES 1000 x REPEATS 5 per split (KREPEATS 2 with APE/AVE and success), seed 0,
 # the same draws for every run (they depend only on seed, split and repeat).
 # Cost (docs/results.md, "Ablations"): about 38 min per run on one quiet core at 2800 steps
 # (0.69 s per generator step + ~6 min of evaluation), 24 runs: ~16 h of one core.
@@ -23,6 +26,9 @@ PY=${PYTHON:-.venv/bin/python}
 DATA=${DATA:-build/synth/xsub.train.h5}
 VAE=${VAE:-marrs/weights/nano}
 STEPS=${STEPS:-2800}
+RUNS=${RUNS:-runs/ablation}
+WHOLE_VAE=${WHOLE_VAE:-per-seed}
+case $WHOLE_VAE in per-seed|shared) ;; *) echo "WHOLE_VAE=$WHOLE_VAE: per-seed or shared" >&2; exit 2;; esac
 read -r -a SEED_LIST <<< "${SEEDS:-0 1 2}"
 COMMON=(--data "$DATA" --size nano --lr 5e-4 --warmup 200 --threads 1)
 
@@ -41,20 +47,21 @@ MODE=train
 ROWS=("$@")
 ALL=(marrs aum_none aum_body_to_hands aum_hands_to_body offline l2 concat whole)
 [ ${#ROWS[@]} -eq 0 ] && ROWS=("${ALL[@]}")
-PROTOCOL=(--samples 1000 --repeats 5 --kinematic-repeats 2 --seed 0 --threads 1)
+PROTOCOL=(--samples "${SAMPLES:-1000}" --repeats "${REPEATS:-5}" --kinematic-repeats "${KREPEATS:-2}"
+          --seed 0 --threads 1)
 
 if [ "$MODE" = eval ]; then
-  mkdir -p runs/ablation
-  ref=runs/ablation/real
+  mkdir -p "$RUNS"
+  ref=$RUNS/real
   [ -e "$ref.json" ] || $R eval --rows real "${PROTOCOL[@]}" --out "$ref" > "$ref.log" 2>&1
   done_rows=("$ref.json")
-  shipped=runs/ablation/shipped  # marrs/weights/nano, under the same protocol
+  shipped=$RUNS/shipped  # marrs/weights/nano, under the same protocol
   [ -e "$shipped.json" ] || $R eval --rows none --model "nano (shipped)=marrs/weights/nano" "${PROTOCOL[@]}" \
     --out "$shipped" > "$shipped.log" 2>&1
   done_rows+=("$shipped.json")
   for row in "${ROWS[@]}"; do
     for seed in "${SEED_LIST[@]}"; do
-      out=runs/ablation/$row/s$seed
+      out=$RUNS/$row/s$seed
       grep -qs '"wall_s"' "$out/generator.json" || { echo "== $row seed $seed: not trained yet"; continue; }
       at=""; [ "$row" = offline ] && at=@offline
       if [ ! -e "$out/eval.json" ]; then
@@ -65,8 +72,8 @@ if [ "$MODE" = eval ]; then
       done_rows+=("$out/eval.json")
     done
   done
-  $R eval merge "${done_rows[@]}" --out runs/ablation/table
-  $PY -m marrs.eval.seeds runs/ablation/table.json --out runs/ablation/seeds
+  $R eval merge "${done_rows[@]}" --out "$RUNS/table"
+  $PY -m marrs.eval.seeds "$RUNS/table.json" --out "$RUNS/seeds"
   exit 0
 fi
 
@@ -84,10 +91,14 @@ stage() {
 for row in "${ROWS[@]}"; do
   [ -n "${ARGS[$row]+x}" ] || { echo "unknown row $row; rows: ${!ARGS[*]}" >&2; exit 2; }
   for seed in "${SEED_LIST[@]}"; do
-    out=runs/ablation/$row/s$seed
+    out=$RUNS/$row/s$seed
     mkdir -p "$out"
     # shellcheck disable=SC2086
-    if [ "$row" = whole ]; then
+    if [ "$row" = whole ] && [ "$WHOLE_VAE" = shared ]; then
+      mkdir -p "$RUNS/whole/s0"
+      stage vae "$RUNS/whole/s0" --seed 0 --steps 1200 --batch 64 --lr 2e-3 ${ARGS[$row]}
+      vae=(--vae "$RUNS/whole/s0/vae/best")
+    elif [ "$row" = whole ]; then
       stage vae "$out" --seed "$seed" --steps 1200 --batch 64 --lr 2e-3 ${ARGS[$row]}
       vae=()
     else
