@@ -2,6 +2,8 @@
 the frames the eager step gives and whole-clip causal sampling gives, for every variant a
 stream runs, and falls back to the eager step (with a warning) where it cannot be built."""
 
+import copy
+import pickle
 from pathlib import Path
 
 import numpy as np
@@ -185,3 +187,19 @@ def test_model_pose_conversions_equal_the_data_features(dtype):
     want = from_features(*((feats[u].double() * getattr(m, f"feat_std_{u}").double()
                             + getattr(m, f"feat_mean_{u}").double()).numpy() for u in ("body", "hands")), anchor)
     np.testing.assert_allclose(m.features_to_pose(feats, anchor), want, rtol=0, atol=1e-5)
+
+
+def test_a_model_with_a_captured_graph_pickles_and_copies_and_the_copy_streams_the_same():
+    """The model worker gets its model by pickling (spawn): a model that has streamed (so
+    carries its captured graph and rearranged weights) must pickle, and the copy rebuilds
+    its own graph and gives the same frames."""
+    m = random_model(micro_config())
+    actor = random_motion(40, seed=2)
+    before = stream_clip(StreamingReactor(m, seed=3, reanchor_distance=None), actor)
+    assert m.__dict__.get("_weights_cache") or any(
+        mod.__dict__.get("_weights_cache") for mod in m.modules())
+    for twin in (pickle.loads(pickle.dumps(m)), copy.deepcopy(m)):
+        assert not any(mod.__dict__.get("_weights_cache") for mod in twin.modules())
+        s = StreamingReactor(twin, seed=3, reanchor_distance=None)
+        assert s.captured is not None
+        np.testing.assert_allclose(stream_clip(s, actor), before, rtol=0, atol=1e-10)
