@@ -1,6 +1,7 @@
 """The virtual chain through the real dynamixel-sdk over a pty: every instruction,
 the XM430-W350 rules, fault injection and wire timing."""
 
+import gc
 import time
 
 import pytest
@@ -27,12 +28,21 @@ A = {name: T[name].address for name in Reg}  # addresses from the data file, nev
 
 @pytest.fixture
 def sdk():
+    # The chain answers from a thread of this process, inside the SDK's 34 ms packet
+    # timeout; late in a full suite the process holds a large heap, and one cyclic-GC pass
+    # over it can stall that thread past the timeout (seen once: a sync read's
+    # COMM_RX_TIMEOUT). Freezing what exists now keeps the collector's passes small.
+    gc.collect()
+    gc.freeze()
     chain = VirtualChain([1, 2, 3], return_delay=0)
-    with VirtualBus(chain) as link:
-        port = PortHandler(link.path)
-        assert port.openPort() and port.setBaudRate(2_000_000)
-        yield chain, port, PacketHandler(2.0)
-        port.closePort()
+    try:
+        with VirtualBus(chain) as link:
+            port = PortHandler(link.path)
+            assert port.openPort() and port.setBaudRate(2_000_000)
+            yield chain, port, PacketHandler(2.0)
+            port.closePort()
+    finally:
+        gc.unfreeze()
 
 
 def test_ping_and_broadcast_ping(sdk):
