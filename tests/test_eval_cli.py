@@ -82,3 +82,35 @@ def test_eval_refuses_data_the_evaluator_was_not_trained_on(tmp_path, capsys):
     assert rc == 2
     err = capsys.readouterr().err
     assert "is not the data the evaluator was trained on" in err and "0123456789abcdef" in err
+
+
+def test_model_spec_sampling_overrides(tmp_path):
+    """`--model NAME=PATH,steps=2,temperature=0.5`: the row samples with those options
+    (its description says so, and its reactions differ from the checkpoint's defaults);
+    a bad key, value or range names the spec and what is valid."""
+    import numpy as np
+    import pytest
+
+    from marrs.eval.errors import EvalError
+    from marrs.eval.methods import methods_for
+
+    model = tmp_path / "marrs"
+    model_checkpoint.save(model, random_model(), {"train": {"steps": 0, "batch": 1, "seed": 0}})
+    plain, fast = methods_for("none", [f"a={model}", f"b={model},steps=2,temperature=0.5,blend=false"],
+                              None, 60, 8)
+    assert (fast.name, fast.sampling) == ("b", {"steps": 2, "temperature": 0.5, "blend": False})
+    assert fast.describe()["sampling"]["steps"] == 2 and plain.describe()["sampling"]["steps"] != 2
+
+    class W:
+        actor = np.random.default_rng(0).normal(0, 0.3, (2, 24, 56, 3)).astype(np.float32)
+    W.actor[:, :, 55] = [0.0, 0.9, 0.0]
+    a, b = plain.react(W, "test", 0), fast.react(W, "test", 0)
+    assert a.shape == b.shape == (2, 24, 56, 3) and not np.allclose(a, b)
+    assert np.array_equal(b, fast.react(W, "test", 0))  # deterministic under a seed
+
+    for spec, words in ((f"{model},stepz=2", "'stepz=2' is not KEY=VALUE with KEY one of: method, steps"),
+                        (f"{model},steps=two", "steps='two' is not a int"),
+                        (f"{model},blend=maybe", "blend='maybe' is not a bool"),
+                        (f"{model},steps=0", "sampling.steps 0 must be in 1..")):
+        with pytest.raises(EvalError, match=words.replace("(", r"\(").replace(".", r"\.")):
+            methods_for("none", [spec], None, 60, 8)

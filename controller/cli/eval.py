@@ -4,6 +4,7 @@ dataset in the ReGenNet layout, and `reactor eval train-evaluator` for the evalu
     reactor eval --quick                                  # a small slice, seconds to minutes
     reactor eval --rows real,nn,mirror                    # the full 20 x 1000 protocol
     reactor eval --rows real --model runs/nano/generator/best --model offline=runs/off/generator/best@offline
+    reactor eval --rows none --model s10=marrs/weights/nano --model s3=marrs/weights/nano,steps=3,temperature=0.8
     reactor eval train-evaluator --data build/synth/xsub.train.h5 --out marrs/weights/evaluator
     reactor eval merge build/eval/references.json build/eval/nano.json --out docs/results_table
     reactor eval sessions --data build/synth/sessions.test.h5     # the shipped model streamed through sessions
@@ -32,8 +33,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--evaluator", default=None, help="evaluator checkpoint folder (default: the shipped one)")
     p.add_argument("--rows", default="real,nn,mirror",
                    help="comma-separated reference rows: real, nn, mirror, or none (default: real,nn,mirror)")
-    p.add_argument("--model", action="append", default=[], metavar="[NAME=]PATH[@offline]",
-                   help="a MARRS checkpoint row (repeatable); @offline samples with MAR's offline loop")
+    p.add_argument("--model", action="append", default=[], metavar="[NAME=]PATH[@offline][,KEY=VALUE...]",
+                   help="a MARRS checkpoint row (repeatable); @offline samples with MAR's offline loop; "
+                        "KEY=VALUE overrides a sampling option of the checkpoint's config for this row "
+                        "(steps, temperature, method, iterations, blend), e.g. nano-s3=marrs/weights/nano,steps=3")
     p.add_argument("--quick", action="store_true", help="64 samples x 2 repeats on the first 240 clips")
     p.add_argument("--samples", type=int, default=None, help="samples per repeat (default 1000)")
     p.add_argument("--repeats", type=int, default=None, help="repeats (default 20)")

@@ -8,8 +8,9 @@ batches; the non-learned references live in marrs.eval.references.
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 import torch
@@ -18,6 +19,7 @@ from marrs.eval.clipset import ClipSet, Windows
 from marrs.eval.errors import EvalError
 from marrs.eval.references import MirrorActor, NearestNeighbour
 from marrs.model import checkpoint
+from marrs.model.config import ConfigError, SamplingConfig, validate
 from marrs.model.sampling import generate
 
 REFERENCE_ROWS = ("real", "nn", "mirror")
@@ -48,6 +50,10 @@ class MarrsModel:
                  batch: int = 500, device: str = "cpu", **sampling):
         self.path, self.mode, self.batch, self.sampling = str(path), mode, batch, sampling
         self.model, self.meta = checkpoint.load(path, device=device)
+        try:
+            validate(self.model.cfg.replace(sampling=sampling))
+        except ConfigError as e:
+            raise EvalError(f"--model {path}: {e}") from None
         self.name = name or f"MARRS-{self.model.cfg.name}" + (" (offline)" if mode == "offline" else "")
 
     def describe(self) -> dict:
@@ -68,9 +74,33 @@ class MarrsModel:
         return np.concatenate(out).astype(np.float32)
 
 
+def sampling_overrides(spec: str, items: list[str]) -> dict[str, Any]:
+    """The KEY=VALUE parts of a --model spec -> sampling options (SamplingConfig's fields,
+    each parsed as its default's type)."""
+    defaults = {f.name: getattr(SamplingConfig(), f.name) for f in dataclasses.fields(SamplingConfig)}
+    out: dict[str, Any] = {}
+    for item in items:
+        key, eq, text = item.partition("=")
+        if not eq or key not in defaults:
+            raise EvalError(f"--model {spec!r}: {item!r} is not KEY=VALUE with KEY one of: "
+                            f"{', '.join(defaults)}")
+        kind = type(defaults[key])
+        try:
+            if kind is bool:
+                if text.lower() not in ("true", "false", "1", "0"):
+                    raise ValueError(text)
+                out[key] = text.lower() in ("true", "1")
+            else:
+                out[key] = kind(text)
+        except ValueError:
+            raise EvalError(f"--model {spec!r}: {key}={text!r} is not a {kind.__name__}") from None
+    return out
+
+
 def methods_for(rows: str, models: list[str], train: ClipSet, window: int, batch: int) -> list[Method]:
-    """--rows "real,nn,mirror" (or "none") and --model [NAME=]PATH[@offline|@online] specs ->
-    the methods, references first in REFERENCE_ROWS order."""
+    """--rows "real,nn,mirror" (or "none") and --model [NAME=]PATH[@offline|@online][,KEY=VALUE...]
+    specs (KEY a sampling option: steps, temperature, method, iterations, blend) -> the
+    methods, references first in REFERENCE_ROWS order."""
     names = [r.strip() for r in rows.split(",") if r.strip() and r.strip() != "none"]
     bad = sorted(set(names) - set(REFERENCE_ROWS))
     if bad:
@@ -79,12 +109,13 @@ def methods_for(rows: str, models: list[str], train: ClipSet, window: int, batch
             "nn": lambda: NearestNeighbour(train, window)}
     methods: list[Method] = [made[r]() for r in REFERENCE_ROWS if r in names]
     for spec in models:
-        name, _, rest = spec.rpartition("=") if "=" in spec else (None, "", spec)
+        head, *items = spec.split(",")
+        name, _, rest = head.rpartition("=") if "=" in head else (None, "", head)
         path, _, mode = rest.partition("@")
         mode = {"": "causal", "online": "causal", "causal": "causal", "offline": "offline"}.get(mode)
         if mode is None:
             raise EvalError(f"--model {spec!r}: the suffix must be @offline or @online")
-        methods.append(MarrsModel(path, mode, name or None, batch=batch))
+        methods.append(MarrsModel(path, mode, name or None, batch=batch, **sampling_overrides(spec, items)))
     if not methods:
         raise EvalError("nothing to evaluate: give --rows and/or --model")
     return methods
