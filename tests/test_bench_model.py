@@ -26,3 +26,23 @@ def test_bench_model_eager_streams_without_the_captured_step(capsys):
                  "--repeats", "1", "--batches", "1", "--frames", "8", "--eager"]) == 0
     r = json.loads(capsys.readouterr().out)["results"][0]
     assert r["captured"] is False and r["graph_ops_per_token"] is None and r["flops_per_token"] > 0
+
+
+def test_bench_model_times_a_checkpoint_with_sampling_overrides(tmp_path, capsys):
+    """`--model PATH,steps=2`: the checkpoint sampled with 2 steps (fewer FLOPs than its
+    config's 10); a bad option names itself and the valid keys."""
+    from model_util import random_model
+
+    from marrs.model import checkpoint
+
+    checkpoint.save(tmp_path / "m", random_model(), {})
+    flops = {}
+    for steps in (10, 2):
+        assert main(["bench", "model", "--model", f"{tmp_path / 'm'},steps={steps}", "--threads", "1",
+                     "--tokens", "4", "--runs", "1", "--repeats", "1", "--batches", "1", "--frames", "8"]) == 0
+        r = json.loads(capsys.readouterr().out)["results"][0]
+        assert r["sampling"]["steps"] == steps
+        flops[steps] = r["flops_per_token"]
+    assert flops[2] < flops[10]
+    assert main(["bench", "model", "--model", f"{tmp_path / 'm'},speed=2"]) == 2
+    assert "'speed=2' is not KEY=VALUE with KEY one of: method, steps" in capsys.readouterr().err

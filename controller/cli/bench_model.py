@@ -25,7 +25,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("model", help="MARRS streaming latency, offline throughput, FLOPs",
                        description=__doc__.split("\n\n")[1])
     p.add_argument("--sizes", default="nano", help="comma-separated sizes (default: nano)")
-    p.add_argument("--model", default=None, help="checkpoint folder to time instead of --sizes")
+    p.add_argument("--model", default=None, metavar="PATH[,KEY=VALUE...]",
+                   help="checkpoint folder to time instead of --sizes; KEY=VALUE overrides a sampling "
+                        "option of its config (steps, temperature, method, iterations, blend), "
+                        "e.g. marrs/weights/nano,steps=3")
     p.add_argument("--threads", type=int, default=2, help="torch threads (default: 2)")
     p.add_argument("--tokens", type=int, default=240, help="streamed tokens to time per run (default: 240)")
     p.add_argument("--runs", type=int, default=3,
@@ -142,7 +145,8 @@ def bench_one(model, args, peak: float, peak_cpu: float) -> dict:
         "size": model.cfg.name,
         "parameters": {"total": count_parameters(model), "generator": count_parameters(model.generator),
                        "vae": count_parameters(model.vae)},
-        "sampling": {"method": o.method, "steps": o.steps, "iterations": o.iterations},
+        "sampling": {"method": o.method, "steps": o.steps, "temperature": o.temperature,
+                     "iterations": o.iterations},
         "stream_token_ms": {"p50": med["token_p50"], "p99": med["token_p99"],
                             "budget": round(1e3 * r / model.cfg.fps, 1)},
         "stream_token_cpu_ms": {"p50": med["token_cpu_p50"], "p99": med["token_cpu_p99"]},
@@ -163,6 +167,7 @@ def run(args: argparse.Namespace) -> int:
     import torch
 
     from marrs.model import MARRS, checkpoint, model_config
+    from marrs.model.config import sampling_overrides, validate
 
     torch.set_num_threads(args.threads)
     device = torch.device(args.device)
@@ -170,7 +175,11 @@ def run(args: argparse.Namespace) -> int:
     peak_cpu = matmul_gflops(device, clock=time.thread_time) if device.type == "cpu" else peak
     models = []
     if args.model:
-        models.append(checkpoint.load(args.model, device=device)[0])
+        path, *items = args.model.split(",")
+        m = checkpoint.load(path, device=device)[0]
+        m.cfg = m.cfg.replace(sampling=sampling_overrides(items))
+        validate(m.cfg)
+        models.append(m)
     else:
         for name in args.sizes.split(","):
             torch.manual_seed(0)

@@ -8,9 +8,8 @@ batches; the non-learned references live in marrs.eval.references.
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Protocol
 
 import numpy as np
 import torch
@@ -19,7 +18,7 @@ from marrs.eval.clipset import ClipSet, Windows
 from marrs.eval.errors import EvalError
 from marrs.eval.references import MirrorActor, NearestNeighbour
 from marrs.model import checkpoint
-from marrs.model.config import ConfigError, SamplingConfig, validate
+from marrs.model.config import ConfigError, sampling_overrides, validate
 from marrs.model.sampling import generate
 
 REFERENCE_ROWS = ("real", "nn", "mirror")
@@ -74,29 +73,6 @@ class MarrsModel:
         return np.concatenate(out).astype(np.float32)
 
 
-def sampling_overrides(spec: str, items: list[str]) -> dict[str, Any]:
-    """The KEY=VALUE parts of a --model spec -> sampling options (SamplingConfig's fields,
-    each parsed as its default's type)."""
-    defaults = {f.name: getattr(SamplingConfig(), f.name) for f in dataclasses.fields(SamplingConfig)}
-    out: dict[str, Any] = {}
-    for item in items:
-        key, eq, text = item.partition("=")
-        if not eq or key not in defaults:
-            raise EvalError(f"--model {spec!r}: {item!r} is not KEY=VALUE with KEY one of: "
-                            f"{', '.join(defaults)}")
-        kind = type(defaults[key])
-        try:
-            if kind is bool:
-                if text.lower() not in ("true", "false", "1", "0"):
-                    raise ValueError(text)
-                out[key] = text.lower() in ("true", "1")
-            else:
-                out[key] = kind(text)
-        except ValueError:
-            raise EvalError(f"--model {spec!r}: {key}={text!r} is not a {kind.__name__}") from None
-    return out
-
-
 def methods_for(rows: str, models: list[str], train: ClipSet, window: int, batch: int) -> list[Method]:
     """--rows "real,nn,mirror" (or "none") and --model [NAME=]PATH[@offline|@online][,KEY=VALUE...]
     specs (KEY a sampling option: steps, temperature, method, iterations, blend) -> the
@@ -115,7 +91,11 @@ def methods_for(rows: str, models: list[str], train: ClipSet, window: int, batch
         mode = {"": "causal", "online": "causal", "causal": "causal", "offline": "offline"}.get(mode)
         if mode is None:
             raise EvalError(f"--model {spec!r}: the suffix must be @offline or @online")
-        methods.append(MarrsModel(path, mode, name or None, batch=batch, **sampling_overrides(spec, items)))
+        try:
+            sampling = sampling_overrides(items)
+        except ConfigError as e:
+            raise EvalError(f"--model {spec!r}: {e}") from None
+        methods.append(MarrsModel(path, mode, name or None, batch=batch, **sampling))
     if not methods:
         raise EvalError("nothing to evaluate: give --rows and/or --model")
     return methods

@@ -174,6 +174,25 @@ def _from_dict(cls: type, d: dict[str, Any], where: str) -> Any:
     return cls(**kwargs)
 
 
+def sampling_overrides(items: list[str]) -> dict[str, Any]:
+    """["steps=3", "temperature=0.8", ...] -> sampling options, each parsed as the type of
+    SamplingConfig's default for it (a bool from true/false/1/0)."""
+    defaults = {f.name: getattr(SamplingConfig(), f.name) for f in fields(SamplingConfig)}
+    out: dict[str, Any] = {}
+    for item in items:
+        key, eq, text = item.partition("=")
+        if not eq or key not in defaults:
+            raise ConfigError(f"{item!r} is not KEY=VALUE with KEY one of: {', '.join(defaults)}")
+        kind = type(defaults[key])
+        try:
+            if kind is bool and text.lower() not in ("true", "false", "1", "0"):
+                raise ValueError(text)
+            out[key] = text.lower() in ("true", "1") if kind is bool else kind(text)
+        except ValueError:
+            raise ConfigError(f"{key}={text!r} is not a {kind.__name__}") from None
+    return out
+
+
 def validate(cfg: ModelConfig) -> None:
     v, g, s = cfg.vae, cfg.generator, cfg.sampling
     if g.aum not in AUM_MODES:
