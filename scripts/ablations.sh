@@ -94,15 +94,14 @@ for row in "${ROWS[@]}"; do
     out=$RUNS/$row/s$seed
     mkdir -p "$out"
     # shellcheck disable=SC2086
-    if [ "$row" = whole ] && [ "$WHOLE_VAE" = shared ]; then
-      mkdir -p "$RUNS/whole/s0"
-      stage vae "$RUNS/whole/s0" --seed 0 --steps 1200 --batch 64 --lr 2e-3 ${ARGS[$row]}
-      vae=(--vae "$RUNS/whole/s0/vae/best")
-    elif [ "$row" = whole ]; then
-      stage vae "$out" --seed "$seed" --steps 1200 --batch 64 --lr 2e-3 ${ARGS[$row]}
-      vae=()
-    else
-      vae=(--vae "$VAE")
+    vae=(--vae "$VAE")
+    if [ "$row" = whole ]; then  # its own whole-body VAE: per seed, or seed 0's for every seed
+      vout=$out vseed=$seed
+      [ "$WHOLE_VAE" = shared ] && vout=$RUNS/whole/s0 vseed=0
+      mkdir -p "$vout"
+      # shellcheck disable=SC2086
+      stage vae "$vout" --seed "$vseed" --steps 1200 --batch 64 --lr 2e-3 ${ARGS[$row]}
+      vae=(--vae "$vout/vae/best")
     fi
     # shellcheck disable=SC2086
     stage generator "$out" --seed "$seed" --steps "$STEPS" --batch 64 "${vae[@]}" ${ARGS[$row]}

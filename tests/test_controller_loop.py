@@ -282,10 +282,16 @@ def test_estop_by_stream_command_holds_and_turns_torque_off(model):
 def test_estop_by_signal(model, clip):
     from controller.session import run_session
 
+    # a signal that comes when the session's handler is not in place (a failure before it is
+    # installed, or after it is restored) must fail this test, not kill the whole test run
+    before = signal.signal(signal.SIGUSR1, lambda *_: None)
     timer = threading.Timer(1.0, os.kill, (os.getpid(), signal.SIGUSR1))
     timer.start()
-    rep, sink = run_session(options(clip, max_seconds=20), given=(model, False))
-    timer.cancel()
+    try:
+        rep, sink = run_session(options(clip, max_seconds=20), given=(model, False))
+    finally:
+        timer.cancel()
+        signal.signal(signal.SIGUSR1, before)
     assert rep["stopped_by"] == "estop: signal SIGUSR1" and sink.limp and rep["exit_status"] == 3
 
 
