@@ -22,6 +22,10 @@ import numpy as np
 
 from controller.errors import ControllerError
 
+# np.clip's ufunc without its Python-level dispatch (~5 us a call on 20 joints); the same
+# function np.clip ends in for float arrays with both bounds given
+clip = getattr(getattr(getattr(np, "_core", None), "umath", None), "clip", None) or np.clip
+
 
 @dataclass(frozen=True)
 class SafetyConfig:
@@ -60,22 +64,31 @@ class RateLimiter:
             return self.q.copy(), self.v.copy(), False
         v_prev = self.v if v_prev is None else v_prev
         a, vmax = self.max_acceleration, self.max_velocity
-        err = np.clip(target, self.lo, self.hi) - self.q
+        q0, lo, hi = self.q, self.lo, self.hi
+        err = clip(target, lo, hi) - q0
         adt = a * dt
         h = max(dt, self.dt_max)  # the stopping rule's step: the longest coming step
-        v_want = np.sign(err) * np.minimum(np.abs(err) / dt, _v_stop(np.abs(err), a * h, h))
-        v = np.clip(v_want, v_prev - adt, v_prev + adt)
-        v = np.clip(v, -vmax, vmax)
+        abs_err = np.abs(err)
+        # the three stopping speeds (toward the target, the upper and the lower limit) in
+        # one call: _v_stop is elementwise, so this is exactly three calls' worth
+        n = len(q0)
+        stop = _v_stop(np.concatenate((abs_err, hi - q0, q0 - lo)), a * h, h)
+        v_want = np.sign(err) * np.minimum(abs_err / dt, stop[:n])
+        v = clip(v_want, v_prev - adt, v_prev + adt)
+        v = clip(v, -vmax, vmax)
         # never approach a joint limit faster than the acceleration cap can stop at it (a
         # target may jump closer than its stopping distance; a limit never does)
-        v = np.minimum(v, _v_stop(self.hi - self.q, a * h, h))
-        v = np.maximum(v, -_v_stop(self.q - self.lo, a * h, h))
-        limited = bool(np.any(np.abs(v - v_want) > 1e-9))
-        q = np.clip(self.q + v * dt, self.lo, self.hi)
-        return q, (q - self.q) / dt, limited
+        v = np.minimum(v, stop[n : 2 * n])
+        v = np.maximum(v, -stop[2 * n :])
+        limited = bool((np.abs(v - v_want) > 1e-9).any())
+        q = clip(q0 + v * dt, lo, hi)
+        return q, (q - q0) / dt, limited
 
     def accept(self, q: np.ndarray, v: np.ndarray) -> None:
         self.q, self.v = np.asarray(q, float).copy(), np.asarray(v, float).copy()
+
+
+_DM = np.array([[-1.0], [0.0], [1.0]])  # the candidates m - 1, m, m + 1 of _v_stop, as rows
 
 
 def _v_stop(distance: np.ndarray, adt: float, dt: float) -> np.ndarray:
@@ -85,11 +98,12 @@ def _v_stop(distance: np.ndarray, adt: float, dt: float) -> np.ndarray:
     d = np.maximum(distance, 0.0) / dt  # [rad/s]
     approx = adt * (np.sqrt(0.25 + 2 * d / adt) - 0.5)
     best = np.minimum(d, adt * (1 - 1e-12))  # m = 0: one step covers it
-    for dm in (-1, 0, 1):
-        m = np.maximum(np.floor(approx / adt) + dm, 0.0)
-        v = (d + adt * m * (m + 1) / 2) / (m + 1)
-        ok = (v >= m * adt - 1e-12) & (v < (m + 1) * adt)
-        best = np.where(ok, np.maximum(best, v), best)
+    # the three candidates around the estimate at once, (3, n); then taken in order
+    m = np.maximum(np.floor(approx / adt) + _DM, 0.0)
+    v = (d + adt * m * (m + 1) / 2) / (m + 1)
+    ok = (v >= m * adt - 1e-12) & (v < (m + 1) * adt)
+    for k in range(3):
+        np.maximum(best, v[k], out=best, where=ok[k])
     return best
 
 

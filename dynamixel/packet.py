@@ -7,6 +7,7 @@ INST..params into FF FF FD FD; the CRC covers the stuffed bytes.
 
 from __future__ import annotations
 
+import struct
 from typing import NamedTuple
 
 from dynamixel.protocol import BROADCAST_ID, CRC_POLY, CRC_SIZE, HEADER, STUFF_BYTE, Instruction
@@ -23,17 +24,68 @@ def _crc_table() -> tuple[int, ...]:
 
 
 _TABLE = _crc_table()
+_WORDS: tuple[int, ...] | None = None  # the CRC of every 2-byte word from 0, built on first use
+_SHORT = 6  # [bytes] below this, byte by byte is quicker than building the word view
+
+
+def prepare_crc() -> None:
+    """Build the CRC's word table now (~20 ms, once per process) rather than in the first
+    packet's CRC, where it would make that reply late: the virtual chain and the driver's
+    port thread call it before they serve or talk."""
+    _word_table()
+
+
+def _word_table() -> tuple[int, ...]:
+    """_WORDS[w]: the register after feeding the big-endian word w (2 bytes) from 0. Feeding
+    2 bytes shifts the old 16-bit register right out, so from any register r the next one
+    is _WORDS[r ^ w]: one lookup per 2 bytes instead of the shifts and masks of 2 bytes."""
+    global _WORDS
+    if _WORDS is None:
+        t = _TABLE
+        _WORDS = tuple(((c << 8) & 0xFFFF) ^ t[(c >> 8) ^ lo] for c in t for lo in range(256))
+    return _WORDS
 
 
 def crc16(data: bytes | bytearray, crc: int = 0) -> int:
     """CRC-16/BUYPASS (poly 0x8005, init 0, MSB first): the Dynamixel packet CRC."""
+    n = len(data)
+    if n >= _SHORT:
+        try:
+            raw = data if type(data) is bytes else bytes(data)
+        except (TypeError, ValueError):  # not bytes (ints above 255): byte by byte below
+            raw = None
+        if raw is not None:
+            crc &= 0xFFFF  # only the low 16 bits of a starting value reach the result
+            t = _WORDS or _word_table()
+            for w in struct.unpack_from(f">{n >> 1}H", raw):
+                crc = t[crc ^ w]
+            if n & 1:
+                crc = ((crc << 8) & 0xFFFF) ^ _TABLE[(crc >> 8) ^ raw[-1]]
+            return crc
     for b in data:
         crc = ((crc << 8) ^ _TABLE[((crc >> 8) ^ b) & 0xFF]) & 0xFFFF
     return crc
 
 
+def crc16_bitwise(data: bytes | bytearray, crc: int = 0) -> int:
+    """The same CRC by its definition, one bit at a time (the reference the tables are
+    checked against; slow)."""
+    for b in data:
+        crc ^= (b & 0xFF) << 8
+        for _ in range(8):
+            crc = ((crc << 1) ^ CRC_POLY) if crc & 0x8000 else (crc << 1)
+            crc &= 0xFFFF
+    return crc
+
+
+_STUFF_AT = HEADER[:3]  # FF FF FD: stuffing puts FD after it
+_STUFFED = HEADER[:3] + bytes((STUFF_BYTE,))  # FF FF FD FD: unstuffing drops that FD
+
+
 def stuff(body: bytes | bytearray) -> bytes:
     """Insert FD after every FF FF FD in `body` (INST through the last parameter)."""
+    if _STUFF_AT not in body:  # nothing to stuff (nearly every packet): skip the byte loop
+        return bytes(body)
     out = bytearray()
     run = 0  # how much of FF FF FD the tail of `out` matches
     for b in body:
@@ -50,6 +102,8 @@ def stuff(body: bytes | bytearray) -> bytes:
 
 def unstuff(body: bytes | bytearray) -> bytes:
     """Drop the FD that follows every FF FF FD (inverse of `stuff`)."""
+    if _STUFFED not in body:  # no FF FF FD FD: nothing to drop
+        return bytes(body)
     out = bytearray()
     i, n = 0, len(body)
     while i < n:

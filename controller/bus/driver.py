@@ -28,6 +28,7 @@ goes off on close(), on SIGINT/SIGTERM (stop_on_signals) and on fatal errors.
 from __future__ import annotations
 
 import atexit
+import struct
 import sys
 import time
 from collections.abc import Iterable, Sequence
@@ -131,6 +132,28 @@ def _read_rx(p, ph, dxl_id: int, length: int):
     return bytes(rx[PKT_PARAMETER0 + 1 : PKT_PARAMETER0 + 1 + length]), result, rx[PKT_ERROR]
 
 
+_STRUCT_CODES = {1: "b", 2: "h", 4: "i", 8: "q"}  # signed; upper case: unsigned
+
+
+def _fields_struct(span: tuple[int, int], regs: Sequence[Register]) -> struct.Struct | None:
+    """A struct that unpacks the span's bytes into the registers' values (each as
+    Register.decode reads it), in the order given; None when they do not fit one (a
+    register size struct has no code for, or registers overlapping)."""
+    address, length = span
+    fmt, at = "<", 0
+    for reg in sorted(regs, key=lambda r: r.address):
+        code = _STRUCT_CODES.get(reg.size)
+        if code is None or reg.address - address < at or reg.end - address > length:
+            return None
+        fmt += "x" * (reg.address - address - at) + (code if reg.signed else code.upper())
+        at = reg.end - address
+    fmt += "x" * (length - at)
+    order = sorted(range(len(regs)), key=lambda k: regs[k].address)
+    if order != list(range(len(regs))):  # unpack's order is by address
+        return None
+    return struct.Struct(fmt)
+
+
 def scan_port(path: str, baud: int, ids: Iterable[int] | None = None, latency_ms: float = SDK_LATENCY_MS,
               ) -> dict[int, int]:
     """{id: model number} on a port, without a servo table. ids=None: one broadcast ping."""
@@ -212,6 +235,8 @@ class DynamixelBus(AbstractContextManager):
                       "rate_limited": 0}
         first, last = Reg.PRESENT_CURRENT, Reg.PRESENT_POSITION
         self._state_span = self.ct.span(first, last)
+        self._state_struct = _fields_struct(self._state_span,
+                                            [self.reg(r) for r in (first, Reg.PRESENT_VELOCITY, last)])
 
     # -- lifetime -------------------------------------------------------------------
     def reg(self, name: Reg) -> Register:
@@ -338,6 +363,24 @@ class DynamixelBus(AbstractContextManager):
     def _sync_write_job(self, name: Reg, values: dict[int, int]):
         """A port job sending SYNC_WRITE of `name`; raises CommunicationError if the SDK fails."""
         reg = self.reg(name)
+        if not values:  # GroupSyncWrite's own answer to nothing to send
+            return self._group_sync_write_job(reg, values)
+        # what GroupSyncWrite.makeParam builds from addParam(id, data) per servo: id, data, ...
+        param = []
+        for dxl_id, v in values.items():
+            param.append(dxl_id)
+            param.extend(reg.encode(int(v)))
+
+        def job(p, ph):
+            result = ph.syncWriteTxOnly(p, reg.address, reg.size, param, len(param))  # GroupSyncWrite.txPacket
+            if result != COMM_SUCCESS:
+                raise CommunicationError("sync write", "all servos", name.value, 1, ph.getTxRxResult(result))
+            job.sent = True
+
+        job.sent = False
+        return job
+
+    def _group_sync_write_job(self, reg: Register, values: dict[int, int]):
         params = {dxl_id: list(reg.encode(int(v))) for dxl_id, v in values.items()}
 
         def job(p, ph):
@@ -346,7 +389,7 @@ class DynamixelBus(AbstractContextManager):
                 group.addParam(dxl_id, data)
             result = group.txPacket()
             if result != COMM_SUCCESS:
-                raise CommunicationError("sync write", "all servos", name.value, 1, ph.getTxRxResult(result))
+                raise CommunicationError("sync write", "all servos", reg.name.value, 1, ph.getTxRxResult(result))
             job.sent = True
 
         job.sent = False
@@ -615,22 +658,33 @@ class DynamixelBus(AbstractContextManager):
                                       before)
         if alerts and stop_on_alert:
             self._hardware_fault(sorted(alerts))
-        cur, vel, pos = self.reg(Reg.PRESENT_CURRENT), self.reg(Reg.PRESENT_VELOCITY), self.reg(Reg.PRESENT_POSITION)
-
-        def field(reg, i):
-            d = got[i]
-            return reg.decode(d[reg.address - address : reg.end - address])
-
-        pos_t = [field(pos, i) for i in self.ids]
+        cur, vel, pos = self._state_fields(got)
         state = BusState(
-            position=self.conv.to_radians(pos_t),
-            velocity=self.conv.velocity_to_rad_s([field(vel, i) for i in self.ids]),
-            current=self.conv.current_to_amps([field(cur, i) for i in self.ids]),
+            position=self.conv.to_radians(pos),
+            velocity=self.conv.velocity_to_rad_s(vel),
+            current=self.conv.current_to_amps(cur),
             stamp=time.monotonic(),
             fresh=True,
         )
         self._last = state
         return state
+
+    def _state_fields(self, got: dict[int, bytes]) -> tuple[list[int], list[int], list[int]]:
+        """(Present Current, Velocity, Position) register values of every servo, in table
+        order, from each one's bytes of the state span."""
+        if self._state_struct is not None:
+            unpack = self._state_struct.unpack
+            rows = [unpack(got[i]) for i in self.ids]
+            return [r[0] for r in rows], [r[1] for r in rows], [r[2] for r in rows]
+        address, _ = self._state_span
+
+        def field(reg, i):
+            d = got[i]
+            return reg.decode(d[reg.address - address : reg.end - address])
+
+        regs = [self.reg(Reg.PRESENT_CURRENT), self.reg(Reg.PRESENT_VELOCITY), self.reg(Reg.PRESENT_POSITION)]
+        cur, vel, pos = ([field(reg, i) for i in self.ids] for reg in regs)
+        return cur, vel, pos
 
     def write_goals(self, q) -> np.ndarray:
         """Check, clamp, cap and sync-write goals [rad]; returns the ticks sent."""

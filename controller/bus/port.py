@@ -18,8 +18,16 @@ from typing import TypeVar
 
 import serial
 from dynamixel_sdk import PacketHandler, PortHandler
+from dynamixel_sdk.protocol2_packet_handler import (
+    PKT_INSTRUCTION,
+    PKT_LENGTH_H,
+    PKT_LENGTH_L,
+    TXPACKET_MAX_LEN,
+    Protocol2PacketHandler,
+)
 
 from controller.bus.errors import BusConfigError, PortLostError
+from dynamixel.packet import crc16, prepare_crc
 from dynamixel.protocol import BITS_PER_BYTE
 
 T = TypeVar("T")
@@ -91,6 +99,53 @@ class TunedPortHandler(PortHandler):
                                + self.latency_ms * 2.0 + 2.0)
 
 
+_STUFF_AT = b"\xff\xff\xfd"  # what addStuffing follows with FD
+_STUFFED = b"\xff\xff\xfd\xfd"  # what removeStuffing takes the second FD out of
+
+
+class TunedPacketHandler(Protocol2PacketHandler):
+    """The SDK's Protocol 2.0 packet handler with its per-byte Python work done faster and
+    the same results: the CRC by dynamixel.packet.crc16 (a table per 2-byte word; the SDK
+    rebuilds a 256-entry list every call and loops per byte), and byte stuffing skipped
+    where the packet holds no FF FF FD to stuff (the SDK copies every packet through a
+    1024-entry buffer). Anything off the plain path goes to the SDK's own code."""
+
+    def updateCRC(self, crc_accum, data_blk_ptr, data_blk_size):  # noqa: N802 - SDK name
+        if data_blk_size <= 0 or data_blk_size > len(data_blk_ptr) or not 0 <= crc_accum <= 0xFFFF:
+            return super().updateCRC(crc_accum, data_blk_ptr, data_blk_size)
+        try:
+            return crc16(data_blk_ptr[:data_blk_size], crc_accum)
+        except TypeError:  # not a list of ints: the SDK's loop says what is wrong
+            return super().updateCRC(crc_accum, data_blk_ptr, data_blk_size)
+
+    @staticmethod
+    def _holds(packet, start: int, end: int, pattern: bytes) -> bool | None:
+        """Whether packet[start:end] contains `pattern`; None when it is not bytes-like."""
+        try:
+            return bytes(packet[start:end]).find(pattern) >= 0
+        except (TypeError, ValueError):
+            return None
+
+    def addStuffing(self, packet):  # noqa: N802 - SDK name
+        # The SDK's loop puts FD after every FF FF FD whose FD lies in INST..the last
+        # parameter (the FF FF may be LEN's bytes), then copies the packet back over
+        # itself; with no such pattern that copy changes nothing.
+        n = packet[PKT_LENGTH_L] | (packet[PKT_LENGTH_H] << 8)
+        if n >= 2 and PKT_INSTRUCTION + n <= min(len(packet), TXPACKET_MAX_LEN) and \
+                self._holds(packet, PKT_INSTRUCTION - 2, PKT_INSTRUCTION + n - 2, _STUFF_AT) is False:
+            return packet
+        return super().addStuffing(packet)
+
+    def removeStuffing(self, packet):  # noqa: N802 - SDK name
+        # The SDK's loop drops the second FD of every FF FF FD FD whose first FD lies in
+        # INST..the last parameter, copying the rest down; with none, nothing moves.
+        n = packet[PKT_LENGTH_L] | (packet[PKT_LENGTH_H] << 8)
+        if n >= 2 and PKT_INSTRUCTION + n <= len(packet) and \
+                self._holds(packet, PKT_INSTRUCTION - 2, PKT_INSTRUCTION + n - 1, _STUFFED) is False:
+            return packet
+        return super().removeStuffing(packet)
+
+
 def supported_bauds() -> list[int]:
     probe = PortHandler("")
     return [b for b in (9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000, 576000, 921600,
@@ -107,7 +162,7 @@ class PortThread:
                                  f"choose one of {supported_bauds()}")
         self.path, self.baud = path, baud
         self.port = TunedPortHandler(path, latency_ms)
-        self.packet = PacketHandler(2.0)
+        self.packet = TunedPacketHandler()
         self._pool: ThreadPoolExecutor | None = None
         self.lost: BaseException | None = None  # set once the port failed
 
@@ -125,6 +180,7 @@ class PortThread:
             raise
 
     def _open(self) -> None:
+        prepare_crc()  # the CRC's table, before the first packet rather than in it
         try:
             ok = self.port.openPort()
         except (serial.SerialException, OSError) as e:

@@ -29,6 +29,7 @@ class Reply(NamedTuple):
     id: int
     data: bytes
     delay: float  # [s] before its first byte: return delay + injected delay
+    more: bool = False  # the next reply goes on with this status packet (FAST_SYNC_READ blocks)
 
 
 class VirtualChain:
@@ -247,7 +248,7 @@ class VirtualChain:
                 # the first servo waits its return delay; the others follow on its heels
                 delay = action.delay + (s.get(Reg.RETURN_DELAY_TIME) * s.table.return_delay_unit_s
                                         if k == 0 else 0.0)
-            yield Reply(s.id, head + block if k == 0 else block, delay)
+            yield Reply(s.id, head + block if k == 0 else block, delay, more=k < len(ids) - 1)
 
     def _sync_write(self, p: Packet, now: float) -> list[Reply]:
         if len(p.params) < 5:

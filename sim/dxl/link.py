@@ -14,7 +14,7 @@ import threading
 import time
 import tty
 
-from dynamixel.packet import PacketDecoder
+from dynamixel.packet import PacketDecoder, prepare_crc
 from sim.dxl.chain import VirtualChain
 from sim.dxl.wire import WireClock, wait_until
 from sim.errors import SimError
@@ -30,6 +30,7 @@ class VirtualBus:
         if baud is not None and baud not in SUPPORTED_BAUDS:
             raise SimError(f"baud {baud} not modelled; choose one of {SUPPORTED_BAUDS} or None")
         self.chain = chain
+        prepare_crc()  # before the first packet, which it would otherwise delay
         self.wire = WireClock(baud)
         self.idle_tick = idle_tick  # [s] physics keeps stepping this often while the bus is quiet
         # [s] least time between two writes to the host: replies due meanwhile go out together,
@@ -115,19 +116,38 @@ class VirtualBus:
         are already due go out together in one write (fewer wake-ups when running late)."""
         pending = bytearray()
         last = -1.0
-        for reply in replies:
-            if self.wire.baud:
-                due = self.wire.status(reply.delay, len(reply.data))
-            else:
-                due = time.perf_counter() + reply.delay if reply.delay > 0 else 0.0
+        for data, due in self._packets(replies):
             if due > time.perf_counter():
                 if pending:
                     self._write(pending)
                     pending = bytearray()
                     last = time.perf_counter()
                 wait_until(max(due, last + self.batch_s))
-            pending += reply.data
+            pending += data
         self._write(pending)
+
+    def _packets(self, replies):
+        """(bytes, when the last one lands) per status packet: the blocks of a
+        FAST_SYNC_READ packet (Reply.more) joined, due with its last block. A block held
+        up by an injected delay splits it there: what came before it goes out first, as
+        on a wire that stalls mid-packet. A packet cut short ends where its blocks end."""
+        parts: list[bytes] = []
+        due = 0.0
+        for reply in replies:
+            if parts and reply.delay > 0:
+                yield b"".join(parts), due
+                parts = []
+            if self.wire.baud:
+                d = self.wire.status(reply.delay, len(reply.data))
+            else:
+                d = time.perf_counter() + reply.delay if reply.delay > 0 else 0.0
+            due = max(due, d) if parts else d
+            parts.append(reply.data)
+            if not reply.more:
+                yield b"".join(parts), due
+                parts = []
+        if parts:
+            yield b"".join(parts), due
 
     def _write(self, data: bytes | bytearray) -> None:
         fd = self._master

@@ -14,6 +14,7 @@ Velocity and Profile Acceleration (0 = unlimited), in position mode only.
 from __future__ import annotations
 
 import math
+import struct
 from collections import deque
 from dataclasses import dataclass
 
@@ -24,6 +25,28 @@ from dynamixel.protocol import ALERT_BIT, HardwareError, StatusError
 _PRESENT = frozenset({Reg.PRESENT_POSITION, Reg.PRESENT_VELOCITY, Reg.PRESENT_CURRENT, Reg.MOVING,
                       Reg.POSITION_TRAJECTORY, Reg.VELOCITY_TRAJECTORY})
 AMBIENT_TEMPERATURE = 30  # [degC]
+_STRUCT_CODES = {1: "b", 2: "h", 4: "i", 8: "q"}  # signed; upper case: unsigned
+_LAYOUTS: dict[int, tuple[ControlTable, dict, dict]] = {}  # id(table) -> (table, readers, writers)
+
+
+def _layout(table: ControlTable) -> tuple[dict, dict]:
+    """Per register of a table: (unpack_from, address), so that unpack_from(memory,
+    address)[0] is its value as Register.decode reads it, and (address, end, size, signed)
+    to write it; built once per table. The register access is the emulator's innermost
+    loop (hundreds of reads per bus cycle)."""
+    hit = _LAYOUTS.get(id(table))
+    if hit is None or hit[0] is not table:
+        readers, writers = {}, {}
+        for name, reg in table.registers.items():
+            code = _STRUCT_CODES.get(reg.size)
+            if code is not None:
+                readers[name] = (struct.Struct("<" + (code if reg.signed else code.upper())).unpack_from, reg.address)
+            else:  # a width struct has no code for
+                readers[name] = (lambda memory, address, r=reg: (
+                    int.from_bytes(memory[address : address + r.size], "little", signed=r.signed),), reg.address)
+            writers[name] = (reg.address, reg.end, reg.size, reg.signed)
+        hit = _LAYOUTS[id(table)] = (table, readers, writers)
+    return hit[1], hit[2]
 
 
 @dataclass
@@ -41,6 +64,7 @@ class VirtualServo:
     def __init__(self, dxl_id: int, table: ControlTable | None = None, position: int | None = None):
         self.table = table or load_control_table()
         self._regs = self.table.registers
+        self._readers, self._writers = _layout(self.table)
         self._dirty = True  # present-value registers need a refresh before the next read
         self.memory = bytearray(self.table.size)
         for reg in self.table.registers.values():
@@ -60,26 +84,31 @@ class VirtualServo:
         self._refresh_present()
 
     # -- register access -------------------------------------------------
+    # Registers the motion model never writes (not in _PRESENT) are read straight from
+    # memory below, without get()'s refresh check: the same value, one call less.
     @property
     def id(self) -> int:
-        return self.get(Reg.ID)
+        unpack_from, address = self._readers[Reg.ID]
+        return unpack_from(self.memory, address)[0]
 
     def get(self, name: Reg) -> int:
         if self._dirty and name in _PRESENT:
             self._refresh_present()
-        reg = self._regs[name]
-        return int.from_bytes(self.memory[reg.address : reg.end], "little", signed=reg.signed)
+        unpack_from, address = self._readers[name]
+        return unpack_from(self.memory, address)[0]
 
     def _set(self, name: Reg, value: int) -> None:
-        reg = self._regs[name]
-        self.memory[reg.address : reg.end] = int(value).to_bytes(reg.size, "little", signed=reg.signed)
+        address, end, size, signed = self._writers[name]
+        self.memory[address:end] = int(value).to_bytes(size, "little", signed=signed)
 
     @property
     def torque_on(self) -> bool:
-        return self.get(Reg.TORQUE_ENABLE) == 1
+        unpack_from, address = self._readers[Reg.TORQUE_ENABLE]
+        return unpack_from(self.memory, address)[0] == 1
 
     def error_byte(self, error: StatusError = StatusError.NONE) -> int:
-        return int(error) | (ALERT_BIT if self.get(Reg.HARDWARE_ERROR_STATUS) else 0)
+        unpack_from, address = self._readers[Reg.HARDWARE_ERROR_STATUS]
+        return int(error) | (ALERT_BIT if unpack_from(self.memory, address)[0] else 0)
 
     def read(self, address: int, length: int) -> tuple[StatusError, bytes]:
         if length < 1 or address + length > len(self.memory):
@@ -212,9 +241,11 @@ class VirtualServo:
 
     def goal_ticks(self) -> float | None:
         """Where the motor is driven [tick], or None when it is limp (torque off)."""
-        if not self.torque_on or self.get(Reg.OPERATING_MODE) != self.table.position_control_mode:
+        r, m = self._readers, self.memory
+        (torque, at), (mode, am), (goal, ag) = r[Reg.TORQUE_ENABLE], r[Reg.OPERATING_MODE], r[Reg.GOAL_POSITION]
+        if torque(m, at)[0] != 1 or mode(m, am)[0] != self.table.position_control_mode:
             return None
-        return float(self.get(Reg.GOAL_POSITION))
+        return float(goal(m, ag)[0])
 
     def goal_setpoint(self) -> float | None:
         """The profile generator's output [tick] a motor backend should track; None = limp."""
@@ -237,21 +268,30 @@ class VirtualServo:
         steps = max(1, min(200, math.ceil(dt / 0.001)))
         h = dt / steps
         x, v = self.setpoint, self.setpoint_velocity
-        for _ in range(steps):
-            d = goal - x
-            if d == 0 and v == 0:
-                break
-            v_stop = math.sqrt(2 * amax * abs(d)) if math.isfinite(amax) else math.inf
-            v_des = math.copysign(min(vmax, v_stop), d)
-            if math.isfinite(amax):
+        if math.isfinite(amax):
+            for _ in range(steps):
+                d = goal - x
+                if d == 0 and v == 0:
+                    break
+                v_stop = math.sqrt(2 * amax * abs(d))
+                v_des = math.copysign(min(vmax, v_stop), d)
                 v += max(-amax * h, min(amax * h, v_des - v))
-            else:
-                v = v_des
-            nx = x + v * h
-            if (goal - nx) * d <= 0:  # reached or passed the goal
-                x, v = goal, 0.0
-            else:
-                x = nx
+                nx = x + v * h
+                if (goal - nx) * d <= 0:  # reached or passed the goal
+                    x, v = goal, 0.0
+                else:
+                    x = nx
+        else:  # unlimited acceleration: full speed toward the goal each step
+            for _ in range(steps):
+                d = goal - x
+                if d == 0 and v == 0:
+                    break
+                v = math.copysign(vmax, d)  # min(vmax, inf): vmax
+                nx = x + v * h
+                if (goal - nx) * d <= 0:  # reached or passed the goal
+                    x, v = goal, 0.0
+                else:
+                    x = nx
         self.setpoint, self.setpoint_velocity = x, v
         if not self.backed:
             self.motion.position, self.motion.velocity = x, v
