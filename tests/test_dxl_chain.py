@@ -1,7 +1,6 @@
 """The virtual chain through the real dynamixel-sdk over a pty: every instruction,
 the XM430-W350 rules, fault injection and wire timing."""
 
-import gc
 import time
 
 import pytest
@@ -20,29 +19,29 @@ from dynamixel_sdk import (
 from dynamixel.control_table import Reg, load_control_table
 from dynamixel.protocol import ALERT_BIT, HardwareError, StatusError
 from sim.dxl import Fault, VirtualBus, VirtualChain
+from sim.dxl.remote import ChainProcess
 from sim.errors import SimError
 
 T = load_control_table()
 A = {name: T[name].address for name in Reg}  # addresses from the data file, never typed in
 
 
+@pytest.fixture(scope="module")
+def chain_process():
+    with ChainProcess() as proc:
+        yield proc
+
+
 @pytest.fixture
-def sdk():
-    # The chain answers from a thread of this process, inside the SDK's 34 ms packet
-    # timeout; late in a full suite the process holds a large heap, and one cyclic-GC pass
-    # over it can stall that thread past the timeout (seen once: a sync read's
-    # COMM_RX_TIMEOUT). Freezing what exists now keeps the collector's passes small.
-    gc.collect()
-    gc.freeze()
-    chain = VirtualChain([1, 2, 3], return_delay=0)
-    try:
-        with VirtualBus(chain) as link:
-            port = PortHandler(link.path)
-            assert port.openPort() and port.setBaudRate(2_000_000)
-            yield chain, port, PacketHandler(2.0)
-            port.closePort()
-    finally:
-        gc.unfreeze()
+def sdk(chain_process):
+    # The chain answers from its own process (sim.dxl.remote), so nothing in this one (a
+    # cyclic-GC pass over the large heap late in a full suite, a busy thread) can stall a
+    # reply past the SDK's 34 ms timeout; `chain` runs its calls there.
+    chain = chain_process.new_chain([1, 2, 3], return_delay=0)
+    port = PortHandler(chain.path)
+    assert port.openPort() and port.setBaudRate(2_000_000)
+    yield chain, port, PacketHandler(2.0)
+    port.closePort()
 
 
 def test_ping_and_broadcast_ping(sdk):
@@ -218,3 +217,14 @@ def _timed(fn):
     t0 = time.perf_counter()
     assert fn() == COMM_SUCCESS
     return time.perf_counter() - t0
+
+
+def test_the_remote_chain_brings_back_values_and_errors(sdk, chain_process):
+    chain, port, ph = sdk
+    assert chain.servos[3].get(Reg.ID) == 3
+    with pytest.raises(SimError, match="no virtual servo 99"):
+        chain.inject(99, HardwareError.OVERLOAD, time.perf_counter())
+    with pytest.raises(SimError, match="through a call"):
+        chain.fast_sync_read = False
+    fresh = chain_process.new_chain([7], return_delay=0)  # the old chain and its pty are gone
+    assert fresh.path and fresh.servos[7].get(Reg.ID) == 7

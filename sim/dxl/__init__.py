@@ -8,7 +8,8 @@ The protocol itself (constants, packet codec and CRC, the control tables) is in
 the top-level `dynamixel` package, shared with the bus driver. Files here:
 servo.py (one servo's behaviour), chain.py (instruction dispatch), faults.py
 (fault injection), wire.py (timing at the baud rate), link.py (the pty),
-backend.py (MuJoCo-backed motors), __main__.py (a process).
+backend.py (MuJoCo-backed motors), __main__.py (a process), remote.py (a chain in a
+child process, driven from the parent: ChainProcess, RemoteChain).
 """
 
 from sim.dxl.chain import VirtualChain
