@@ -221,3 +221,22 @@ def test_fast_sync_read_blocks_go_out_as_one_packet_split_only_by_a_stall():
         assert [d for d, _ in link._packets(iter(stalled))] == [b"a" * 12, b"b" * 14 + b"c" * 14]
         cut = [blocks[0], blocks[1]]  # a silent servo: the packet ends where its blocks end
         assert [d for d, _ in link._packets(iter(cut))] == [b"a" * 12 + b"b" * 14]
+
+
+def test_clamp_ticks_and_step_cap_match_np_clip():
+    from controller.bus.conversion import Converter
+    from controller.bus.safety import StepLimiter
+    from dynamixel.servo_table import demo_table
+
+    conv = Converter(demo_table(range(1, 21), lower=-1.0, upper=1.0))
+    cap = StepLimiter(0.1)
+    rng = np.random.default_rng(9)
+    for _ in range(200):
+        q = rng.uniform(-2, 2, 20)
+        q[rng.random(20) < 0.2] = rng.choice([-1.0, 1.0, 0.0, -0.0])
+        assert _same(conv.clamp(q), np.clip(q, conv.lower, conv.upper))
+        t = np.rint(conv._raw_ticks(np.clip(q, conv.lower, conv.upper)))
+        assert _same(conv.to_ticks(q), np.clip(t, conv.tick_min, conv.tick_max).astype(np.int64))
+        last = rng.uniform(-1, 1, 20)
+        cap.reset(last)
+        assert _same(cap.limit(q), last + np.clip(q - last, -0.1, 0.1))

@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from controller.bus.errors import BusConfigError
+from controller.safety import clip
 from dynamixel.control_table import load_control_table
 from dynamixel.servo_table import ServoTable
 
@@ -52,12 +53,12 @@ class Converter:
         return q
 
     def clamp(self, q: np.ndarray) -> np.ndarray:
-        return np.clip(q, self.lower, self.upper)
+        return clip(q, self.lower, self.upper)
 
     def to_ticks(self, q: np.ndarray) -> np.ndarray:
         """Clamped goals [rad] -> integer ticks, always inside Min/Max Position Limit."""
         t = np.rint(self._raw_ticks(self.clamp(q)))
-        return np.clip(t, self.tick_min, self.tick_max).astype(np.int64)
+        return clip(t, self.tick_min, self.tick_max).astype(np.int64)
 
     def to_radians(self, ticks) -> np.ndarray:
         t = np.asarray(ticks, dtype=float)

@@ -9,6 +9,8 @@ from contextlib import contextmanager
 
 import numpy as np
 
+from controller.safety import clip
+
 
 class StepLimiter:
     """Caps the change of each goal per cycle [rad] relative to the last goal sent."""
@@ -25,7 +27,7 @@ class StepLimiter:
     def limit(self, goal: np.ndarray) -> np.ndarray:
         if self.last is None:
             raise RuntimeError("StepLimiter.reset(present) must come before the first goal")
-        out = self.last + np.clip(goal - self.last, -self.max_step, self.max_step)
+        out = self.last + clip(goal - self.last, -self.max_step, self.max_step)
         return out
 
     def commit(self, sent: np.ndarray) -> None:
