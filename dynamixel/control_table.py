@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from enum import StrEnum
 from functools import cache
 from pathlib import Path
+from types import SimpleNamespace
 
 from dynamixel.errors import DynamixelError
 
@@ -72,6 +73,13 @@ class Reg(StrEnum):
     POSITION_TRAJECTORY = "position_trajectory"
     PRESENT_INPUT_VOLTAGE = "present_input_voltage"
     PRESENT_TEMPERATURE = "present_temperature"
+
+
+def register_names() -> SimpleNamespace:
+    """Reg's members (the same objects) as attributes of a plain namespace. On Python 3.11
+    `Reg.X` goes through the enum's metaclass, ~0.1-0.3 us a use; the virtual servo names
+    registers hundreds of times per bus cycle and uses this instead."""
+    return SimpleNamespace(**{m.name: m for m in Reg})
 
 
 @dataclass(frozen=True)

@@ -14,13 +14,15 @@ from collections import Counter
 from collections.abc import Iterable, Iterator
 from typing import NamedTuple
 
-from dynamixel.control_table import Reg
+from dynamixel.control_table import register_names
 from dynamixel.packet import Packet, crc16, encode_status, fast_status_block, fast_status_head
 from dynamixel.protocol import BROADCAST_ID, HardwareError, Instruction, StatusError
 from sim.dxl.backend import MotionBackend
 from sim.dxl.faults import FaultPlan
 from sim.dxl.servo import VirtualServo
 from sim.errors import SimError
+
+Reg = register_names()  # the Reg members, looked up quicker (see register_names)
 
 
 class Reply(NamedTuple):

@@ -18,8 +18,10 @@ import struct
 from collections import deque
 from dataclasses import dataclass
 
-from dynamixel.control_table import ControlTable, Reg, Register, load_control_table
+from dynamixel.control_table import ControlTable, Register, load_control_table, register_names
 from dynamixel.protocol import ALERT_BIT, HardwareError, StatusError
+
+Reg = register_names()  # the Reg members, looked up quicker (see register_names)
 
 # registers the motion model writes; reading one first brings them up to date
 _PRESENT = frozenset({Reg.PRESENT_POSITION, Reg.PRESENT_VELOCITY, Reg.PRESENT_CURRENT, Reg.MOVING,
@@ -300,19 +302,29 @@ class VirtualServo:
 
     def _refresh_present(self) -> None:
         self._dirty = False
-        ticks = self.table.ticks_per_revolution
-        vel_unit = self.table.velocity_unit_rpm * ticks / 60.0  # [tick/s] per register unit
-        self._set(Reg.PRESENT_POSITION, round(self.motion.position))
-        self._set(Reg.PRESENT_VELOCITY, round(self.motion.velocity / vel_unit))
-        self._set(Reg.POSITION_TRAJECTORY, round(self.setpoint))
-        self._set(Reg.VELOCITY_TRAJECTORY, round(self.setpoint_velocity / vel_unit))
-        limit = self.get(Reg.CURRENT_LIMIT)
-        self._set(Reg.PRESENT_CURRENT, max(-limit, min(limit, round(self.motion.current / self.table.current_unit_a))))
+        table, motion, r = self.table, self.motion, self._readers
+        ticks = table.ticks_per_revolution
+        vel_unit = table.velocity_unit_rpm * ticks / 60.0  # [tick/s] per register unit
+        unpack_from, address = r[Reg.CURRENT_LIMIT]
+        limit = unpack_from(self.memory, address)[0]
         goal = self.goal_ticks()
+        unpack_from, address = r[Reg.MOVING_THRESHOLD]
         moving = goal is not None and (
-            abs(goal - self.motion.position) > self.get(Reg.MOVING_THRESHOLD) or self.setpoint_velocity != 0
+            abs(goal - motion.position) > unpack_from(self.memory, address)[0] or self.setpoint_velocity != 0
         )
-        self._set(Reg.MOVING, int(moving))
+        # none of the registers read above is among those written here: all values first,
+        # then the bytes, as _set writes them
+        memory, w = self.memory, self._writers
+        for name, value in (
+            (Reg.PRESENT_POSITION, round(motion.position)),
+            (Reg.PRESENT_VELOCITY, round(motion.velocity / vel_unit)),
+            (Reg.POSITION_TRAJECTORY, round(self.setpoint)),
+            (Reg.VELOCITY_TRAJECTORY, round(self.setpoint_velocity / vel_unit)),
+            (Reg.PRESENT_CURRENT, max(-limit, min(limit, round(motion.current / table.current_unit_a)))),
+            (Reg.MOVING, int(moving)),
+        ):
+            address, end, size, signed = w[name]
+            memory[address:end] = int(value).to_bytes(size, "little", signed=signed)
 
     def _check_temperature(self) -> None:
         """Present Temperature above Temperature Limit: the overheating error (and shutdown)."""
