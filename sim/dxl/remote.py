@@ -21,10 +21,12 @@ The child exits when its stdin closes (this process gone) or on `close()`.
 
 from __future__ import annotations
 
+import os
 import pickle
 import struct
 import subprocess
 import sys
+from pathlib import Path
 from typing import Any
 
 from sim.errors import SimError
@@ -54,8 +56,11 @@ class ChainProcess:
         self.proc: subprocess.Popen | None = None
 
     def start(self) -> ChainProcess:
+        # the child imports the same sim/ as this process, whatever else is installed
+        root = str(Path(__file__).resolve().parents[2])
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH")) if p))
         self.proc = subprocess.Popen([sys.executable, "-m", "sim.dxl.remote"], stdin=subprocess.PIPE,
-                                     stdout=subprocess.PIPE)
+                                     stdout=subprocess.PIPE, env=env)
         return self
 
     def __enter__(self) -> ChainProcess:
