@@ -14,13 +14,15 @@ from collections import Counter
 from collections.abc import Iterable, Iterator
 from typing import NamedTuple
 
-from dynamixel.control_table import Reg
+from dynamixel.control_table import register_names
 from dynamixel.packet import Packet, crc16, encode_status, fast_status_block, fast_status_head
 from dynamixel.protocol import BROADCAST_ID, HardwareError, Instruction, StatusError
 from sim.dxl.backend import MotionBackend
 from sim.dxl.faults import FaultPlan
 from sim.dxl.servo import VirtualServo
 from sim.errors import SimError
+
+Reg = register_names()  # the Reg members, looked up quicker (see register_names)
 
 
 class Reply(NamedTuple):
@@ -29,6 +31,7 @@ class Reply(NamedTuple):
     id: int
     data: bytes
     delay: float  # [s] before its first byte: return delay + injected delay
+    more: bool = False  # the next reply goes on with this status packet (FAST_SYNC_READ blocks)
 
 
 class VirtualChain:
@@ -247,7 +250,7 @@ class VirtualChain:
                 # the first servo waits its return delay; the others follow on its heels
                 delay = action.delay + (s.get(Reg.RETURN_DELAY_TIME) * s.table.return_delay_unit_s
                                         if k == 0 else 0.0)
-            yield Reply(s.id, head + block if k == 0 else block, delay)
+            yield Reply(s.id, head + block if k == 0 else block, delay, more=k < len(ids) - 1)
 
     def _sync_write(self, p: Packet, now: float) -> list[Reply]:
         if len(p.params) < 5:

@@ -14,16 +14,41 @@ Velocity and Profile Acceleration (0 = unlimited), in position mode only.
 from __future__ import annotations
 
 import math
+import struct
 from collections import deque
 from dataclasses import dataclass
 
-from dynamixel.control_table import ControlTable, Reg, Register, load_control_table
+from dynamixel.control_table import ControlTable, Register, load_control_table, register_names
 from dynamixel.protocol import ALERT_BIT, HardwareError, StatusError
+
+Reg = register_names()  # the Reg members, looked up quicker (see register_names)
 
 # registers the motion model writes; reading one first brings them up to date
 _PRESENT = frozenset({Reg.PRESENT_POSITION, Reg.PRESENT_VELOCITY, Reg.PRESENT_CURRENT, Reg.MOVING,
                       Reg.POSITION_TRAJECTORY, Reg.VELOCITY_TRAJECTORY})
 AMBIENT_TEMPERATURE = 30  # [degC]
+_STRUCT_CODES = {1: "b", 2: "h", 4: "i", 8: "q"}  # signed; upper case: unsigned
+_LAYOUTS: dict[int, tuple[ControlTable, dict, dict]] = {}  # id(table) -> (table, readers, writers)
+
+
+def _layout(table: ControlTable) -> tuple[dict, dict]:
+    """Per register of a table: (unpack_from, address), so that unpack_from(memory,
+    address)[0] is its value as Register.decode reads it, and (address, end, size, signed)
+    to write it; built once per table. The register access is the emulator's innermost
+    loop (hundreds of reads per bus cycle)."""
+    hit = _LAYOUTS.get(id(table))
+    if hit is None or hit[0] is not table:
+        readers, writers = {}, {}
+        for name, reg in table.registers.items():
+            code = _STRUCT_CODES.get(reg.size)
+            if code is not None:
+                readers[name] = (struct.Struct("<" + (code if reg.signed else code.upper())).unpack_from, reg.address)
+            else:  # a width struct has no code for
+                readers[name] = (lambda memory, address, r=reg: (
+                    int.from_bytes(memory[address : address + r.size], "little", signed=r.signed),), reg.address)
+            writers[name] = (reg.address, reg.end, reg.size, reg.signed)
+        hit = _LAYOUTS[id(table)] = (table, readers, writers)
+    return hit[1], hit[2]
 
 
 @dataclass
@@ -41,6 +66,7 @@ class VirtualServo:
     def __init__(self, dxl_id: int, table: ControlTable | None = None, position: int | None = None):
         self.table = table or load_control_table()
         self._regs = self.table.registers
+        self._readers, self._writers = _layout(self.table)
         self._dirty = True  # present-value registers need a refresh before the next read
         self.memory = bytearray(self.table.size)
         for reg in self.table.registers.values():
@@ -60,26 +86,31 @@ class VirtualServo:
         self._refresh_present()
 
     # -- register access -------------------------------------------------
+    # Registers the motion model never writes (not in _PRESENT) are read straight from
+    # memory below, without get()'s refresh check: the same value, one call less.
     @property
     def id(self) -> int:
-        return self.get(Reg.ID)
+        unpack_from, address = self._readers[Reg.ID]
+        return unpack_from(self.memory, address)[0]
 
     def get(self, name: Reg) -> int:
         if self._dirty and name in _PRESENT:
             self._refresh_present()
-        reg = self._regs[name]
-        return int.from_bytes(self.memory[reg.address : reg.end], "little", signed=reg.signed)
+        unpack_from, address = self._readers[name]
+        return unpack_from(self.memory, address)[0]
 
     def _set(self, name: Reg, value: int) -> None:
-        reg = self._regs[name]
-        self.memory[reg.address : reg.end] = int(value).to_bytes(reg.size, "little", signed=reg.signed)
+        address, end, size, signed = self._writers[name]
+        self.memory[address:end] = int(value).to_bytes(size, "little", signed=signed)
 
     @property
     def torque_on(self) -> bool:
-        return self.get(Reg.TORQUE_ENABLE) == 1
+        unpack_from, address = self._readers[Reg.TORQUE_ENABLE]
+        return unpack_from(self.memory, address)[0] == 1
 
     def error_byte(self, error: StatusError = StatusError.NONE) -> int:
-        return int(error) | (ALERT_BIT if self.get(Reg.HARDWARE_ERROR_STATUS) else 0)
+        unpack_from, address = self._readers[Reg.HARDWARE_ERROR_STATUS]
+        return int(error) | (ALERT_BIT if unpack_from(self.memory, address)[0] else 0)
 
     def read(self, address: int, length: int) -> tuple[StatusError, bytes]:
         if length < 1 or address + length > len(self.memory):
@@ -212,9 +243,11 @@ class VirtualServo:
 
     def goal_ticks(self) -> float | None:
         """Where the motor is driven [tick], or None when it is limp (torque off)."""
-        if not self.torque_on or self.get(Reg.OPERATING_MODE) != self.table.position_control_mode:
+        r, m = self._readers, self.memory
+        (torque, at), (mode, am), (goal, ag) = r[Reg.TORQUE_ENABLE], r[Reg.OPERATING_MODE], r[Reg.GOAL_POSITION]
+        if torque(m, at)[0] != 1 or mode(m, am)[0] != self.table.position_control_mode:
             return None
-        return float(self.get(Reg.GOAL_POSITION))
+        return float(goal(m, ag)[0])
 
     def goal_setpoint(self) -> float | None:
         """The profile generator's output [tick] a motor backend should track; None = limp."""
@@ -237,21 +270,30 @@ class VirtualServo:
         steps = max(1, min(200, math.ceil(dt / 0.001)))
         h = dt / steps
         x, v = self.setpoint, self.setpoint_velocity
-        for _ in range(steps):
-            d = goal - x
-            if d == 0 and v == 0:
-                break
-            v_stop = math.sqrt(2 * amax * abs(d)) if math.isfinite(amax) else math.inf
-            v_des = math.copysign(min(vmax, v_stop), d)
-            if math.isfinite(amax):
+        if math.isfinite(amax):
+            for _ in range(steps):
+                d = goal - x
+                if d == 0 and v == 0:
+                    break
+                v_stop = math.sqrt(2 * amax * abs(d))
+                v_des = math.copysign(min(vmax, v_stop), d)
                 v += max(-amax * h, min(amax * h, v_des - v))
-            else:
-                v = v_des
-            nx = x + v * h
-            if (goal - nx) * d <= 0:  # reached or passed the goal
-                x, v = goal, 0.0
-            else:
-                x = nx
+                nx = x + v * h
+                if (goal - nx) * d <= 0:  # reached or passed the goal
+                    x, v = goal, 0.0
+                else:
+                    x = nx
+        else:  # unlimited acceleration: full speed toward the goal each step
+            for _ in range(steps):
+                d = goal - x
+                if d == 0 and v == 0:
+                    break
+                v = math.copysign(vmax, d)  # min(vmax, inf): vmax
+                nx = x + v * h
+                if (goal - nx) * d <= 0:  # reached or passed the goal
+                    x, v = goal, 0.0
+                else:
+                    x = nx
         self.setpoint, self.setpoint_velocity = x, v
         if not self.backed:
             self.motion.position, self.motion.velocity = x, v
@@ -260,19 +302,29 @@ class VirtualServo:
 
     def _refresh_present(self) -> None:
         self._dirty = False
-        ticks = self.table.ticks_per_revolution
-        vel_unit = self.table.velocity_unit_rpm * ticks / 60.0  # [tick/s] per register unit
-        self._set(Reg.PRESENT_POSITION, round(self.motion.position))
-        self._set(Reg.PRESENT_VELOCITY, round(self.motion.velocity / vel_unit))
-        self._set(Reg.POSITION_TRAJECTORY, round(self.setpoint))
-        self._set(Reg.VELOCITY_TRAJECTORY, round(self.setpoint_velocity / vel_unit))
-        limit = self.get(Reg.CURRENT_LIMIT)
-        self._set(Reg.PRESENT_CURRENT, max(-limit, min(limit, round(self.motion.current / self.table.current_unit_a))))
+        table, motion, r = self.table, self.motion, self._readers
+        ticks = table.ticks_per_revolution
+        vel_unit = table.velocity_unit_rpm * ticks / 60.0  # [tick/s] per register unit
+        unpack_from, address = r[Reg.CURRENT_LIMIT]
+        limit = unpack_from(self.memory, address)[0]
         goal = self.goal_ticks()
+        unpack_from, address = r[Reg.MOVING_THRESHOLD]
         moving = goal is not None and (
-            abs(goal - self.motion.position) > self.get(Reg.MOVING_THRESHOLD) or self.setpoint_velocity != 0
+            abs(goal - motion.position) > unpack_from(self.memory, address)[0] or self.setpoint_velocity != 0
         )
-        self._set(Reg.MOVING, int(moving))
+        # none of the registers read above is among those written here: all values first,
+        # then the bytes, as _set writes them
+        memory, w = self.memory, self._writers
+        for name, value in (
+            (Reg.PRESENT_POSITION, round(motion.position)),
+            (Reg.PRESENT_VELOCITY, round(motion.velocity / vel_unit)),
+            (Reg.POSITION_TRAJECTORY, round(self.setpoint)),
+            (Reg.VELOCITY_TRAJECTORY, round(self.setpoint_velocity / vel_unit)),
+            (Reg.PRESENT_CURRENT, max(-limit, min(limit, round(motion.current / table.current_unit_a)))),
+            (Reg.MOVING, int(moving)),
+        ):
+            address, end, size, signed = w[name]
+            memory[address:end] = int(value).to_bytes(size, "little", signed=signed)
 
     def _check_temperature(self) -> None:
         """Present Temperature above Temperature Limit: the overheating error (and shutdown)."""
