@@ -68,7 +68,8 @@ def test_bench_prints_json(capsys):
     # goals (10 + 4 + 4 x 5) + read instruction (10 + 4 + 4) + status: 4 packets of 11 + 10,
     # or one of 10 + 4 x (10 + 4)
     assert sync["wire_bytes_per_cycle"]["total"] == (10 + 4 + 4 * 5) + (10 + 4 + 4) + 4 * 21
-    assert fast["wire_bytes_per_cycle"]["total"] == (10 + 4 + 4 * 5) + (10 + 4 + 4) + 10 + 4 * 14
+    # FF FF FD 00, FE, LEN (2), 0x55, then per servo error, id, 10 data bytes, CRC (2)
+    assert fast["wire_bytes_per_cycle"]["total"] == (10 + 4 + 4 * 5) + (10 + 4 + 4) + 8 + 4 * 14
     assert fast["wire_bound_ms"] < sync["wire_bound_ms"]
     assert set(report["targets"]) == {"SYNC_READ", "FAST_SYNC_READ"}
     assert {"hardware", "python", "targets"} <= set(report)

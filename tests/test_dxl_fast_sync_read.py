@@ -48,6 +48,10 @@ def test_one_status_packet_from_broadcast_with_a_block_per_servo(sdk):
         end = 8 + (k + 1) * (POS.size + 4)
         assert raw[end - 2] | raw[end - 1] << 8 == crc16(raw[: end - 2])
     assert len(raw) == end
+    # what the bench's wire bound counts for the status is what the chain sends
+    from controller.bus.wire import cycle_bytes
+    assert cycle_bytes(3, 4, POS.size, "fast")["status_packets"] == len(raw)
+    assert cycle_bytes(20, 4, 10, "fast")["status_packets"] == 288
     got = split_fast_status(raw, ids, POS.size)
     assert {i: (e, POS.decode(d)) for i, (e, d) in got.items()} == {3: (0, 4000), 1: (0, 100), 2: (0, 2048)}
     assert split_fast_status(raw, [1, 2, 3], POS.size) is None  # not in the order asked

@@ -14,8 +14,8 @@ from __future__ import annotations
 import numpy as np
 
 from controller.bus.conversion import Converter
-from dynamixel.packet import FAST_BLOCK_EXTRA
-from dynamixel.protocol import INSTRUCTION_OVERHEAD, STATUS_OVERHEAD
+from dynamixel.packet import fast_status_length
+from dynamixel.protocol import HEADER, INSTRUCTION_OVERHEAD, STATUS_OVERHEAD
 
 SYNC_HEADER = 4  # start address (2) + data length (2) in SYNC_READ / SYNC_WRITE
 
@@ -24,8 +24,10 @@ def cycle_bytes(n: int, write_len: int, read_len: int, read: str = "sync") -> di
     """Bytes on the wire for one cycle of n servos (no stuffing assumed)."""
     sync_write = INSTRUCTION_OVERHEAD + SYNC_HEADER + n * (1 + write_len)
     sync_read = INSTRUCTION_OVERHEAD + SYNC_HEADER + n  # FAST_SYNC_READ's is the same size
+    # a packet is its header, id and the 2-byte LEN field, then LEN bytes; FAST_SYNC_READ's
+    # one packet has no error byte or CRC of its own (the last servo's CRC is the packet's)
     status = (n * (STATUS_OVERHEAD + read_len) if read == "sync"
-              else STATUS_OVERHEAD - 1 + n * (read_len + FAST_BLOCK_EXTRA))
+              else len(HEADER) + 3 + fast_status_length(n, read_len))
     return {"sync_write": sync_write, "sync_read": sync_read, "status_packets": status,
             "total": sync_write + sync_read + status}
 
