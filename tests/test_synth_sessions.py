@@ -200,3 +200,10 @@ def test_the_session_benchmark_streams_the_shipped_model(tmp_path, capsys):
     assert again["summary"] == s
     assert main(["eval", "sessions", "--data", str(path), "--skip", "1"]) == 2
     assert "--skip 1" in capsys.readouterr().err
+    # --model PATH,KEY=VALUE streams with that sampling option, and says so
+    from controller.model_stage import SHIPPED
+    assert main(["eval", "sessions", "--data", str(path), "--threads", "1", "--model", f"{SHIPPED},steps=2",
+                 "--out", str(tmp_path / "two"), "--save", str(tmp_path / "two.h5")]) == 0
+    two = json.loads((tmp_path / "two.json").read_text())
+    assert two["sampling"]["steps"] == 2 and res["sampling"]["steps"] != 2
+    assert not np.array_equal(next(iter_sessions(tmp_path / "two.h5")).reactor, streamed.reactor)

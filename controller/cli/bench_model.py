@@ -167,7 +167,6 @@ def run(args: argparse.Namespace) -> int:
     import torch
 
     from marrs.model import MARRS, checkpoint, model_config
-    from marrs.model.config import sampling_overrides, validate
 
     torch.set_num_threads(args.threads)
     device = torch.device(args.device)
@@ -175,11 +174,7 @@ def run(args: argparse.Namespace) -> int:
     peak_cpu = matmul_gflops(device, clock=time.thread_time) if device.type == "cpu" else peak
     models = []
     if args.model:
-        path, *items = args.model.split(",")
-        m = checkpoint.load(path, device=device)[0]
-        m.cfg = m.cfg.replace(sampling=sampling_overrides(items))
-        validate(m.cfg)
-        models.append(m)
+        models.append(checkpoint.load_spec(args.model, device=device)[0])
     else:
         for name in args.sizes.split(","):
             torch.manual_seed(0)

@@ -28,7 +28,9 @@ def register(st) -> None:
                                    "re-anchorings (docs/results.md). Writes OUT.json.")
     se.add_argument("--data", default=DEFAULT_SESSIONS,
                     help=f"sessions file (default: {DEFAULT_SESSIONS}; `reactor dataset synth --sessions N`)")
-    se.add_argument("--model", default=None, help="causal MARRS checkpoint folder (default: marrs/weights/nano)")
+    se.add_argument("--model", default=None, metavar="PATH[,KEY=VALUE...]",
+                    help="causal MARRS checkpoint folder (default: marrs/weights/nano); KEY=VALUE overrides "
+                         "a sampling option of its config, e.g. marrs/weights/nano,steps=5,temperature=0.7")
     se.add_argument("--limit", type=int, default=None, help="only LIMIT sessions (after --skip)")
     se.add_argument("--skip", type=int, default=0, help="leave out the first SKIP sessions (to stream in parts)")
     se.add_argument("--judge", nargs="+", default=None, metavar="STREAMED",
@@ -64,11 +66,12 @@ def run_sessions(args: argparse.Namespace) -> int:
         save = args.judge[0]
     else:
         path = args.model or str(SHIPPED)
-        model, _ = checkpoint.load(path)
+        model, _ = checkpoint.load_spec(path)
         if not model.cfg.generator.causal:
             raise EvalError(f"--model {path}: an offline model cannot stream; give a causal one")
         res = sessions.run(model, args.data, args.limit, args.seed, save=save, skip=args.skip)
         res["model"] = path
+        res["sampling"] = dict(model.cfg.sampling.__dict__)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(res, indent=1) + "\n")
     print(json.dumps(res["summary"], indent=1))

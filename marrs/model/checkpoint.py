@@ -16,7 +16,7 @@ from typing import Any
 import torch
 from safetensors.torch import load_file, save_file
 
-from marrs.model.config import ModelConfig
+from marrs.model.config import ModelConfig, sampling_overrides, validate
 from marrs.model.errors import CheckpointError, ConfigError
 from marrs.model.model import MARRS
 
@@ -99,6 +99,18 @@ def load(path: str | Path, expect: ModelConfig | None = None, device: str | torc
         raise CheckpointError(f"{p / WEIGHTS}: unreadable weights ({e})") from None
     load_weights(model, sd, str(p / WEIGHTS))
     return model.to(device).eval(), meta
+
+
+def load_spec(spec: str, device: str | torch.device = "cpu") -> tuple[MARRS, dict[str, Any]]:
+    """`PATH[,KEY=VALUE...]`: the checkpoint at PATH with sampling options of its config
+    overridden (steps, temperature, method, iterations, blend), as every sampler of the
+    model reads them from model.cfg."""
+    path, *items = spec.split(",")
+    model, meta = load(path, device=device)
+    if items:
+        model.cfg = model.cfg.replace(sampling=sampling_overrides(items))
+        validate(model.cfg)
+    return model, meta
 
 
 def load_weights(model: torch.nn.Module, sd: dict[str, torch.Tensor], where: str) -> None:
