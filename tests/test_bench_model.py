@@ -36,13 +36,18 @@ def test_bench_model_times_a_checkpoint_with_sampling_overrides(tmp_path, capsys
     from marrs.model import checkpoint
 
     checkpoint.save(tmp_path / "m", random_model(), {})
-    flops = {}
-    for steps in (10, 2):
-        assert main(["bench", "model", "--model", f"{tmp_path / 'm'},steps={steps}", "--threads", "1",
-                     "--tokens", "4", "--runs", "1", "--repeats", "1", "--batches", "1", "--frames", "8"]) == 0
-        r = json.loads(capsys.readouterr().out)["results"][0]
-        assert r["sampling"]["steps"] == steps
-        flops[steps] = r["flops_per_token"]
-    assert flops[2] < flops[10]
+    specs = [f"{tmp_path / 'm'},steps=10", f"{tmp_path / 'm'},steps=2"]
+    assert main(["bench", "model", "--model", specs[0], "--model", specs[1], "--threads", "1",
+                 "--tokens", "4", "--runs", "1", "--repeats", "1", "--batches", "1", "--frames", "8"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    ten, two = out["results"]
+    assert (ten["sampling"]["steps"], two["sampling"]["steps"]) == (10, 2)
+    assert two["flops_per_token"] < ten["flops_per_token"]
+    # the interleaved streams: each model's tokens timed beside the other's, ratios to the first
+    rows = out["paired"]["rows"]
+    assert [r["model"] for r in rows] == specs and all(r["tokens"] == 4 for r in rows)
+    assert rows[0]["ratio_to_first"]["token_cpu_ms_p50"] == 1.0
+    assert rows[1]["ratio_to_first"]["token_cpu_ms_p50"] == round(
+        rows[1]["token_cpu_ms"]["p50"] / rows[0]["token_cpu_ms"]["p50"], 3)
     assert main(["bench", "model", "--model", f"{tmp_path / 'm'},speed=2"]) == 2
     assert "'speed=2' is not KEY=VALUE with KEY one of: method, steps" in capsys.readouterr().err

@@ -12,6 +12,8 @@ built before timing) unless --eager; `captured` says whether the step was built,
 `graph_ops_per_token` counts the aten ops it runs per token (the FLOPs and the eager
 calls are counted on an eager stream: the arithmetic is the same).
 Weights are random unless --model points at a checkpoint (speed does not depend on them).
+With several --model, their streams also run interleaved token by token in one process
+(`paired`): figures side by side under the same load, and their ratios to the first.
 """
 
 from __future__ import annotations
@@ -25,10 +27,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("model", help="MARRS streaming latency, offline throughput, FLOPs",
                        description=__doc__.split("\n\n")[1])
     p.add_argument("--sizes", default="nano", help="comma-separated sizes (default: nano)")
-    p.add_argument("--model", default=None, metavar="PATH[,KEY=VALUE...]",
+    p.add_argument("--model", action="append", default=[], metavar="PATH[,KEY=VALUE...]",
                    help="checkpoint folder to time instead of --sizes; KEY=VALUE overrides a sampling "
                         "option of its config (steps, temperature, method, iterations, blend), "
-                        "e.g. marrs/weights/nano,steps=3")
+                        "e.g. marrs/weights/nano,steps=3. Repeatable: with two or more, their streams "
+                        "also run interleaved token by token in one process (`paired`: each token's "
+                        "CPU time beside the others' under the same load, ratios to the first)")
     p.add_argument("--threads", type=int, default=2, help="torch threads (default: 2)")
     p.add_argument("--tokens", type=int, default=240, help="streamed tokens to time per run (default: 240)")
     p.add_argument("--runs", type=int, default=3,
@@ -163,6 +167,40 @@ def bench_one(model, args, peak: float, peak_cpu: float) -> dict:
     }
 
 
+def paired(models, specs: list[str], args) -> dict:
+    """The models' streams interleaved: every actor frame goes to each stream in turn, so
+    each token's CPU and wall time are measured beside the others' under the same load;
+    per model p50 / p99 and the ratio of each p50 / p99 to the first model's."""
+    import numpy as np
+
+    from marrs.model.streaming import StreamingReactor
+
+    rng = np.random.default_rng(1)
+    r = models[0].r
+    actor = (rng.normal(size=(args.tokens * args.runs * r + 8 * r, 56, 3)) * 0.05).astype(np.float32)
+    actor[:, 55] = [0.0, 0.9, 0.0]
+    streams = [StreamingReactor(m, seed=0, reanchor_distance=None, capture=not args.eager) for m in models]
+    cpu: list[list[float]] = [[] for _ in models]
+    wall: list[list[float]] = [[] for _ in models]
+    for k, f in enumerate(actor):
+        for i, s in enumerate(streams):
+            t0, c0 = time.perf_counter(), time.thread_time()
+            out = s.push(f)
+            dc, dt = time.thread_time() - c0, time.perf_counter() - t0
+            if len(out) and k >= 8 * r:  # after the warm-up tokens
+                cpu[i].append(dc)
+                wall[i].append(dt)
+    rows = []
+    for i, spec in enumerate(specs):
+        row = {"model": spec, "tokens": len(cpu[i]),
+               "token_cpu_ms": {"p50": _pct(cpu[i], 50), "p99": _pct(cpu[i], 99)},
+               "token_ms": {"p50": _pct(wall[i], 50), "p99": _pct(wall[i], 99)}}
+        row["ratio_to_first"] = {f"{kind}_{q}": round(row[kind][q] / rows[0][kind][q], 3) if rows else 1.0
+                                 for kind in ("token_cpu_ms", "token_ms") for q in ("p50", "p99")}
+        rows.append(row)
+    return {"interleaved": "token by token, one process", "rows": rows}
+
+
 def run(args: argparse.Namespace) -> int:
     import torch
 
@@ -174,7 +212,7 @@ def run(args: argparse.Namespace) -> int:
     peak_cpu = matmul_gflops(device, clock=time.thread_time) if device.type == "cpu" else peak
     models = []
     if args.model:
-        models.append(checkpoint.load_spec(args.model, device=device)[0])
+        models = [checkpoint.load_spec(spec, device=device)[0] for spec in args.model]
     else:
         for name in args.sizes.split(","):
             torch.manual_seed(0)
@@ -183,9 +221,12 @@ def run(args: argparse.Namespace) -> int:
     with torch.inference_mode():
         for m in models:
             results.append(bench_one(m, args, peak, peak_cpu))
+        pair = paired(models, args.model, args) if len(args.model) > 1 else None
     from marrs.hardware import describe
 
-    print(json.dumps({"hardware": describe(), "threads": torch.get_num_threads(), "device": str(device),
-                      "matmul_gflops": round(peak, 2), "matmul_gflops_cpu": round(peak_cpu, 2),
-                      "results": results}, indent=2))
+    out = {"hardware": describe(), "threads": torch.get_num_threads(), "device": str(device),
+           "matmul_gflops": round(peak, 2), "matmul_gflops_cpu": round(peak_cpu, 2), "results": results}
+    if pair is not None:
+        out["paired"] = pair
+    print(json.dumps(out, indent=2))
     return 0
