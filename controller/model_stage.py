@@ -45,16 +45,18 @@ def given_model(model, trained: bool, threads: int = 1):
 
 
 def load_model(path: str | Path | None = None, size: str = "nano", seed: int = 0, threads: int = 1):
-    """(MARRS model, ModelInfo). `path` None: the shipped weights, else a random `size` model."""
+    """(MARRS model, ModelInfo). `path` None: the shipped weights, else a random `size` model.
+    `path` may end in sampling overrides, PATH,KEY=VALUE... (checkpoint.load_spec)."""
     import torch
 
     from marrs.model import MARRS, checkpoint, count_parameters, model_config
 
     torch.set_num_threads(threads)  # small per-token ops: more threads only contend
-    p = Path(path) if path is not None else SHIPPED
+    spec = str(path) if path is not None else str(SHIPPED)
+    p = Path(spec.split(",")[0])
     if (p / checkpoint.CONFIG).exists() or p.with_name(p.name + ".old").exists():
-        model, _ = checkpoint.load(p)
-        info = ModelInfo(str(p), True, model.r, count_parameters(model), lag_frames(model))
+        model, _ = checkpoint.load_spec(spec)
+        info = ModelInfo(spec, True, model.r, count_parameters(model), lag_frames(model))
     elif path is not None and str(path) != str(SHIPPED):
         raise ControllerError(f"{p}: no checkpoint there (needs {checkpoint.CONFIG} and "
                               f"{checkpoint.WEIGHTS}); omit --model for the shipped weights")

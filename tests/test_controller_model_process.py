@@ -236,3 +236,16 @@ def test_the_commands_default_to_the_worker_and_can_keep_the_model_inline(comman
     with pytest.raises(SystemExit):
         p.parse_args(command + ["--help"])
     assert "--no-model-process" in capsys.readouterr().out
+
+
+def test_load_model_takes_sampling_overrides_after_the_path():
+    """`--model PATH,steps=5` (reactor run, demo, bench loop): the checkpoint with that
+    sampling option; a bad option fails at load naming it."""
+    from controller.model_stage import SHIPPED, load_model
+    from marrs.model.errors import ConfigError
+
+    model, info = load_model(f"{SHIPPED},steps=5,temperature=0.9")
+    assert info.trained and info.path.endswith("nano,steps=5,temperature=0.9")
+    assert (model.cfg.sampling.steps, model.cfg.sampling.temperature) == (5, 0.9)
+    with pytest.raises(ConfigError, match="'speed=3' is not KEY=VALUE"):
+        load_model(f"{SHIPPED},speed=3")

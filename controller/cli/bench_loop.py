@@ -25,7 +25,8 @@ def register(sub) -> None:
     p.add_argument("--minutes", type=float, default=5.0, help="stream length [min] (default: 5)")
     p.add_argument("--robot", default="op3", help=f"{ROBOT_HELP} (default: op3)")
     p.add_argument("--sink", default="sim", help="sink(s) as for reactor run (default: sim)")
-    p.add_argument("--model", help="checkpoint folder (default: the shipped weights)")
+    p.add_argument("--model", metavar="PATH[,KEY=VALUE...]",
+                   help="checkpoint folder (default: the shipped weights); KEY=VALUE overrides a sampling option")
     loop_options.add(p, rt_priority=50)
     p.add_argument("--out", help="also write the JSON here")
     loop_options.add_view(p, linger=False)

@@ -39,7 +39,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--clip", default=str(DEMO_CLIP), help="actor clip (default: the bundled one)")
     p.add_argument("--keys", nargs="*", default=None, help="HDF5 keys to play in order (default: wave, "
                    "handshake, punch from the bundled clip; all four with --clip given)")
-    p.add_argument("--model", default=None, help="checkpoint folder (default: the shipped marrs/weights/nano)")
+    p.add_argument("--model", default=None, metavar="PATH[,KEY=VALUE...]",
+                   help="checkpoint folder (default: the shipped marrs/weights/nano); KEY=VALUE overrides a "
+                        "sampling option of its config, e.g. marrs/weights/nano,temperature=1.0")
     p.add_argument("--realtime", action="store_true", help="pace the replay on the wall clock")
     p.add_argument("--seed", type=int, default=0, help="sampling seed (default: 0)")
     loop_options.add(p, rt_priority=0)

@@ -55,7 +55,9 @@ def register(subparsers) -> None:
     p.add_argument("--bus-hz", type=float, default=125.0, help="servo bus cycle rate [Hz] (default: 125)")
     p.add_argument("--takeover", action="store_true",
                    help="configure servos even if their torque is already on (a live robot)")
-    p.add_argument("--model", help="checkpoint folder (default: the shipped marrs/weights/nano)")
+    p.add_argument("--model", metavar="PATH[,KEY=VALUE...]",
+                   help="checkpoint folder (default: the shipped marrs/weights/nano); KEY=VALUE overrides a "
+                        "sampling option of its config, e.g. marrs/weights/nano,steps=5 (fewer diffusion steps)")
     p.add_argument("--seed", type=int, default=0, help="sampling seed (default: 0)")
     loop_options.add(p, rt_priority=50)
     p.add_argument("--key", action="append", dest="keys",
