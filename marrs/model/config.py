@@ -232,7 +232,7 @@ def _size(name: str, vae: dict, gen: dict, **top: Any) -> ModelConfig:
 def nano() -> ModelConfig:
     return _size("nano", dict(width=64, depth=2, latent=32),
                  dict(width=128, layers=3, heads=4, head_width=192, head_depth=3),
-                 sampling=SamplingConfig(method="ddim", steps=10, iterations=4))
+                 sampling=SamplingConfig(method="ddim", steps=10, temperature=0.3, iterations=4))
 
 
 def tiny() -> ModelConfig:
