@@ -68,7 +68,9 @@ def test_through_the_real_sdk_and_the_virtual_servo_chain(model, clip):
     rep, rig = run_session(options(clip, sinks=("virtual",), max_seconds=10), given=(model, False))
     s = rep["sinks"][0]
     assert rep["stopped_by"] == "end of stream" and s["fault"] is None
-    assert s["cycles"] > 100 and s["driver"]["cycles"] == s["cycles"]  # 125 Hz for ~2 s
+    # the bus cycles (125 Hz) faster than commands come (30 Hz): every command reaches the wire
+    # (a count of cycles in seconds would test the machine's load: 100 of the ~250 at load 1-2)
+    assert s["cycles"] >= rep["commands"] >= 55 and s["driver"]["cycles"] == s["cycles"]
     assert s["tracking_rms_rad"] < 0.2
     from dynamixel.control_table import Reg
 
