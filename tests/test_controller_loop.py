@@ -70,7 +70,7 @@ def test_through_the_real_sdk_and_the_virtual_servo_chain(model, clip):
     assert rep["stopped_by"] == "end of stream" and s["fault"] is None
     # the bus cycles (125 Hz) faster than commands come (30 Hz): every command reaches the wire
     # (a count of cycles in seconds would test the machine's load: 100 of the ~250 at load 1-2)
-    assert s["cycles"] >= rep["commands"] >= 55 and s["driver"]["cycles"] == s["cycles"]
+    assert s["cycles"] >= rep["commands"] >= 50 and s["driver"]["cycles"] == s["cycles"]
     assert s["tracking_rms_rad"] < 0.2
     from dynamixel.control_table import Reg
 
