@@ -31,3 +31,27 @@ def test_rows_over_seeds_get_a_seed_interval_and_keep_the_sampling_one(tmp_path)
     assert "| marrs | 3 | 12.00 ± 4.968 (seeds) ± 0.500 (sampling)" in md
     with pytest.raises(EvalError, match="no rows"):
         over_seeds({"rows": {}})
+
+
+def test_each_ablation_is_compared_with_the_full_model_over_seeds(tmp_path, capsys):
+    res = {"rows": {"Real": run_row(1.3, 0.94),
+                    **{f"marrs/s{i}": run_row(f, 0.80 + 0.01 * i) for i, f in enumerate((10.0, 11.0, 12.0))},
+                    **{f"whole/s{i}": run_row(f, 0.70 + 0.01 * i) for i, f in enumerate((20.0, 21.0, 22.5))},
+                    **{f"l2/s{i}": run_row(f, 0.80 + 0.01 * i) for i, f in enumerate((5.0, 9.0, 19.0))},
+                    **{f"offline/s{i}": run_row(f, 0.9 + 0.01 * i) for i, f in enumerate((5.0, 5.5, 6.0))},
+                    "concat/s0": run_row(30.0, 0.5)}}
+    (tmp_path / "t.json").write_text(json.dumps(res))
+    assert main([str(tmp_path / "t.json"), "--out", str(tmp_path / "seeds")]) == 0
+    rows = json.loads((tmp_path / "seeds.json").read_text())["claims"]["rows"]
+    assert set(rows) == {"whole", "l2", "offline", "concat"}  # not Real, not the reference
+    whole = rows["whole"]
+    assert whole["fid"]["diff"] == pytest.approx(21.1667 - 11.0, abs=1e-3) and whole["fid"]["p"] < 0.01
+    assert whole["fid"]["verdict"] == "confirmed" and whole["success"]["verdict"] == "confirmed"
+    assert rows["l2"]["fid"]["verdict"] == "not separable"  # a mean 0.0 off, a wide spread
+    assert rows["offline"]["fid"]["verdict"] == "refuted" and rows["offline"]["success"]["verdict"] == "refuted"
+    assert rows["concat"]["fid"]["p"] is None and rows["concat"]["fid"]["verdict"] == "not separable"  # one seed
+    md = (tmp_path / "seeds.md").read_text()
+    assert "| whole | 3, 3 | +10.167 |" in md and "| concat | 1, 3 |" in md
+    assert main([str(tmp_path / "t.json"), "--out", str(tmp_path / "x"), "--reference", "nope"]) == 2
+    assert "reference row 'nope' is not a seeded row; seeded rows: marrs, whole, l2, offline, concat" in \
+        capsys.readouterr().err

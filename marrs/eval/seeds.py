@@ -4,8 +4,11 @@ A results JSON (`reactor eval` / `reactor eval merge`) whose rows are named ROW/
 (scripts/ablations.sh) becomes one row per ROW: per metric and split, the mean over seeds
 of each run's mean, the 95 % Student-t interval over the seeds (training variance), and
 the mean of the runs' sampling intervals (ci95 over repeats). Rows without a seed suffix
-(Real, the shipped model) are kept as they are, with no seed interval. Writes OUT.json and
-OUT.md.
+(Real, the shipped model) are kept as they are, with no seed interval. With `--reference
+ROW` (default marrs, where the table has it) every other seeded row is compared with it on test FID and success:
+the difference of the means and Welch's t-test over the seeds (each run one sample), a
+claim "confirmed" where the ablation is worse at p < 0.05, "refuted" where it is better,
+"not separable" otherwise or with fewer than two seeds a side. Writes OUT.json and OUT.md.
 """
 
 from __future__ import annotations
@@ -13,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import re
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -58,6 +62,55 @@ def over_seeds(results: dict[str, Any]) -> dict[str, Any]:
     return {"source": results.get("merged_from"), "protocol": results.get("protocol"), "rows": out}
 
 
+LOWER_BETTER = {"fid": True, "success": False}
+
+
+def compare(table: dict[str, Any], reference: str, split: str = "test", alpha: float = 0.05) -> dict:
+    """Each seeded row against `reference` (see the module doc): per metric the difference
+    (row - reference), Welch's p over the seeds and the verdict for the paper's claim that
+    the reference's component helps."""
+    ref = table["rows"].get(reference)
+    if ref is None or not ref["seeds"]:
+        raise EvalError(f"reference row {reference!r} is not a seeded row; seeded rows: "
+                        f"{', '.join(n for n, r in table['rows'].items() if r['seeds']) or 'none'}")
+    out = {}
+    for name, row in table["rows"].items():
+        if name == reference or not row["seeds"]:
+            continue
+        cells = {}
+        for metric, lower in LOWER_BETTER.items():
+            a = row["splits"].get(split, {}).get(metric)
+            b = ref["splits"].get(split, {}).get(metric)
+            if a is None or b is None:
+                continue
+            diff = a["mean"] - b["mean"]
+            p = None
+            if len(a["per_seed"]) >= 2 and len(b["per_seed"]) >= 2:
+                p = float(scistats.ttest_ind(a["per_seed"], b["per_seed"], equal_var=False).pvalue)
+            worse = diff > 0 if lower else diff < 0
+            verdict = ("not separable" if p is None or not p < alpha
+                       else "confirmed" if worse else "refuted")
+            cells[metric] = {"diff": float(diff), "p": p, "verdict": verdict,
+                             "seeds": [len(a["per_seed"]), len(b["per_seed"])]}
+        out[name] = cells
+    return {"reference": reference, "split": split, "alpha": alpha, "rows": out}
+
+
+def claims_markdown(claims: dict[str, Any]) -> str:
+    head = (f"Against {claims['reference']} ({claims['split']}-conditioned; Welch's t over seeds, "
+            f"a claim confirmed where the ablation is worse at p < {claims['alpha']}):\n\n"
+            "| row | seeds (row, reference) | FID diff | p | FID verdict | success diff | p | success verdict |\n"
+            "|---|---|---|---|---|---|---|---|\n")
+    lines = []
+    for name, cells in claims["rows"].items():
+        f, s = cells.get("fid", {}), cells.get("success", {})
+        fmt = lambda c, k: "" if not c or c.get(k) is None else f"{c[k]:+.3f}" if k == "diff" else f"{c[k]:.3f}"  # noqa: E731
+        seeds = (f or s).get("seeds", ["", ""])
+        lines.append(f"| {name} | {seeds[0]}, {seeds[1]} | {fmt(f, 'diff')} | {fmt(f, 'p')} | {f.get('verdict', '')} "
+                     f"| {fmt(s, 'diff')} | {fmt(s, 'p')} | {s.get('verdict', '')} |")
+    return head + "\n".join(lines) + "\n"
+
+
 def markdown(table: dict[str, Any], split: str = "test") -> str:
     cols = ("fid", "accuracy", "multimodality", "ape_root", "ave_hands", "success")
     head = "| row | seeds | " + " | ".join(cols) + " |\n|---|---|" + "---|" * len(cols) + "\n"
@@ -84,12 +137,26 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m marrs.eval.seeds", description=__doc__.split("\n\n")[1])
     p.add_argument("json", help="a results JSON with rows named ROW/sSEED")
     p.add_argument("--out", default="runs/ablation/seeds", help="output stem (default: runs/ablation/seeds)")
+    p.add_argument("--reference", default=None,
+                   help="the seeded row every other one is compared with (default: marrs where "
+                        "the table has it seeded; '' for no comparison)")
     a = p.parse_args(argv)
-    table = over_seeds(json.loads(Path(a.json).read_text()))
+    try:
+        table = over_seeds(json.loads(Path(a.json).read_text()))
+        md = markdown(table)
+        ref = a.reference
+        if ref is None:
+            ref = "marrs" if table["rows"].get("marrs", {}).get("seeds") else ""
+        if ref:
+            table["claims"] = compare(table, ref)
+            md += "\n" + claims_markdown(table["claims"])
+    except EvalError as e:
+        print(f"{a.json}: {e}", file=sys.stderr)
+        return 2
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.with_suffix(".json").write_text(json.dumps(table, indent=1) + "\n")
-    out.with_suffix(".md").write_text(markdown(table))
+    out.with_suffix(".md").write_text(md)
     print(f"wrote {out.with_suffix('.json')} and {out.with_suffix('.md')}")
     return 0
 
