@@ -13,6 +13,11 @@ its extra tasks and one extra limit:
   CoM's ground projection inside the support polygon (the convex hull of the planted
   soles) shrunk by `margin`; where it is outside (the first frame), each QP moves it back
   by `com_gain` of the distance.
+- Its motion (`follow`): the CoM limit also bounds the zero-moment point of the
+  cart-table model (the CoM's acceleration the feet can take) and the capture point (its
+  velocity towards an edge, so it can still stop there), and in double support keeps
+  both within `share` of the line between the soles' centres, so neither foot goes
+  unloaded; see `ComPolygonLimit`. What cannot be met is relaxed in steps (IKSolver).
 - `follow`: a foot lifts only when the person's does (its targets rise `lift` above the
   other foot's, with hysteresis), and only once the CoM is inside the *other* foot's
   shrunk sole: until then a CoM task draws the CoM over the stance foot and the foot
@@ -51,6 +56,18 @@ class BalanceConfig:
     # docs/retarget.md), and inside one sole (single support: a foot lifting)
     margin: float = 1.0
     single_margin: float = 0.4
+    # The zero-moment point's margin and the capture point's, the same fractions
+    # (ComPolygonLimit: the CoM's acceleration and velocity towards an edge bounded by
+    # what the feet can take and what can still be stopped)
+    zmp_margin: float = 0.5
+    dcm_margin: float = 1.0
+    dynamic: bool = True  # the ZMP and capture-point limits (False: the CoM's position only)
+    # In double support the CoM (ZMP, capture point) stays this fraction of the way in from
+    # each sole's centre along the line between them: both feet keep a load
+    share: float = 0.35
+    zmp_share: float = 0.3
+    dcm_share: float = 0.35
+    share_rate: float = 0.3  # how fast they tighten where they begin [fraction per second]
     com_gain: float = 0.5  # fraction of a CoM violation corrected per QP
     foot_cost: float = 1000.0  # planted-foot frame task, position [per m^2]
     foot_rot_cost: float = 300.0  # and orientation [per rad^2]
@@ -223,16 +240,56 @@ def margin(point: np.ndarray, poly: np.ndarray) -> float:
 
 
 class ComPolygonLimit(mink.Limit):
-    """The CoM's ground projection inside a convex polygon: N (c + Jc dq)_xy <= b."""
+    """The CoM's ground projection inside a convex polygon, N (c + Jc dq)_xy <= b, and,
+    once two frames of history are known (`push`), its motion too: the zero-moment point
+    of the cart-table model, p = c - (z / g) c'', inside the polygon shrunk by its own
+    margin (`b_zmp`: the feet can take the moment that accelerates the CoM), and the
+    divergent component of motion (capture point) xi = c + c' / omega, omega = sqrt(g /
+    z), inside `b_dcm` (the CoM can still be stopped over the feet). Accelerations and
+    velocities are finite differences over the motion frames (`frame_dt`), so each
+    is a linear inequality in dq, like the position limit."""
 
     def __init__(self, model: mujoco.MjModel, body: int, gain: float):
         self.model, self.body, self.gain = model, body, gain
         self.N: np.ndarray | None = None
         self.b: np.ndarray | None = None
+        self.b_zmp: np.ndarray | None = None
+        self.b_dcm: np.ndarray | None = None
+        self.dynamic = True  # the ZMP and capture-point rows (off: this QP goes without)
+        self.extra = 0  # the last rows of N, b... are the double-support share's
+        self.use_extra = True  # (off: this QP goes without them)
+        self.slack = 0.0  # [m] the ZMP's and capture point's polygons grown by this, this QP
+        self.frame_dt = 1 / 30
+        self.history: list[np.ndarray] = []  # the CoM (xy) of the last two frames, newest last
         self._jac = np.zeros((3, model.nv))
 
-    def set_polygon(self, n: np.ndarray | None, b: np.ndarray | None) -> None:
-        self.N, self.b = n, b
+    def set_polygon(self, n: np.ndarray | None, b: np.ndarray | None,
+                    b_zmp: np.ndarray | None = None, b_dcm: np.ndarray | None = None,
+                    extra: int = 0) -> None:
+        self.N, self.b, self.b_zmp, self.b_dcm, self.extra = n, b, b_zmp, b_dcm, extra
+
+    def push(self, com_xy: np.ndarray) -> None:
+        """The CoM of the frame just solved."""
+        self.history = [*self.history[-1:], np.array(com_xy[:2], dtype=float)]
+
+    def relaxations(self, slacks: tuple[float, ...]):
+        """The limit loosened step by step, for a QP that cannot meet it (IKSolver): yields
+        "share" (without the double-support share's rows), "slack" (the ZMP's and capture
+        point's polygons grown by each of `slacks` [m]), "position" (the position rows
+        alone), each after the one before; put back as it was when closed."""
+        saved = (self.use_extra, self.slack, self.dynamic)
+        try:
+            if self.extra:
+                self.use_extra = False
+                yield "share"
+            if self.dynamic and self.b_zmp is not None and len(self.history) == 2:
+                for s in slacks:
+                    self.slack = s
+                    yield "slack"
+                self.slack, self.dynamic = 0.0, False
+                yield "position"
+        finally:
+            self.use_extra, self.slack, self.dynamic = saved
 
     def compute_qp_inequalities(self, configuration, dt):
         if self.N is None:
@@ -240,8 +297,29 @@ class ComPolygonLimit(mink.Limit):
         data = configuration.data
         mujoco.mj_jacSubtreeCom(self.model, data, self._jac, self.body)
         c = data.subtree_com[self.body, :2]
-        return mink.Constraint(G=self.N @ self._jac[:2],
-                               h=self.gain * (self.b - self.N @ c))
+        rows = slice(0, len(self.b) - (0 if self.use_extra else self.extra))
+        N, b = self.N[rows], self.b[rows]
+        NJ = N @ self._jac[:2]
+        if not (self.dynamic and len(self.history) == 2 and self.b_zmp is not None):
+            return mink.Constraint(G=NJ, h=self.gain * (b - N @ c))
+        b_zmp, b_dcm = self.b_zmp[rows] + self.slack, self.b_dcm[rows] + self.slack
+        # The capture point inside its polygon keeps the CoM over the feet (the CoM
+        # converges on it), so the position rows give way to the ZMP's and the capture
+        # point's: a position limit met by a sudden stop would throw the ZMP off the feet.
+        c1, c2 = self.history[1], self.history[0]
+        z = max(float(data.subtree_com[self.body, 2]), 1e-3)
+        g = -float(self.model.opt.gravity[2])
+        wdt = np.sqrt(g / z) * self.frame_dt
+        k = 1 / wdt ** 2  # p = c_new - k (c_new - 2 c1 + c2)
+        a = 1 / wdt  # xi = (1 + a) c_new - a c1
+        xi = N @ (c1 + a * (c1 - c2))  # the capture point now
+        # Outside its polygon (a new stance, the first frames) it is brought back as fast
+        # as a ZMP on the edge of its own polygon can, at half of that; never further out
+        bound = np.maximum(b_dcm, np.minimum(xi, xi + 0.5 * wdt * (xi - b_zmp)))
+        G = np.vstack([(1 - k) * NJ, (1 + a) * NJ])
+        h = np.concatenate([b_zmp - N @ ((1 - k) * c + k * (2 * c1 - c2)),
+                            bound - N @ ((1 + a) * c - a * c1)])
+        return mink.Constraint(G=G, h=h)
 
 
 class Balancer:
@@ -260,6 +338,11 @@ class Balancer:
         self.root_body = m.body(robot.body_map.root).id
         self.margin = c.margin * min(f.half_width for f in self.feet)
         self.single_margin = c.single_margin * min(f.half_width for f in self.feet)
+        # follow only: with the legs held (stand) the upper body alone cannot brake the
+        # CoM where a joint's range ends, and the limit set it rocking (docs/retarget.md)
+        self.dynamic = c.dynamic and legs == "follow"
+        self.zmp_margin = c.zmp_margin * min(f.half_width for f in self.feet)
+        self.dcm_margin = c.dcm_margin * min(f.half_width for f in self.feet)
         self.leg_joints = leg_joints(robot, self.feet)
         self.leg_qpos = np.array([robot.qpos_index[robot.joint_index(j)]
                                   for j in self.leg_joints], dtype=int)
@@ -310,6 +393,8 @@ class Balancer:
         self._hulls: dict = {}
         self._planes: dict = {}
         self.com_margin: float | None = None  # the last solution's CoM margin [m]
+        self.com_limit.history = []
+        self._share: float | None = None  # the double-support share in force now
 
     # --- geometry -------------------------------------------------------------------
     def foot_pose(self, i: int, xy: np.ndarray, yaw: float) -> tuple[np.ndarray, np.ndarray]:
@@ -335,8 +420,9 @@ class Balancer:
                 [self.sole_world(i, *self.plant[i]) for i in idx]))
         return poly
 
-    def _shrunk(self, poly: np.ndarray, single: bool) -> tuple[np.ndarray, np.ndarray]:
-        """`poly` shrunk by the margin (`single`: one foot's sole), as half-planes."""
+    def _shrunk(self, poly: np.ndarray, single: bool) -> tuple[np.ndarray, ...]:
+        """`poly` shrunk by the margin (`single`: one foot's sole), as half-planes N x <= b;
+        and b for the ZMP's and the capture point's margins."""
         key = (poly.tobytes(), single)
         if key not in self._planes:
             if len(self._planes) > 64:
@@ -344,11 +430,15 @@ class Balancer:
             self._planes[key] = self._shrink(poly, single)
         return self._planes[key]
 
-    def _shrink(self, poly: np.ndarray, single: bool) -> tuple[np.ndarray, np.ndarray]:
+    def _shrink(self, poly: np.ndarray, single: bool) -> tuple[np.ndarray, ...]:
         n, b = halfplanes(poly)
         centre = poly.mean(axis=0)
-        room = float(np.min(b - n @ centre))
-        return n, b - min(self.single_margin if single else self.margin, 0.8 * room)
+        room = 0.8 * float(np.min(b - n @ centre))
+        com = self.single_margin if single else self.margin
+        zmp, dcm = (self.zmp_margin, self.dcm_margin) if not single else (
+            self.zmp_margin * self.single_margin / self.margin,
+            self.dcm_margin * self.single_margin / self.margin)
+        return n, b - min(com, room), b - min(zmp, room), b - min(dcm, room)
 
     # --- per frame ------------------------------------------------------------------
     def _human_foot(self, i: int, pos: np.ndarray, rot: np.ndarray | None,
@@ -375,6 +465,7 @@ class Balancer:
         c, h = self.config, self.robot.height
         if first:
             self.reset()
+        self.com_limit.frame_dt = dt
         if self.legs == "stand":
             return self._stand(pos, rot, first)
         human = [self._human_foot(i, pos, rot, cfg) for i in range(len(self.feet))]
@@ -394,7 +485,7 @@ class Balancer:
             others = [j for j in range(len(self.feet)) if j != i]
             if self.plant[i] is not None and self.lifted[i] and not first:
                 if all(self.plant[j] is not None for j in others):
-                    n, b = self._shrunk(self.support(others), len(others) == 1)
+                    n, b = self._shrunk(self.support(others), len(others) == 1)[:2]
                     if np.all(n @ com <= b):
                         self.plant[i] = None
                         self.lifts += 1
@@ -529,11 +620,54 @@ class Balancer:
         support = self.support()
         if len(support) >= 3:
             planted = sum(p is not None for p in self.plant)
-            self.com_limit.set_polygon(*self._shrunk(support, planted == 1))
+            n, b, b_zmp, b_dcm = self._shrunk(support, planted == 1)
+            both = [i for i, p in enumerate(self.plant) if p is not None]
+            rows = len(b)
+            if self.dynamic and len(both) == 2 and self.shift is None:
+                n, b, b_zmp, b_dcm = self._shared(both, n, b, b_zmp, b_dcm)
+            else:
+                self._share = None
+            if not self.dynamic:
+                b_zmp = b_dcm = None
+            self.com_limit.set_polygon(n, b, b_zmp, b_dcm, extra=len(b) - rows)
         else:
             self.com_limit.set_polygon(None, None)
         xy = support.mean(axis=0) if len(support) else np.zeros(2)
         self.com_task.set_target(np.array([xy[0], xy[1], 0.0]))
+
+    def _shared(self, feet: list[int], n, b, b_zmp, b_dcm) -> tuple[np.ndarray, ...]:
+        """Two half-planes more: across the line between the two soles' centres, the CoM
+        (the ZMP, the capture point) stays `share` (`zmp_share`, `dcm_share`) of the way
+        in from each, so neither foot is left with (nearly) no load: a foot with none
+        lifts at the slightest sway, and the robot rolls over the other's edge."""
+        c = self.config
+        p0, p1 = (self.sole_world(i, *self.plant[i]).mean(axis=0) for i in feet)
+        u = p1 - p0
+        length = float(np.linalg.norm(u))
+        if length < 1e-6 or c.share <= 0:
+            return n, b, b_zmp, b_dcm
+        u = u / length
+        # Where they come back (both feet planted again, the CoM drawn over one of them
+        # before) they start where the CoM is and tighten at share_rate: all at once, the
+        # CoM would be thrown across (the G1's hugs fell so).
+        t = (u @ (self.com_limit.history[-1] if self.com_limit.history else p0) - u @ p0) / length
+        if self._share is None:
+            self._share = float(np.clip(min(t, 1 - t) - 0.02, 0.0, c.share))
+        else:
+            self._share = min(c.share, self._share + c.share_rate * self.com_limit.frame_dt)
+        rows = np.array([-u, u])
+
+        def lim(share):
+            return np.array([-(u @ p0) - share * length, u @ p1 - share * length])
+        f = self._share / c.share
+        return (np.vstack([n, rows]), np.concatenate([b, lim(self._share)]),
+                np.concatenate([b_zmp, lim(f * c.zmp_share)]),
+                np.concatenate([b_dcm, lim(f * c.dcm_share)]))
+
+    def share_failed(self) -> None:
+        """The share's rows could not be met this frame (see _shared): they begin again
+        from where the CoM is next frame."""
+        self._share = None
 
     def after_solve(self, cfg: mink.Configuration) -> None:
         """Stand: put the legs and root back exactly on the stance; the CoM margin."""
@@ -547,8 +681,9 @@ class Balancer:
             q[self.leg_qpos] = self.stance_q[self.leg_qpos]
             cfg.update()
         support = self.support()
-        self.com_margin = (margin(cfg.data.subtree_com[self.root_body, :2], support)
-                           if len(support) >= 3 else None)
+        com = cfg.data.subtree_com[self.root_body, :2]
+        self.com_margin = margin(com, support) if len(support) >= 3 else None
+        self.com_limit.push(com)
 
     def skip_frames(self) -> set[int]:
         """Body-map frames the IK need not track (stand: the legs' and the pelvis')."""

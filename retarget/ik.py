@@ -8,6 +8,7 @@ the joint speed per motion frame.
 
 from __future__ import annotations
 
+import contextlib
 import time
 from dataclasses import dataclass
 
@@ -40,6 +41,7 @@ class IKConfig:
     balance: BalanceConfig = BalanceConfig()
 
 
+DYNAMIC_SLACK = (0.01, 0.03)  # [robot heights] see IKSolver._solve_once
 HELD_VELOCITY = 1e-6  # [rad/s] velocity limit of a joint the solver must not move
 HELD_COST = 1e3  # damping of a held joint's motion per frame (frame tasks weigh 0.1 .. 4)
 FIRST_STEP = 0.1  # [rad] per QP on the first frame, with collision avoidance
@@ -132,6 +134,7 @@ class IKSolver:
             self.limits.append(self.collision_limit)
             self._first_limits.append(self.collision_limit)
         self.balance_fallbacks = 0  # QPs where the CoM limit had to be relaxed
+        self.dynamic_fallbacks = 0  # QPs that met it only loosened (see _solve_once)
         if self.balancer is not None:
             self.limits.append(self.balancer.com_limit)
             self._first_limits.append(self.balancer.com_limit)
@@ -258,10 +261,25 @@ class IKSolver:
             except mink.NoSolutionFound:
                 if self.balancer is None:
                     raise
-        # The CoM limit cannot be met with the joint and velocity limits this step: its
-        # correction is spread over the next ones.
+        # The CoM limit cannot be met with the joint and velocity limits this step: first
+        # loosened step by step (ComPolygonLimit.relaxations: where the joints cannot stop
+        # the CoM in time, a joint's range end, the least excess, not none of the limit),
+        # then without it (its correction is spread over the next steps).
+        com = self.balancer.com_limit
+        rest = [lim for lim in limits if lim is not com]
+        if com in limits:
+            with contextlib.closing(com.relaxations(tuple(
+                    s * self.robot.height for s in DYNAMIC_SLACK))) as steps:
+                for step in steps:
+                    if step == "share":
+                        self.balancer.share_failed()
+                    try:
+                        v = mink.solve_ik(self.configuration, self.tasks, dt, limits=limits, **kw)
+                    except mink.NoSolutionFound:
+                        continue
+                    self.dynamic_fallbacks += 1
+                    return v
         self.balance_fallbacks += 1
-        rest = [lim for lim in limits if lim is not self.balancer.com_limit]
         return mink.solve_ik(self.configuration, self.tasks, dt, limits=rest, **kw)
 
     def frame_errors(self) -> np.ndarray:

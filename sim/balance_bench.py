@@ -62,6 +62,7 @@ def balance_figures(robot, clips, legs=LEGS, progress=None) -> dict:
         for m, name in modes.items():
             rt = rts[m]
             rt.set_skeleton(skel)
+            before = (rt.ik.balance_fallbacks, rt.ik.dynamic_fallbacks)  # counted per solver
             traj, c = _stream(rt, motion)
             cpu[name] += c
             row = {"clip": key, "upper_error_m": upper_error(robot, traj)}
@@ -72,7 +73,8 @@ def balance_figures(robot, clips, legs=LEGS, progress=None) -> dict:
                         "com_margin_min_m": sim.com_margin_min,
                         "com_margin_p5_m": sim.com_margin_p5,
                         "feet_lifted": rt.ik.balancer.lifts,
-                        "com_fallbacks": rt.ik.balance_fallbacks}
+                        "com_fallbacks": rt.ik.balance_fallbacks - before[0],
+                        "dynamic_fallbacks": rt.ik.dynamic_fallbacks - before[1]}
             rows[name].append(row)
         if progress is not None:
             progress(1)
@@ -106,6 +108,7 @@ def balance_figures(robot, clips, legs=LEGS, progress=None) -> dict:
             "cpu_ms_more_than_pinned_ik": (c - base_cpu) * 1e3,
             "feet_lifted": int(sum(x["feet_lifted"] for x in r)),
             "com_fallbacks": int(sum(x["com_fallbacks"] for x in r)),
+            "dynamic_fallbacks": int(sum(x["dynamic_fallbacks"] for x in r)),
             "per_clip": r,
         }
     return out

@@ -31,6 +31,9 @@ from retarget.balance import find_feet
 from sim.physics import Physics
 
 
+SUPPORT_GAP = 0.01  # [m] a foot whose sole is this near the floor still carries its share
+
+
 class Stance:
     """The robot's feet as its sensors see them: which touch the floor (foot contact
     switches), where their soles are (joint encoders and the IMU through the kinematics)."""
@@ -43,15 +46,25 @@ class Stance:
         self.foot_of = {g: i for i, b in enumerate(self.bodies) for g in range(m.ngeom)
                         if m.geom_bodyid[g] == b}
         self.sole = [f.sole.mean(0) for f in feet]  # each sole's centre in its foot frame [m]
+        self.sole_pts = [f.sole for f in feet]
+        self.floor_z = float(physics.data.geom_xpos[self.floor, 2]) if self.floor is not None else 0.0
         # half the sole's extents along the foot's x and y [m]: how far its centre of
         # pressure can move, so what moment about each axis it can take per newton
         half = [np.ptp(f.sole[:, :2], axis=0) / 2 for f in feet]
         self.reach = [np.array([h[1], h[0], h.min()]) for h in half]  # about x, y, z
 
     def on_floor(self) -> list[int]:
-        """The feet touching the floor now."""
-        return sorted({self.foot_of[g] for pair in self.physics.contacts() if self.floor in pair
-                       for g in pair if g in self.foot_of})
+        """The feet in support now: touching the floor, or with a sole within SUPPORT_GAP
+        of it. A standing foot's edge lifts a few millimetres as the body sways; counted
+        off at once, the whole weight's moment would land on the other ankle and roll
+        the robot over that foot's edge (measured: the G1 in a hug, docs/retarget.md)."""
+        touching = {self.foot_of[g] for pair in self.physics.contacts() if self.floor in pair
+                    for g in pair if g in self.foot_of}
+        d = self.physics.data
+        near = {i for i, b in enumerate(self.bodies)
+                if float(np.min((d.xpos[b] + self.sole_pts[i] @ d.xmat[b].reshape(3, 3).T)[:, 2]))
+                < self.floor_z + SUPPORT_GAP}
+        return sorted(touching | near)
 
     def sole_centre(self, d: mujoco.MjData, i: int) -> np.ndarray:
         b = self.bodies[i]

@@ -179,3 +179,100 @@ def test_com_limit_pushes_the_com_back_inside():
     lim.set_polygon(np.array([[1.0, 0.0]]), np.array([c[0] - 0.01]))  # 1 cm beyond x
     G, h = lim.compute_qp_inequalities(cfg, 0.01)
     assert G.shape == (1, robot.model.nv) and h[0] == pytest.approx(-0.005)
+
+
+def _com_limit_at_rest(velocity):
+    """The OP3 at its zero pose, a CoM limit on a square 5 cm around its CoM (ZMP 4 cm,
+    capture point 3 cm), the CoM moving at `velocity` [m/s] over the last two frames."""
+    import mink
+    robot = load_robot("op3")
+    m = robot.model
+    lim = ComPolygonLimit(m, m.body(robot.body_map.root).id, gain=0.5)
+    cfg = mink.Configuration(m)
+    cfg.update(m.qpos0.copy())
+    c = cfg.data.subtree_com[lim.body, :2].copy()
+    n = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
+    b = n @ c + 0.05
+    lim.set_polygon(n, b, b - 0.01, b - 0.02)
+    lim.push(c - np.asarray(velocity) * lim.frame_dt)
+    lim.push(c)
+    jac = np.zeros((3, m.nv))
+    mujoco.mj_jacSubtreeCom(m, cfg.data, jac, lim.body)
+
+    def dq_for(dc):  # a displacement moving the CoM by dc [m]
+        return np.linalg.lstsq(jac[:2], np.asarray(dc, dtype=float), rcond=None)[0]
+    return lim, cfg, dq_for
+
+
+def test_the_zmp_rows_bound_the_com_acceleration_both_ways():
+    v = np.array([0.1, 0.0])  # 0.1 m/s towards +x, the capture point well inside
+    lim, cfg, dq_for = _com_limit_at_rest(v)
+    G, h = lim.compute_qp_inequalities(cfg, lim.frame_dt)
+    assert G.shape == (8, cfg.model.nv)  # 4 ZMP rows, 4 capture-point rows: no position rows
+    ok = lambda dq: bool(np.all(G @ dq <= h + 1e-9))  # noqa: E731
+    assert ok(dq_for(v * lim.frame_dt))  # going on at the same speed
+    assert ok(dq_for(0.9 * v * lim.frame_dt))  # braking a little
+    assert not ok(dq_for(0 * v))  # a stop within one frame throws the ZMP 20 cm behind
+    assert not ok(dq_for(3 * v * lim.frame_dt))  # nor may it speed up at 6 m/s^2
+    lim.dynamic = False  # the fallback: the position rows alone
+    G, h = lim.compute_qp_inequalities(cfg, lim.frame_dt)
+    assert G.shape[0] == 4 and np.all(G @ dq_for(0 * v) <= h)
+
+
+def test_the_capture_point_rows_brake_before_the_edge_and_never_let_it_further_out():
+    probe, cfg, _ = _com_limit_at_rest([0.0, 0.0])
+    z = cfg.data.subtree_com[probe.body, 2]
+    t = 1 / np.sqrt(9.81 / z)  # the capture point is c + velocity * t
+    dt = probe.frame_dt
+    # 3.5 cm ahead: inside the ZMP's 4 cm, out of its own 3 cm: it has to come back
+    lim, cfg, dq_for = _com_limit_at_rest([0.035 / t, 0.0])
+    G, h = lim.compute_qp_inequalities(cfg, dt)
+    v = 0.035 / t
+    assert not np.all(G[4:] @ dq_for([v * dt, 0]) <= h[4:])  # on at the same speed
+    assert np.all(G[4:] @ dq_for([0.5 * v * dt, 0]) <= h[4:] + 1e-9)  # braking
+    # 8 cm ahead, past the ZMP's polygon too: it may not go further out
+    lim, cfg, dq_for = _com_limit_at_rest([0.08 / t, 0.0])
+    G, h = lim.compute_qp_inequalities(cfg, dt)
+    v = 0.08 / t
+    assert not np.all(G[4:] @ dq_for([v * dt * 1.05, 0]) <= h[4:])
+    assert np.all(G[4:] @ dq_for([v * dt * 0.7, 0]) <= h[4:] + 1e-9)  # braking
+
+
+def test_in_double_support_both_feet_keep_a_share_of_the_load(robots):
+    robot = robots["g1"]
+    rt = Retargeter(robot, RetargetConfig(ik=IKConfig(legs="follow")))
+    stream(rt, np.repeat(arms_down()[None], 40, axis=0))
+    bal, lim = rt.ik.balancer, rt.ik.balancer.com_limit
+    assert lim.extra == 2 and bal._share == pytest.approx(bal.config.share)
+    p0, p1 = (bal.sole_world(i, *bal.plant[i]).mean(axis=0) for i in range(2))
+    t = (lim.history[-1] - p0) @ (p1 - p0) / np.sum((p1 - p0) ** 2)
+    assert bal.config.share - 1e-6 <= t <= 1 - bal.config.share + 1e-6
+
+
+def test_the_limit_is_loosened_step_by_step_and_put_back():
+    lim, cfg, _ = _com_limit_at_rest([0.1, 0.0])
+    lim.set_polygon(lim.N, lim.b, lim.b_zmp, lim.b_dcm, extra=1)  # the last row: a "share" row
+    rows = []
+    gen = lim.relaxations((0.01, 0.03))
+    for step in gen:
+        G, h = lim.compute_qp_inequalities(cfg, lim.frame_dt)
+        rows.append((step, G.shape[0], lim.slack))
+        if step == "slack" and lim.slack == 0.03:
+            gen.close()  # a QP met it: what it changed goes back
+    assert rows == [("share", 6, 0.0), ("slack", 6, 0.01), ("slack", 6, 0.03)]
+    assert (lim.use_extra, lim.slack, lim.dynamic) == (True, 0.0, True)
+    assert list(lim.relaxations(())) == ["share", "position"]
+    assert lim.compute_qp_inequalities(cfg, lim.frame_dt).G.shape[0] == 8
+
+
+def test_the_balance_bench_reports_each_clip_against_the_unbalanced_ik(robots):
+    from retarget.bench import pick_clips
+    from sim.balance_bench import balance_figures
+    clips = pick_clips(None)  # the built-in motion
+    out = balance_figures(robots["op3"], clips, legs=("follow",))
+    assert set(out) == {"clips", "frames", "pinned_ik", "follow"} and out["clips"] == 1
+    f = out["follow"]
+    assert f["falls"] == 0 and f["fallen"] == [] and len(f["per_clip"]) == 1
+    assert f["stance_slide_m"]["max"] < 0.01 and f["com_margin_m"]["min"] > 0
+    assert f["dynamic_fallbacks"] == f["per_clip"][0]["dynamic_fallbacks"] >= 0
+    assert f["com_fallbacks"] == 0 and f["upper_error_vs_pinned_ik"] > 0

@@ -107,3 +107,18 @@ def test_pinned_or_without_the_setting_the_servos_get_the_commands_alone():
         servos.command(q)
         np.testing.assert_array_equal(p.controls(), np.clip(q, *scene.model.actuator_ctrlrange[p.actuators].T))
         assert not p.data.qfrc_applied.any()
+
+
+def test_a_foot_rocking_a_few_millimetres_up_still_carries_its_share():
+    robot, rest, scene, p = on_its_stand("humanoid")
+    ff = Feedforward(scene, p)
+    both = ff.torques()
+    assert ff.stance.on_floor() == [0, 1]
+    for up, feet in ((0.005, [0, 1]), (0.05, [])):  # under SUPPORT_GAP, and well over it
+        p.pin_root(rest.root_pos + (0, 0, up), rest.root_quat)
+        p.forward()
+        assert ff.stance.on_floor() == feet
+    p.pin_root(rest.root_pos + (0, 0, 0.005), rest.root_quat)
+    p.forward()
+    # the weight's split does not jump onto one ankle as a heel leaves the floor
+    np.testing.assert_allclose(ff.torques(), both, atol=0.05 * np.abs(both).max())
