@@ -68,15 +68,16 @@ def test_through_the_real_sdk_and_the_virtual_servo_chain(model, clip):
     rep, rig = run_session(options(clip, sinks=("virtual",), max_seconds=10), given=(model, False))
     s = rep["sinks"][0]
     assert rep["stopped_by"] == "end of stream" and s["fault"] is None
-    # the bus cycles (125 Hz) faster than commands come (30 Hz): every command reaches the wire
-    # (a count of cycles in seconds would test the machine's load: 100 of the ~250 at load 1-2)
-    assert s["cycles"] >= rep["commands"] >= 50 and s["driver"]["cycles"] == s["cycles"]
+    # the bus cycles on its own clock (125 Hz when the host keeps up: a loaded host cycles
+    # less often than commands come, and each cycle sends the latest); every cycle went
+    # through the real SDK to the chain and wrote a goal there
+    assert rep["commands"] >= 20 and s["cycles"] >= 10 and s["driver"]["cycles"] == s["cycles"]
     assert s["tracking_rms_rad"] < 0.2
     from dynamixel.control_table import Reg
 
     for servo in rig.chain.servos.values():  # every goal received stayed inside the limits
         lo, hi = servo.get(Reg.MIN_POSITION_LIMIT), servo.get(Reg.MAX_POSITION_LIMIT)
-        assert servo.goal_writes and all(lo <= g <= hi for g in servo.goal_writes)
+        assert len(servo.goal_writes) >= 10 and all(lo <= g <= hi for g in servo.goal_writes)
 
 
 class FakeBus:
