@@ -14,7 +14,10 @@
 # recipe's), VAE (default marrs/weights/nano), RUNS (default runs/ablation), SAMPLES, REPEATS
 # and KREPEATS (the protocol below), WHOLE_VAE=shared (the whole-body row trains one VAE,
 # with seed 0, and every seed's generator uses it: the seeds then vary the generator only,
-# like the other rows, whose VAE is the shipped one), REACTOR, DATA.
+# like the other rows, whose VAE is the shipped one), SAMPLING (sampling options for every
+# trained row, e.g. "temperature=1.0"; default: each checkpoint's own, which is the nano
+# config's: temperature 0.3 since it was chosen on validation) with EVAL (the evaluation's
+# file stem in each run, default "eval"), REACTOR, DATA.
 # Evaluation: SAMPLES 1000 x REPEATS 5 per split (KREPEATS 2 with APE/AVE and success), seed 0,
 # the same draws for every run (they depend only on seed, split and repeat).
 # Cost (docs/results.md, "Ablations"): about 38 min per run on one quiet core at 2800 steps
@@ -64,12 +67,13 @@ if [ "$MODE" = eval ]; then
       out=$RUNS/$row/s$seed
       grep -qs '"wall_s"' "$out/generator.json" || { echo "== $row seed $seed: not trained yet"; continue; }
       at=""; [ "$row" = offline ] && at=@offline
-      if [ ! -e "$out/eval.json" ]; then
+      ev=$out/${EVAL:-eval}
+      if [ ! -e "$ev.json" ]; then
         echo "== $row seed $seed: evaluating ($(date +%T))"
-        $R eval --rows none --model "$row/s$seed=$out/generator/best$at" "${PROTOCOL[@]}" --out "$out/eval" \
-          > "$out/eval.log" 2>&1
+        $R eval --rows none --model "$row/s$seed=$out/generator/best$at${SAMPLING:+,$SAMPLING}" \
+          "${PROTOCOL[@]}" --out "$ev" > "$ev.log" 2>&1
       fi
-      done_rows+=("$out/eval.json")
+      done_rows+=("$ev.json")
     done
   done
   $R eval merge "${done_rows[@]}" --out "$RUNS/table"
