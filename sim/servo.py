@@ -30,7 +30,6 @@ import numpy as np
 from retarget.balance import find_feet
 from sim.physics import Physics
 
-
 SUPPORT_GAP = 0.01  # [m] a foot whose sole is this near the floor still carries its share
 
 
