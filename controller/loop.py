@@ -249,6 +249,7 @@ class ReactionLoop:
         if frames or out:
             tm["model"] = tm.get("model", 0.0) + clock.now() - t
         self._reactor_frames.extend(out)
+        self.metrics.reactor_frames += len(out)
         if self.recorder is not None:
             for k, pose in out:
                 self.recorder.reactor(self._arrival.get(k, t) - self.t0, k, pose)
@@ -256,9 +257,11 @@ class ReactionLoop:
             # the newest reactor frame not yet commanded whose actor frame is in (r - 1 frames
             # ago for a same-time model, now for an anticipating one)
             want = self._last_index - self.delay
-            k, pose = next(((k, p) for k, p in reversed(self._reactor_frames)
-                            if max(self._last_cmd + 1, self._segment_start) <= k <= want), (None, None))
+            first = max(self._last_cmd + 1, self._segment_start)
+            k, pose = next(((k, p) for k, p in reversed(self._reactor_frames) if first <= k <= want),
+                           (None, None))
             if pose is not None:
+                self.metrics.superseded += sum(first <= j < k for j, _ in self._reactor_frames)
                 self._last_cmd = k
                 t = clock.now()
                 frame = self.retarget(pose)
@@ -342,6 +345,8 @@ class ReactionLoop:
             "virtual_time": bool(self.clock.virtual),
             "frames_in": m.frames_in,
             "commands": m.commands,
+            "reactor_frames": m.reactor_frames,
+            "superseded": m.superseded,
             **m.latency_report(),
             "model_stage": self.reactor.stats(),
             **m.tick_report(),

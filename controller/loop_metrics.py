@@ -43,6 +43,8 @@ class LoopMetrics:
         self.misses_off_cpu = 0
         self.missed: list[dict] = []  # the first MAX_LISTED_MISSES missed ticks
         self.commands = 0
+        self.reactor_frames = 0  # that came back from the model
+        self.superseded = 0  # reactor frames passed over: a newer one was answerable in the same tick
         self.ticks = 0  # ticks that took actor frames in
         self.work_ticks = 0  # ticks that took frames in or commanded a reactor frame
         self.frames_in = 0

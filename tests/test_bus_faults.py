@@ -132,6 +132,70 @@ def test_paused_host_rearms_the_watchdog(live):
     assert np.allclose(state.position[:3], GOAL[:3], atol=0.01)
 
 
+def test_a_servo_cut_off_past_its_watchdog_is_held_where_it_stood_and_rearmed():
+    """Servo 2 hears nothing for 0.25 s while the host cycles on (a loose connector; a
+    starved process whose clock never paused): its watchdog stops it and it refuses goals,
+    with no reply to say so. The driver's read of Bus Watchdog finds it, holds it where it
+    stands and re-arms it: it follows again, its goal never jumping by more than one
+    cycle's cap toward the goals it missed."""
+    from dynamixel.control_table import Reg
+
+    table = demo_table(range(1, 5))
+    logs = []
+    with virtual_robot(table, error_budget_s=2.0, log=logs.append) as (chain, link, bus):
+        bus.configure()
+        bus.torque_on()
+        bus.cycle(np.zeros(4))
+        chain.faults.set_offline(2)
+        t_end = time.monotonic() + 0.25
+        while time.monotonic() < t_end:
+            bus.cycle(GOAL)
+        chain.faults.set_offline(2, False)
+        with chain.lock:
+            chain.update(time.perf_counter())
+            assert chain.servos[2].watchdog_expired
+        goals, state = [], None
+        deadline = time.monotonic() + 5.0
+        while time.monotonic() < deadline:
+            with chain.lock:
+                goals.append(chain.servos[2].get(Reg.GOAL_POSITION))
+            state = bus.cycle(GOAL)
+            if np.allclose(state.position[:3], GOAL[:3], atol=0.01):
+                break
+        assert np.allclose(state.position[:3], GOAL[:3], atol=0.01)
+        assert bus.stats["watchdog_trips"] == 1
+        assert any("bus watchdog had stopped servo 2 (j2)" in m and "re-armed" in m for m in logs)
+        k = bus.ids.index(2)
+        q = np.array([bus.conv.to_radians(np.full(4, g))[k] for g in goals])
+        assert np.abs(np.diff(q)).max() <= bus.limiter.max_step + 1e-3
+    assert not chain.servos[2].watchdog_expired
+
+
+def test_torque_on_behind_a_slow_adapter_trips_no_watchdog(monkeypatch):
+    """Torque on is a round trip per servo: behind a USB adapter's 16 ms latency timer, 20
+    servos take 0.3 s, three times the watchdog. No servo has stopped itself by the first
+    cycle, and every one is armed."""
+    from dynamixel.control_table import Reg
+
+    table = demo_table(range(1, 21))
+    with virtual_robot(table) as (chain, link, bus):
+        bus.configure()
+        write = bus.write_register
+
+        def slow_write(dxl_id, name, value):
+            write(dxl_id, name, value)
+            if name is Reg.TORQUE_ENABLE:
+                time.sleep(0.016)
+
+        monkeypatch.setattr(bus, "write_register", slow_write)
+        bus.torque_on()
+        bus.cycle(np.zeros(20))
+        with chain.lock:
+            chain.update(time.perf_counter())
+            assert [i for i, s in sorted(chain.servos.items()) if s.watchdog_expired] == []
+            assert [s.get(Reg.BUS_WATCHDOG) for _, s in sorted(chain.servos.items())] == [5] * 20
+
+
 @pytest.mark.parametrize("patience, starts", [(0.0, False), (1.0, True)])
 def test_start_up_waits_out_a_host_too_busy_to_read_replies_in_time(patience, starts):
     """Replies lost for longer than `retries` tries during start-up (a starved host reads

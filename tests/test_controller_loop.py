@@ -48,9 +48,11 @@ def test_end_to_end_in_simulation_writes_video_report_and_recording(tmp_path, mo
     o = options(clip, fast=True, video=str(tmp_path / "s.mp4"), record=str(tmp_path / "s.jsonl"))
     rep, _ = run_session(o, given=(model, False))
     assert rep["stopped_by"] == "end of stream" and rep["frames_in"] == 60
-    # the 60 frames' commands, less the few a slow host holds late (54 seen at load ~1.3 on
-    # a 2-core VM running the suite)
-    assert rep["commands"] >= 50 and rep["latency_ms"]["n"] >= 45
+    # every reactor frame the model gave back (all but the last token's few) was commanded,
+    # or passed over for a newer one where a slow host took frames in a burst
+    assert rep["reactor_frames"] >= 60 - 2 * 4
+    assert rep["commands"] + rep["superseded"] == rep["reactor_frames"]
+    assert rep["latency_ms"]["n"] == rep["commands"]
     # reactor frame k answers actor frame k, sent when actor frame k + 3 arrived
     assert rep["latency_ms"]["p50"] >= 99.0
     assert {"model", "retarget", "safety", "sinks"} <= set(rep["stages_ms"])
@@ -71,9 +73,12 @@ def test_through_the_real_sdk_and_the_virtual_servo_chain(model, clip):
     s = rep["sinks"][0]
     assert rep["stopped_by"] == "end of stream" and s["fault"] is None
     # the bus cycles on its own clock (125 Hz when the host keeps up: a loaded host cycles
-    # less often than commands come, and each cycle sends the latest); every cycle went
-    # through the real SDK to the chain and wrote a goal there
-    assert rep["commands"] >= 20 and s["cycles"] >= 10 and s["driver"]["cycles"] == s["cycles"]
+    # less often than commands come, and each cycle sends the latest); each of the sink's
+    # cycles is one of the driver's, good or failed within the error budget (a reply a
+    # starved host read after its timeout), and wrote a goal to the chain
+    d = s["driver"]
+    assert rep["commands"] >= 20 and s["cycles"] >= 10 and d["cycles"] + d["failed_cycles"] == s["cycles"]
+    assert d["failed_cycles"] <= d["cycles"] / 2
     assert s["tracking_rms_rad"] < 0.2
     from dynamixel.control_table import Reg
 

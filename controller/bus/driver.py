@@ -190,6 +190,7 @@ class DynamixelBus(AbstractContextManager):
         max_acceleration: float = SafetyConfig.max_acceleration,  # [rad/s^2]
         max_dt: float = 0.02,  # [s] the longest time step one write may use (after a pause: from rest)
         watchdog_s: float = 0.1,  # servo-side Bus Watchdog; 0 disables
+        watchdog_check_s: float = 0.25,  # [s] how often cycle() reads Bus Watchdog back (a tripped servo is re-held)
         return_delay: int = 1,  # Return Delay Time register [2 us]
         profile_velocity: int = 0,  # Profile Velocity register (0 = unlimited)
         profile_acceleration: int = 0,  # Profile Acceleration register (0 = unlimited)
@@ -221,6 +222,10 @@ class DynamixelBus(AbstractContextManager):
         self.watchdog_units = round(watchdog_s / self.ct.watchdog_unit_s)
         if not 0 <= self.watchdog_units <= self.reg(Reg.BUS_WATCHDOG).max:
             raise BusConfigError(f"watchdog_s {watchdog_s} s is outside 0..{self.reg(Reg.BUS_WATCHDOG).max * self.ct.watchdog_unit_s} s")
+        if not watchdog_check_s > 0:
+            raise BusConfigError(f"watchdog_check_s must be > 0 s, got {watchdog_check_s}")
+        self.watchdog_check_s = watchdog_check_s
+        self._watchdog_read_at = 0.0  # time.monotonic() of the last read of Bus Watchdog
         self.return_delay = return_delay
         self.profile = (profile_velocity, profile_acceleration)
         self._port = PortThread(port, baud, latency_ms)
@@ -232,7 +237,7 @@ class DynamixelBus(AbstractContextManager):
         self._last: BusState | None = None
         self._last_cycle_end: float | None = None
         self.stats = {"cycles": 0, "retries": 0, "failed_cycles": 0, "clamped": 0, "capped": 0,
-                      "rate_limited": 0}
+                      "rate_limited": 0, "watchdog_trips": 0}
         first, last = Reg.PRESENT_CURRENT, Reg.PRESENT_POSITION
         self._state_span = self.ct.span(first, last)
         self._state_struct = _fields_struct(self._state_span,
@@ -582,13 +587,30 @@ class DynamixelBus(AbstractContextManager):
         self._rate_t = time.monotonic()
         self.torque_is_on = True
         try:
+            # servo by servo, torque on takes a round trip each (20 servos: 0.1 s at 2 Mbps,
+            # 0.6 s behind a 16 ms USB latency timer): a watchdog armed meanwhile would stop
+            # the first servos before the first goals came. Off for the sequence, then armed
+            # for all in one packet and read back.
+            if self.watchdog_units:
+                self._sync_write(Reg.BUS_WATCHDOG, {i: 0 for i in self.ids})
             for i in self.ids:
                 self.write_register(i, Reg.TORQUE_ENABLE, 1)
+            if self.watchdog_units:
+                self._arm_watchdog()
         except BusError as e:
             self._torque_off_best_effort()
             raise SafeStopError(f"torque on failed, torque is off again: {e}") from e
-        self._last_cycle_end = time.monotonic()
+        self._last_cycle_end = self._watchdog_read_at = time.monotonic()
         return state
+
+    def _arm_watchdog(self) -> None:
+        """Bus Watchdog = watchdog_units on every servo in one sync write, read back; a servo
+        that missed it (or had tripped already: -1) is cleared and armed on its own."""
+        self._sync_write(Reg.BUS_WATCHDOG, {i: self.watchdog_units for i in self.ids})
+        for i, v in self._read_all(Reg.BUS_WATCHDOG).items():
+            if v != self.watchdog_units:
+                self.write_register(i, Reg.BUS_WATCHDOG, 0)
+                self.write_register(i, Reg.BUS_WATCHDOG, self.watchdog_units)
 
     def torque_off(self) -> None:
         """Torque off everywhere: broadcast, then each servo confirms (errors raised; each
@@ -751,6 +773,7 @@ class DynamixelBus(AbstractContextManager):
             finally:
                 if job.sent:
                     self._commit()
+            self._check_watchdog(state)
         except PortLostError as e:
             self.safe_stop(f"serial port {self._port.path} lost")
             raise SafeStopError(f"serial port {self._port.path} lost mid-run; robot stopped ({e})") from e
@@ -775,6 +798,43 @@ class DynamixelBus(AbstractContextManager):
         self.stats["cycles"] += 1
         self._last_cycle_end = time.monotonic()
         return state
+
+    def _check_watchdog(self, state: BusState) -> None:
+        """Every `watchdog_check_s`, read Bus Watchdog back. A servo that heard nothing for
+        longer than the watchdog (a stall the host's clock did not see: an adapter, a
+        starved process) stopped where it stood and refuses every goal since, without a
+        reply to say so. Hold it there (goal = present position, the caps going on from
+        it) and re-arm it."""
+        now = time.monotonic()
+        if not self.watchdog_units or now - self._watchdog_read_at < self.watchdog_check_s:
+            return
+        self._watchdog_read_at = now
+        try:
+            values = self._read_all(Reg.BUS_WATCHDOG)
+        except PortLostError:
+            raise
+        except CommunicationError:
+            return  # asked again at the next check; the cycles' own reads carry the error budget
+        tripped = [i for i in self.ids if values[i] != self.watchdog_units]
+        if not tripped:
+            return
+        k = [self.ids.index(i) for i in tripped]
+        held = self.limiter.last.copy()
+        held[k] = state.position[k]
+        ticks = self.conv.to_ticks(held)
+        self._sync_write(Reg.BUS_WATCHDOG, {i: 0 for i in tripped})
+        self._sync_write(Reg.GOAL_POSITION, {i: int(ticks[j]) for i, j in zip(tripped, k, strict=True)})
+        self._sync_write(Reg.BUS_WATCHDOG, {i: self.watchdog_units for i in tripped})
+        held[k] = self.conv.to_radians(ticks)[k]
+        self.limiter.commit(held)
+        if self.rate is not None:
+            q, v = self.rate.q.copy(), self.rate.v.copy()
+            q[k], v[k] = held[k], 0.0
+            self.rate.accept(q, v)
+        self.stats["watchdog_trips"] += len(tripped)
+        self.log(f"bus watchdog had stopped {', '.join(self._label(i) for i in tripped)} (no instruction "
+                 f"for over {self.watchdog_units * self.ct.watchdog_unit_s * 1e3:.0f} ms): held where "
+                 "they stood and re-armed")
 
     # -- hardware errors -------------------------------------------------------------------------
     def read_hardware_errors(self) -> dict[int, int]:
