@@ -132,6 +132,25 @@ def test_paused_host_rearms_the_watchdog(live):
     assert np.allclose(state.position[:3], GOAL[:3], atol=0.01)
 
 
+def test_goals_written_without_reads_feed_the_watchdog_and_nothing_else(live):
+    """write_goals() alone for three watchdog periods: one packet per goal (no clearing
+    and re-arming of the watchdog before each, as if the servos had not heard from the
+    driver since torque on), and no servo stopped."""
+    from dynamixel.protocol import Instruction
+
+    chain, link, bus, logs = live
+    before = chain.counts[Instruction.SYNC_WRITE]
+    n, t_end = 0, time.monotonic() + 0.3
+    while time.monotonic() < t_end:
+        bus.write_goals(GOAL)
+        n += 1
+        time.sleep(0.005)
+    assert chain.counts[Instruction.SYNC_WRITE] - before == n
+    with chain.lock:
+        chain.update(time.perf_counter())
+        assert not any(s.watchdog_expired for s in chain.servos.values())
+
+
 def test_a_servo_cut_off_past_its_watchdog_is_held_where_it_stood_and_rearmed():
     """Servo 2 hears nothing for 0.25 s while the host cycles on (a loose connector; a
     starved process whose clock never paused): its watchdog stops it and it refuses goals,

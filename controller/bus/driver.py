@@ -235,7 +235,7 @@ class DynamixelBus(AbstractContextManager):
         self.stopped: str | None = None  # why the driver stopped, once it has
         self.torque_is_on = False
         self._last: BusState | None = None
-        self._last_cycle_end: float | None = None
+        self._last_contact: float | None = None  # time.monotonic() the servos last heard from the driver
         self.stats = {"cycles": 0, "retries": 0, "failed_cycles": 0, "clamped": 0, "capped": 0,
                       "rate_limited": 0, "watchdog_trips": 0}
         first, last = Reg.PRESENT_CURRENT, Reg.PRESENT_POSITION
@@ -600,7 +600,7 @@ class DynamixelBus(AbstractContextManager):
         except BusError as e:
             self._torque_off_best_effort()
             raise SafeStopError(f"torque on failed, torque is off again: {e}") from e
-        self._last_cycle_end = self._watchdog_read_at = time.monotonic()
+        self._last_contact = self._watchdog_read_at = time.monotonic()
         return state
 
     def _arm_watchdog(self) -> None:
@@ -713,6 +713,7 @@ class DynamixelBus(AbstractContextManager):
         job, ticks = self._goal_job(q)
         self._port.call(job, "sync write goal_position")
         self._commit()
+        self._last_contact = time.monotonic()
         return ticks
 
     def _goal_job(self, q):
@@ -754,9 +755,9 @@ class DynamixelBus(AbstractContextManager):
     def _rearm_watchdog_if_stale(self) -> None:
         """After a pause longer than the servo watchdog, its goals would be refused
         (sync write has no reply to say so): clear and re-arm it first."""
-        if not self.watchdog_units or self._last_cycle_end is None:
+        if not self.watchdog_units or self._last_contact is None:
             return
-        if time.monotonic() - self._last_cycle_end > 0.8 * self.watchdog_units * self.ct.watchdog_unit_s:
+        if time.monotonic() - self._last_contact > 0.8 * self.watchdog_units * self.ct.watchdog_unit_s:
             self._sync_write(Reg.BUS_WATCHDOG, {i: 0 for i in self.ids})
             self._sync_write(Reg.BUS_WATCHDOG, {i: self.watchdog_units for i in self.ids})
 
@@ -785,7 +786,7 @@ class DynamixelBus(AbstractContextManager):
                     f"communication failed for longer than the {self.budget.budget_s:.3f} s error budget "
                     f"({self.budget.failures} failed cycles); robot stopped. Last error: {e}") from e
             self.log(f"cycle failed within the error budget: {e}")
-            self._last_cycle_end = time.monotonic()
+            self._last_contact = time.monotonic()
             last = self._last
             if last is None:
                 raise
@@ -796,7 +797,7 @@ class DynamixelBus(AbstractContextManager):
             raise
         self.budget.ok(now)
         self.stats["cycles"] += 1
-        self._last_cycle_end = time.monotonic()
+        self._last_contact = time.monotonic()
         return state
 
     def _check_watchdog(self, state: BusState) -> None:
