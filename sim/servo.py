@@ -20,6 +20,15 @@ within the actuator's force range. (Moving the servo's target by tau / kp instea
 where it matters: a straight knee's target cannot go past the joint's range.) No force
 acts anywhere but at the joints; with no foot on the floor (a fall, a jump) there is
 nothing to stand on and no feed-forward. On the body map: `"torque_feedforward": true`.
+
+Static torques hold a pose, not a motion: where the servos lag and the joints give, a
+hug's lean carries the body 3-9 cm past the commanded CoM and over a sole's edge
+(measured on the G1, docs/retarget.md). `ComTracking` closes that loop on the same
+measured state: the CoM's position and velocity relative to the stance soles against
+those of the commanded pose (the retargeted joints and root, through the kinematics),
+and a CoM acceleration back, a = -kp e - kd e', which the feed-forward asks of the feet
+as one more term of the generalized force to balance, m J_com^T a: the ankles and hips
+push the CoM back toward where it was commanded.
 """
 
 from __future__ import annotations
@@ -70,6 +79,57 @@ class Stance:
         return d.xpos[b] + d.xmat[b].reshape(3, 3) @ self.sole[i]
 
 
+class ComTracking:
+    """A CoM acceleration [m/s^2] (world x, y) back toward the commanded CoM, both taken
+    relative to the stance soles' centre in the stance's heading (so where the robot was
+    set down, and which way it faces, do not count): a = -kp e - kd e', capped at a_max.
+    kp [1/s^2], kd [1/s], a_max: chosen on the 24 test clips of `reactor bench balance`
+    (docs/retarget.md, "The CoM's tracking")."""
+
+    def __init__(self, scene, physics: Physics, stance: Stance, kp: float = 50.0, kd: float = 14.0,
+                 a_max: float = 8.0):
+        self.model, self.physics, self.stance = scene.model, physics, stance
+        self.kp, self.kd, self.a_max = kp, kd, a_max
+        self.root = scene.model.body(scene.robot.body_map.root).id
+        self._cmd = mujoco.MjData(scene.model)  # the commanded pose's kinematics
+        self._prev: tuple | None = None  # (stance feet, commanded CoM offset in the stance frame [m])
+        self.dt = 0.0  # [s] since the previous command
+
+    def _frame(self, d: mujoco.MjData, on: list[int]) -> tuple[np.ndarray, np.ndarray]:
+        """(centre of the stance soles, xy [m]; rotation world -> stance heading (2, 2))."""
+        st = self.stance
+        centre = np.mean([st.sole_centre(d, i) for i in on], axis=0)[:2]
+        x = np.sum([d.xmat[st.bodies[i]].reshape(3, 3)[:2, 0] for i in on], axis=0)
+        c, s = x / max(float(np.linalg.norm(x)), 1e-9)
+        return centre, np.array([[c, s], [-s, c]])
+
+    def acceleration(self, q: np.ndarray, root: tuple[np.ndarray, np.ndarray], on: list[int],
+                     com: np.ndarray, vcom: np.ndarray) -> np.ndarray:
+        ph, d = self.physics, self._cmd
+        d.qpos[:] = ph.data.qpos
+        d.qpos[ph._qpos] = q
+        d.qpos[ph._root_q:ph._root_q + 3], d.qpos[ph._root_q + 3:ph._root_q + 7] = root
+        mujoco.mj_kinematics(self.model, d)
+        mujoco.mj_comPos(self.model, d)
+        centre_c, rot_c = self._frame(d, on)
+        r_cmd = rot_c @ (d.subtree_com[self.root][:2] - centre_c)
+        centre, rot = self._frame(ph.data, on)
+        key = tuple(on)
+        v_cmd = ((r_cmd - self._prev[1]) / self.dt if self._prev is not None and self._prev[0] == key
+                 and self.dt > 0 else np.zeros(2))
+        self._prev = (key, r_cmd)
+        e = rot @ (com[:2] - centre) - r_cmd
+        e_dot = rot @ vcom[:2] - v_cmd
+        a = -self.kp * e - self.kd * e_dot
+        n = float(np.linalg.norm(a))
+        if n > self.a_max:
+            a *= self.a_max / n
+        return rot.T @ a
+
+    def reset(self) -> None:
+        self._prev = None
+
+
 class Feedforward:
     """Servo targets with the static torques of the measured pose (see the module doc)."""
 
@@ -89,21 +149,29 @@ class Feedforward:
         self.lo, self.hi = np.where(m.actuator_forcelimited[act, None] > 0, m.actuator_forcerange[act],
                                     [-np.inf, np.inf]).T
         self.last = np.zeros(len(act))  # the feed-forward torques last sent [N m]
+        self.mass = float(m.body_subtreemass[self.root])
+        self.tracking = ComTracking(scene, physics, self.stance)
 
-    def torques(self) -> np.ndarray:
+    def torques(self, q: np.ndarray | None = None, root: tuple | None = None) -> np.ndarray:
         """The joints' static torques [N m] of the state now (robot joint order). The
         weight is split between the feet on the floor as a wrench at each sole's centre,
         the least one that balances the root, each foot's moment about its axes counted
         against what that foot can take (its load times how far its centre of pressure
         can move: a lightly loaded foot is not asked for the moment of a loaded one, and a
         sideways lean is carried by the feet's loads, not by ankle moments a narrow sole
-        cannot take); the loads come from the split before (twice, from an even one)."""
+        cannot take); the loads come from the split before (twice, from an even one).
+        With the commanded joints `q` and root pose `root`, the CoM's tracking adds
+        m J_com^T a (ComTracking)."""
         m, d, st = self.model, self.physics.data, self.stance
         on = st.on_floor()
         if not on:
+            self.tracking.reset()
             return np.zeros(len(self.dof))
         mujoco.mj_jacSubtreeCom(m, d, self._jc, self.root)
         g = self.weight * self._jc[2]
+        if q is not None and root is not None:
+            a = self.tracking.acceleration(q, root, on, d.subtree_com[self.root], self._jc @ d.qvel)
+            g = g + self.mass * (a[0] * self._jc[0] + a[1] * self._jc[1])
         jac = []
         for i in on:
             mujoco.mj_jac(m, d, self._jp, self._jr, st.sole_centre(d, i), st.bodies[i])
@@ -119,10 +187,13 @@ class Feedforward:
             load = f.reshape(-1, 6)[:, 2]
         return (g - j.T @ f)[self.dof]
 
-    def command(self) -> np.ndarray:
-        """The feed-forward of the state now, within what each actuator has left of its
-        force range after its servo's last torque; -> the torques sent [N m]."""
-        tau = self.torques()
+    def command(self, q: np.ndarray | None = None, root: tuple | None = None, dt: float = 0.0) -> np.ndarray:
+        """The feed-forward of the state now (and of the CoM's tracking, given the commanded
+        `q` and `root` (pos, quat), `dt` [s] after the previous command), within what each
+        actuator has left of its force range after its servo's last torque; -> the
+        torques sent [N m]."""
+        self.tracking.dt = dt
+        tau = self.torques(q, root)
         force = self.physics.actuator_forces()
         self.last = np.clip(tau, self.lo - np.minimum(force, 0), self.hi - np.maximum(force, 0))
         self.physics.set_joint_torques(self.last)
@@ -139,10 +210,12 @@ class Servos:
         self.ff = (Feedforward(scene, physics) if free and scene.robot.body_map.torque_feedforward
                    else None)
 
-    def command(self, q: np.ndarray) -> None:
+    def command(self, q: np.ndarray, root: tuple | None = None, dt: float = 0.0) -> None:
+        """Servo targets `q` [rad]; with the commanded root pose `root` (pos, quat) and the
+        time since the previous command `dt` [s], the feed-forward tracks the CoM too."""
         self.physics.set_controls(q)
         if self.ff is not None:
-            self.ff.command()
+            self.ff.command(q, root, dt)
 
     def relax(self) -> None:
         """Torque off: the servos follow the joints (only damping), no feed-forward."""
@@ -150,3 +223,4 @@ class Servos:
         p.set_controls(p.joint_positions())
         if self.ff is not None:
             p.set_joint_torques(np.zeros(len(self.ff.dof)))
+            self.ff.tracking.reset()

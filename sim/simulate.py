@@ -92,7 +92,7 @@ def simulate(scene: Scene, traj: Trajectory, actor: np.ndarray | None = None,
     states, actual = [], []
     reported = 0
     for k in range(len(q_cmd)):
-        servos.command(q_cmd[k])
+        servos.command(q_cmd[k], (root_pos[k], root_quat[k]), 1.0 / config.control_hz)
         if free:
             physics.step(n_sub)
         else:

@@ -1,7 +1,8 @@
 """The simulated robot's joint servos (sim/servo.py): position servos with the static
 torques of the measured pose as feed-forward, on the robots whose joint controllers take
 a torque (the body map's torque_feedforward): they stand on their standing pose in
-free-root physics, where bare position servos sag and tip over."""
+free-root physics, where bare position servos sag and tip over; with the commanded pose,
+the CoM's tracking brings a pushed body back over its feet."""
 
 import numpy as np
 import pytest
@@ -122,3 +123,46 @@ def test_a_foot_rocking_a_few_millimetres_up_still_carries_its_share():
     p.forward()
     # the weight's split does not jump onto one ankle as a heel leaves the floor
     np.testing.assert_allclose(ff.torques(), both, atol=0.05 * np.abs(both).max())
+
+
+@pytest.mark.parametrize(("axis", "push"), [(0, 0.4), (1, 0.5)])
+def test_the_com_tracking_brings_a_pushed_robot_back_over_its_feet(axis, push):
+    """The humanoid on its stand pose, pushed (forward 0.4 m/s, sideways 0.5 m/s at the
+    root): on the static torques alone it falls; tracking the commanded CoM it stands."""
+    tilts = []
+    for track in (False, True):
+        robot, rest, scene, p = on_its_stand("humanoid")
+        servos = Servos(scene, p, free=True)
+        for k in range(375):
+            if k == 60:
+                p.data.qvel[p._root_v + axis] += push
+            servos.command(rest.q, (rest.root_pos, rest.root_quat) if track else None, 1 / 125)
+            p.step(4)
+        tilts.append(float(np.degrees(np.arccos(np.clip(p.root_up()[2], -1, 1)))))
+    assert tilts[0] > 45 and tilts[1] < 5, tilts
+
+
+def test_the_com_tracking_asks_nothing_where_the_pose_is_the_commanded_one_wherever_it_stands():
+    """Measured pose = commanded pose, at rest: no acceleration, whether the command puts
+    the robot where it stands or 2 m away, turned by 90 degrees (the CoM is compared
+    relative to the stance soles, in their heading). A commanded lean forward asks for an
+    acceleration forward, within a_max."""
+    import mujoco
+
+    robot, rest, scene, p = on_its_stand("humanoid")
+    ff = Feedforward(scene, p)
+    on, com, vcom = ff.stance.on_floor(), p.data.subtree_com[ff.root].copy(), np.zeros(3)
+    turn, quat = np.array([np.cos(np.pi / 4), 0, 0, np.sin(np.pi / 4)]), np.zeros(4)  # 90 deg about z
+    mujoco.mju_mulQuat(quat, turn, rest.root_quat)
+    moved = (np.array([-rest.root_pos[1], rest.root_pos[0], rest.root_pos[2]]) + (2.0, -1.0, 0.0), quat)
+    for root in ((rest.root_pos, rest.root_quat), moved):
+        ff.tracking.reset()
+        np.testing.assert_allclose(ff.tracking.acceleration(rest.q, root, on, com, vcom), 0, atol=1e-6)
+    lean = rest.q.copy()
+    for j in ("l_ankle_y", "r_ankle_y"):  # the shins tipped forward over the feet
+        lean[robot.joint_index(j)] += 0.1
+    ff.tracking.reset()
+    a = ff.tracking.acceleration(lean, (rest.root_pos, rest.root_quat), on, com, vcom)
+    assert 0 < np.linalg.norm(a) <= ff.tracking.a_max + 1e-9
+    heading = p.data.xmat[ff.stance.bodies[0]].reshape(3, 3)[:2, 0]
+    assert a @ heading > 0.9 * np.linalg.norm(a)

@@ -131,6 +131,7 @@ def bench_one(baud: int, n: int, seconds: float, runs: int, return_delay: int, l
         "cpu_ms_per_cycle_emulator": None if emu_cpu is None else round(emu_cpu * 1e3, 3),
         "retries": stats["retries"],
         "failed_cycles": stats["failed_cycles"],
+        "watchdog_trips": stats["watchdog_trips"],
         "host_threads": threads,
     }
 

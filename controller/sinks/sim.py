@@ -120,7 +120,7 @@ class SimSink:
             if self.limp:
                 self.servos.relax()
             else:
-                self.servos.command(q)
+                self.servos.command(q, (root[:3], quat), self.dt_ctrl)
             if self.free:
                 p.step(self.n_sub)
             else:
