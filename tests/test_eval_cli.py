@@ -55,6 +55,26 @@ def test_train_evaluator_then_quick_eval(tmp_path, capsys):
     capsys.readouterr()
     assert main(["eval", "merge", str(out.with_suffix(".json")), str(tmp_path / "bad.json")]) == 2
     assert "cannot share a table" in capsys.readouterr().err
+    # the same evaluator in another folder (a clone, a worktree) is the same evaluator; a
+    # retrained one is not, and neither is one whose weights cannot be found
+    import shutil
+
+    assert len(res["evaluator"]["sha256"]) == 16
+    copy = tmp_path / "clone" / "evaluator"
+    shutil.copytree(ev, copy)
+    moved = dict(res, rows={"Other": res["rows"]["Mirror actor"]},
+                 evaluator={k: v for k, v in res["evaluator"].items() if k != "sha256"} | {"checkpoint": str(copy)})
+    (tmp_path / "moved.json").write_text(json.dumps(moved))
+    assert main(["eval", "merge", str(out.with_suffix(".json")), str(tmp_path / "moved.json"),
+                 "--out", str(tmp_path / "merged2")]) == 0
+    cfg_copy = copy / "config.json"
+    cfg_copy.write_text(cfg_copy.read_text().replace('"window": 60', '"window": 61'))
+    capsys.readouterr()
+    assert main(["eval", "merge", str(out.with_suffix(".json")), str(tmp_path / "moved.json")]) == 2
+    assert "scored by different evaluators" in capsys.readouterr().err
+    shutil.rmtree(copy)
+    assert main(["eval", "merge", str(out.with_suffix(".json")), str(tmp_path / "moved.json")]) == 2
+    assert "(weights not found)" in capsys.readouterr().err
 
 
 def test_eval_reports_unknown_rows(tmp_path, capsys):

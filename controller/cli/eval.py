@@ -66,7 +66,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     eval_sessions.register(st)
     mg = st.add_parser("merge", help="one table from several `reactor eval` JSON files (same protocol)",
                        description="Rows evaluated in separate runs see the same draws when protocol, data "
-                                   "and evaluator match (draws depend on the seed, split and repeat only); "
+                                   "and evaluator match (draws depend on the seed, split and repeat only; "
+                                   "the evaluator is the same when its weights are, wherever its folder "
+                                   "lies: their sha256 is recorded, or read from the folder); "
                                    "this joins them into one table.")
     mg.add_argument("json", nargs="+", help="results JSON files, rows kept in this order")
     mg.add_argument("--out", default="build/eval/merged", help="output stem (default: build/eval/merged)")
@@ -136,7 +138,8 @@ def run(args: argparse.Namespace) -> int:
     methods = methods_for(args.rows, args.model, train, evaluator.cfg.window, args.batch)
     results = protocol.run(p, evaluator, args.data, methods)
     results["data"]["fingerprint"] = have
-    results["evaluator"].update({"checkpoint": str(args.evaluator or checkpoint.SHIPPED), "data_fingerprint": want,
+    where = args.evaluator or checkpoint.SHIPPED
+    results["evaluator"].update({"checkpoint": str(where), "sha256": checkpoint.digest(where), "data_fingerprint": want,
                                  "real_test_accuracy": emeta.get("real_accuracy", {}).get("test", {}).get("accuracy")})
     _write(results, Path(args.out), args.plots)
     return 0

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import shutil
 from pathlib import Path
@@ -15,6 +16,18 @@ from marrs.eval.evaluator import FORMAT_VERSION, Evaluator, EvaluatorConfig
 
 WEIGHTS, CONFIG = "evaluator.safetensors", "config.json"
 SHIPPED = Path(__file__).resolve().parents[1] / "weights" / "evaluator"
+
+
+def digest(path: str | Path) -> str | None:
+    """sha256 (16 hex digits) of a checkpoint's weights and config: the same evaluator
+    wherever its folder lies (a clone, a worktree, CI); None where they are not there."""
+    files = [Path(path) / WEIGHTS, Path(path) / CONFIG]
+    if not all(f.is_file() for f in files):
+        return None
+    h = hashlib.sha256()
+    for f in files:
+        h.update(f.read_bytes())
+    return h.hexdigest()[:16]
 
 
 def save(path: str | Path, model: Evaluator, meta: dict[str, Any]) -> Path:

@@ -86,6 +86,24 @@ def markdown(results: dict[str, Any]) -> str:
     return "\n".join(out) + "\n"
 
 
+def _evaluator_digest(ev: dict[str, Any]) -> str | None:
+    """The evaluator's weights digest: recorded (`sha256`), else read from its folder."""
+    from marrs.eval.checkpoint import digest
+
+    return ev.get("sha256") or (digest(ev["checkpoint"]) if ev.get("checkpoint") else None)
+
+
+def _same_evaluator(a: dict[str, Any], b: dict[str, Any]) -> bool:
+    if a.get("checkpoint") == b.get("checkpoint") and a.get("sha256") == b.get("sha256"):
+        return True
+    da, db = _evaluator_digest(a), _evaluator_digest(b)
+    return da is not None and da == db
+
+
+def _evaluator_label(ev: dict[str, Any]) -> str:
+    return f"{ev.get('checkpoint')} (weights {_evaluator_digest(ev) or 'not found'})"
+
+
 def merge(docs: list[dict[str, Any]], names: list[str]) -> dict[str, Any]:
     """One table from results evaluated in separate runs (`reactor eval merge`): they saw
     the same draws only when protocol, data and evaluator match; rows kept in order."""
@@ -95,9 +113,10 @@ def merge(docs: list[dict[str, Any]], names: list[str]) -> dict[str, Any]:
             if d[key] != base[key]:
                 raise EvalError(f"{f}: {key} {d[key]} differs from {names[0]}'s {base[key]}; rows of "
                                 f"different protocols cannot share a table")
-        if d["evaluator"].get("checkpoint") != base["evaluator"].get("checkpoint"):
-            raise EvalError(f"{f}: evaluated with {d['evaluator'].get('checkpoint')}, {names[0]} with "
-                            f"{base['evaluator'].get('checkpoint')}")
+        if not _same_evaluator(d["evaluator"], base["evaluator"]):
+            raise EvalError(f"{f}: evaluated with {_evaluator_label(d['evaluator'])}, {names[0]} with "
+                            f"{_evaluator_label(base['evaluator'])}; rows scored by different evaluators "
+                            "cannot share a table")
     merged = {**base, "rows": {}, "wall_s": round(sum(d["wall_s"] for d in docs), 1), "merged_from": list(names)}
     for d in docs:
         merged["rows"].update(d["rows"])
