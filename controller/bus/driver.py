@@ -23,6 +23,9 @@ error budget, then the driver stops the robot (torque off) and raises
 SafeStopError. Hardware errors (alert bit in a status packet) make the driver
 read Hardware Error Status, stop the robot and raise HardwareFaultError. Torque
 goes off on close(), on SIGINT/SIGTERM (stop_on_signals) and on fatal errors.
+The servos' own Bus Watchdog (watchdog_s) is off while torque_on() switches them on
+one by one, then armed for all at once; cycle() reads it back every watchdog_check_s
+and holds a servo it had stopped where it stands, re-armed (docs/bus.md).
 """
 
 from __future__ import annotations
