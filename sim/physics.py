@@ -110,6 +110,14 @@ class Physics:
     def qpos(self) -> np.ndarray:
         return self.data.qpos.copy()
 
+    def qpos_with(self, q: np.ndarray, pos: np.ndarray, quat: np.ndarray) -> np.ndarray:
+        """The state's qpos with the robot's joints at `q` [rad] and its root at (pos, quat)."""
+        out = self.data.qpos.copy()
+        out[self._qpos] = q
+        out[self._root_q:self._root_q + 3] = pos
+        out[self._root_q + 3:self._root_q + 7] = quat
+        return out
+
     def forward(self) -> None:
         mujoco.mj_forward(self.model, self.data)
 

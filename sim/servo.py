@@ -106,9 +106,7 @@ class ComTracking:
     def acceleration(self, q: np.ndarray, root: tuple[np.ndarray, np.ndarray], on: list[int],
                      com: np.ndarray, vcom: np.ndarray) -> np.ndarray:
         ph, d = self.physics, self._cmd
-        d.qpos[:] = ph.data.qpos
-        d.qpos[ph._qpos] = q
-        d.qpos[ph._root_q:ph._root_q + 3], d.qpos[ph._root_q + 3:ph._root_q + 7] = root
+        d.qpos[:] = ph.qpos_with(q, *root)
         mujoco.mj_kinematics(self.model, d)
         mujoco.mj_comPos(self.model, d)
         centre_c, rot_c = self._frame(d, on)
