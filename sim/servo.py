@@ -93,7 +93,6 @@ class ComTracking:
         self.root = scene.model.body(scene.robot.body_map.root).id
         self._cmd = mujoco.MjData(scene.model)  # the commanded pose's kinematics
         self._prev: tuple | None = None  # (stance feet, commanded CoM offset in the stance frame [m])
-        self.dt = 0.0  # [s] since the previous command
 
     def _frame(self, d: mujoco.MjData, on: list[int]) -> tuple[np.ndarray, np.ndarray]:
         """(centre of the stance soles, xy [m]; rotation world -> stance heading (2, 2))."""
@@ -103,8 +102,10 @@ class ComTracking:
         c, s = x / max(float(np.linalg.norm(x)), 1e-9)
         return centre, np.array([[c, s], [-s, c]])
 
-    def acceleration(self, q: np.ndarray, root: tuple[np.ndarray, np.ndarray], on: list[int],
+    def acceleration(self, q: np.ndarray, root: tuple[np.ndarray, np.ndarray], dt: float, on: list[int],
                      com: np.ndarray, vcom: np.ndarray) -> np.ndarray:
+        """For the commanded joints `q` and root (pos, quat), `dt` [s] after the previous
+        command, the feet `on` the floor and the measured CoM and its velocity (world)."""
         ph, d = self.physics, self._cmd
         d.qpos[:] = ph.qpos_with(q, *root)
         mujoco.mj_kinematics(self.model, d)
@@ -113,8 +114,8 @@ class ComTracking:
         r_cmd = rot_c @ (d.subtree_com[self.root][:2] - centre_c)
         centre, rot = self._frame(ph.data, on)
         key = tuple(on)
-        v_cmd = ((r_cmd - self._prev[1]) / self.dt if self._prev is not None and self._prev[0] == key
-                 and self.dt > 0 else np.zeros(2))
+        v_cmd = ((r_cmd - self._prev[1]) / dt if self._prev is not None and self._prev[0] == key
+                 and dt > 0 else np.zeros(2))
         self._prev = (key, r_cmd)
         e = rot @ (com[:2] - centre) - r_cmd
         e_dot = rot @ vcom[:2] - v_cmd
@@ -138,7 +139,8 @@ class Feedforward:
         self.stance = stance or Stance(scene, physics)
         self.root = m.body(robot.body_map.root).id
         self.root_dof = int(m.jnt_dofadr[m.body_jntadr[self.root]])
-        self.weight = float(m.body_subtreemass[self.root] * -m.opt.gravity[2])
+        self.mass = float(m.body_subtreemass[self.root])
+        self.weight = self.mass * float(-m.opt.gravity[2])  # [N]
         act = physics.actuators
         self.dof = physics.dofs
         self._jc = np.zeros((3, m.nv))
@@ -147,10 +149,9 @@ class Feedforward:
         self.lo, self.hi = np.where(m.actuator_forcelimited[act, None] > 0, m.actuator_forcerange[act],
                                     [-np.inf, np.inf]).T
         self.last = np.zeros(len(act))  # the feed-forward torques last sent [N m]
-        self.mass = float(m.body_subtreemass[self.root])
         self.tracking = ComTracking(scene, physics, self.stance)
 
-    def torques(self, q: np.ndarray | None = None, root: tuple | None = None) -> np.ndarray:
+    def torques(self, q: np.ndarray | None = None, root: tuple | None = None, dt: float = 0.0) -> np.ndarray:
         """The joints' static torques [N m] of the state now (robot joint order). The
         weight is split between the feet on the floor as a wrench at each sole's centre,
         the least one that balances the root, each foot's moment about its axes counted
@@ -158,8 +159,8 @@ class Feedforward:
         can move: a lightly loaded foot is not asked for the moment of a loaded one, and a
         sideways lean is carried by the feet's loads, not by ankle moments a narrow sole
         cannot take); the loads come from the split before (twice, from an even one).
-        With the commanded joints `q` and root pose `root`, the CoM's tracking adds
-        m J_com^T a (ComTracking)."""
+        With the commanded joints `q` and root pose `root` (`dt` [s] after the previous
+        command), the CoM's tracking adds m J_com^T a (ComTracking)."""
         m, d, st = self.model, self.physics.data, self.stance
         on = st.on_floor()
         if not on:
@@ -168,7 +169,7 @@ class Feedforward:
         mujoco.mj_jacSubtreeCom(m, d, self._jc, self.root)
         g = self.weight * self._jc[2]
         if q is not None and root is not None:
-            a = self.tracking.acceleration(q, root, on, d.subtree_com[self.root], self._jc @ d.qvel)
+            a = self.tracking.acceleration(q, root, dt, on, d.subtree_com[self.root], self._jc @ d.qvel)
             g = g + self.mass * (a[0] * self._jc[0] + a[1] * self._jc[1])
         jac = []
         for i in on:
@@ -190,8 +191,7 @@ class Feedforward:
         `q` and `root` (pos, quat), `dt` [s] after the previous command), within what each
         actuator has left of its force range after its servo's last torque; -> the
         torques sent [N m]."""
-        self.tracking.dt = dt
-        tau = self.torques(q, root)
+        tau = self.torques(q, root, dt)
         force = self.physics.actuator_forces()
         self.last = np.clip(tau, self.lo - np.minimum(force, 0), self.hi - np.maximum(force, 0))
         self.physics.set_joint_torques(self.last)

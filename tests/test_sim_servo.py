@@ -157,12 +157,12 @@ def test_the_com_tracking_asks_nothing_where_the_pose_is_the_commanded_one_where
     moved = (np.array([-rest.root_pos[1], rest.root_pos[0], rest.root_pos[2]]) + (2.0, -1.0, 0.0), quat)
     for root in ((rest.root_pos, rest.root_quat), moved):
         ff.tracking.reset()
-        np.testing.assert_allclose(ff.tracking.acceleration(rest.q, root, on, com, vcom), 0, atol=1e-6)
+        np.testing.assert_allclose(ff.tracking.acceleration(rest.q, root, 0.0, on, com, vcom), 0, atol=1e-6)
     lean = rest.q.copy()
     for j in ("l_ankle_y", "r_ankle_y"):  # the shins tipped forward over the feet
         lean[robot.joint_index(j)] += 0.1
     ff.tracking.reset()
-    a = ff.tracking.acceleration(lean, (rest.root_pos, rest.root_quat), on, com, vcom)
+    a = ff.tracking.acceleration(lean, (rest.root_pos, rest.root_quat), 0.0, on, com, vcom)
     assert 0 < np.linalg.norm(a) <= ff.tracking.a_max + 1e-9
     heading = p.data.xmat[ff.stance.bodies[0]].reshape(3, 3)[:2, 0]
     assert a @ heading > 0.9 * np.linalg.norm(a)
