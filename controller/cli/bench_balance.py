@@ -9,6 +9,11 @@ loosened (`dynamic_fallbacks`) or not at all (`com_fallbacks`); against today's 
 (`pinned_ik`, what the pinned simulation gets) on the same clips: keypoint error of hands
 and head and CPU time per frame (thread time of `step`; pinned to one core unless
 `--all-cores`). JSON with "hardware" (CPU, the one thread, load before and after).
+
+`--reactors streamed`: instead of the file's reactors, the model's (`--model`, default the
+shipped weights) streamed reactions to the same clips' actors, one actor frame at a time as
+the controller feeds it (`StreamingReactor`, sampling seed `--seed` + the clip's index),
+each on the reactor's skeleton: what a robot in front of those actors would be sent.
 """
 
 from __future__ import annotations
@@ -32,6 +37,14 @@ def register(bench_subparsers) -> None:
                    help="the first N clips of each class (0: every clip)")
     p.add_argument("--clips", type=int, default=0, help="use only the first N clips (0: all)")
     p.add_argument("--legs", nargs="+", choices=("follow", "stand"), default=["follow", "stand"])
+    p.add_argument("--reactors", choices=("real", "streamed"), default="real",
+                   help="real: the file's reactors (default); streamed: the model's streamed "
+                        "reactions to the file's actors")
+    p.add_argument("--model", default=None, metavar="PATH[,KEY=VALUE...]",
+                   help="with --reactors streamed: causal MARRS checkpoint folder (default: the "
+                        "shipped marrs/weights/nano); KEY=VALUE overrides a sampling option")
+    p.add_argument("--seed", type=int, default=0,
+                   help="with --reactors streamed: sampling seed (clip k uses seed + k)")
     p.add_argument("--all-cores", action="store_true", help="do not pin to one core")
     p.add_argument("--out", help="also write the JSON here")
     p.set_defaults(func=run)
@@ -49,7 +62,9 @@ def run(args) -> int:
         pin_to_one_core()
     clips = pick_clips(args.data, args.per_class, args.clips)
     report = {"data": args.data, "per_class": args.per_class, "one_core": not args.all_cores,
-              "hardware": machine(), "robots": {}}
+              "reactors": args.reactors, "hardware": machine(), "robots": {}}
+    if args.reactors == "streamed":
+        clips, report["model"] = streamed(args.data, clips, args.model, args.seed)
     for name in args.robots:
         robot = load_robot(name)
         with tqdm(total=len(clips), desc=f"balance {name}", unit="clip") as bar:
@@ -57,3 +72,25 @@ def run(args) -> int:
     report["hardware"]["load_average_after"] = [round(x, 2) for x in os.getloadavg()]
     print_json(report, args.out)
     return 0
+
+
+def streamed(data: str, clips: list[tuple], spec: str | None, seed: int) -> tuple[list[tuple], str]:
+    """The clips with their reactors replaced by the model's streamed reactions to their
+    actors; and which model (a checkpoint that cannot stream is refused by name)."""
+    from tqdm import tqdm
+
+    from controller.errors import ControllerError
+    from controller.model_stage import load_model
+    from marrs.data.regennet import iter_clips
+    from marrs.model.streaming import StreamingReactor, stream_clip
+
+    model, info = load_model(spec)
+    if not info.trained:
+        raise ControllerError(f"--reactors streamed: no trained model at {info.path}; give --model PATH")
+    if not model.cfg.generator.causal:
+        raise ControllerError(f"--model {info.path}: an offline model cannot stream; give a causal one")
+    actors = {c.key: c.actor for c in iter_clips(data, [k for k, _, _ in clips])}
+    out = []
+    for k, (key, _, skel) in enumerate(tqdm(clips, desc="streaming the model", unit="clip")):
+        out.append((key, stream_clip(StreamingReactor(model, seed=seed + k), actors[key]), skel))
+    return out, info.path
