@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 import torch
-from model_util import random_model, random_motion
+from model_util import micro_config, random_model, random_motion
 
 from marrs.model.errors import InputError
 from marrs.model.sampling import generate
@@ -91,3 +91,38 @@ def test_offline_sampling_shapes(model):
     assert out.shape == (30, 56, 3) and np.isfinite(out).all()
     batch = generate(model, np.stack([actor, actor]), "offline", seed=0)
     assert batch.shape == (2, 30, 56, 3)
+
+
+def test_a_placed_stream_starts_from_where_the_reactor_stands(model):
+    """`reactor_start`: the caches are built from a still past with the reactor there, the
+    first frame continues from it (the shipped model's own first tokens then go where
+    training had them: docs/results.md), and priming is neither a re-anchoring nor a
+    change of cadence; the same seed gives the same stream."""
+    actor = random_motion(24, seed=3)
+    for k, place in enumerate(([2.5, 0.9, -1.0], [-3.0, 0.9, 2.0], [0.0, 0.9, 4.0])):
+        start = random_motion(1, seed=9 + k)[0]
+        start[-1] = place
+        s = StreamingReactor(model, seed=1, reactor_start=start)
+        sizes = [len(s.push(f)) for f in actor[:8]]
+        assert sizes == [0, 0, 0, 4, 0, 0, 0, 4] and s.reanchors == 0
+        placed = np.concatenate([s.push(actor[:0])] + [s.push(f) for f in actor[8:]])
+        again = StreamingReactor(model, seed=1, reactor_start=start)
+        np.testing.assert_array_equal(np.concatenate([again.push(f) for f in actor])[8:], placed)
+        free = StreamingReactor(model, seed=1).push(actor[:4])
+        first = StreamingReactor(model, seed=1, reactor_start=start).push(actor[:4])
+        far = [np.linalg.norm(p[0, -1, [0, 2]] - start[-1, [0, 2]]) for p in (first, free)]
+        assert far[0] < far[1]
+
+
+def test_a_bad_reactor_start_is_refused_by_name(model):
+    with pytest.raises(InputError, match=r"reactor_start.*\(56, 3\)"):
+        StreamingReactor(model, reactor_start=np.zeros((55, 3)))
+    with pytest.raises(InputError, match=r"reactor_start: one pose \(56, 3\)"):
+        StreamingReactor(model, reactor_start=np.zeros((2, 56, 3)))
+    bad = random_motion(1)[0]
+    bad[7, 2] = np.nan
+    with pytest.raises(InputError, match="reactor_start: frame 0 .* row 7"):
+        StreamingReactor(model, reactor_start=bad)
+    past = random_model(micro_config(condition="past"))
+    with pytest.raises(InputError, match="anticipates"):
+        StreamingReactor(past, reactor_start=random_motion(1)[0])

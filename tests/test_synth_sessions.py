@@ -207,3 +207,9 @@ def test_the_session_benchmark_streams_the_shipped_model(tmp_path, capsys):
     two = json.loads((tmp_path / "two.json").read_text())
     assert two["sampling"]["steps"] == 2 and res["sampling"]["steps"] != 2
     assert not np.array_equal(next(iter_sessions(tmp_path / "two.h5")).reactor, streamed.reactor)
+    # --placed starts the stream from where the real reactor stands, and says so
+    assert main(["eval", "sessions", "--data", str(path), "--threads", "1", "--placed",
+                 "--out", str(tmp_path / "placed"), "--save", str(tmp_path / "placed.h5")]) == 0
+    assert json.loads((tmp_path / "placed.json").read_text())["placed"] and not res["placed"]
+    near = lambda g: np.linalg.norm(g[0, -1, [0, 2]] - real.reactor[0, -1, [0, 2]])  # noqa: E731
+    assert near(next(iter_sessions(tmp_path / "placed.h5")).reactor) < near(streamed.reactor)

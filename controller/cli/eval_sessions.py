@@ -36,6 +36,10 @@ def register(st) -> None:
     se.add_argument("--judge", nargs="+", default=None, metavar="STREAMED",
                     help="stream nothing: judge sessions streamed earlier with --save (parts judged together, "
                          "one idle threshold over all)")
+    se.add_argument("--placed", action="store_true",
+                    help="start each stream from where the session's reactor stands at its first frame "
+                         "(StreamingReactor's reactor_start: a robot knows its own place); default: the "
+                         "model places its reactor itself")
     se.add_argument("--seed", type=int, default=0, help="sampling seed (session k uses seed + k)")
     se.add_argument("--threads", type=int, default=None, help="torch threads")
     se.add_argument("--save", default=None, help="also write the streamed sessions to this .h5 (to look at)")
@@ -69,7 +73,8 @@ def run_sessions(args: argparse.Namespace) -> int:
         model, _ = checkpoint.load_spec(path)
         if not model.cfg.generator.causal:
             raise EvalError(f"--model {path}: an offline model cannot stream; give a causal one")
-        res = sessions.run(model, args.data, args.limit, args.seed, save=save, skip=args.skip)
+        res = sessions.run(model, args.data, args.limit, args.seed, save=save, skip=args.skip,
+                           placed=args.placed)
         res["model"] = path
         res["sampling"] = dict(model.cfg.sampling.__dict__)
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -45,12 +45,13 @@ ONSET_M = 0.10  # [m] moved from the segment's start position = the reaction has
 TARGETS = {"success": 0.90, "false_reaction_share": 0.02}
 
 
-def stream(model, actor: np.ndarray, seed: int = 0, reanchor_distance: float | None = 1.5
-           ) -> tuple[np.ndarray, int]:
+def stream(model, actor: np.ndarray, seed: int = 0, reanchor_distance: float | None = 1.5,
+           reactor_start: np.ndarray | None = None) -> tuple[np.ndarray, int]:
     """The reactor a StreamingReactor gives for `actor` (T, 56, 3) pushed one frame at a
-    time, as the controller does (re-anchoring on); (T, 56, 3) and its re-anchorings."""
+    time, as the controller does (re-anchoring on); (T, 56, 3) and its re-anchorings.
+    `reactor_start` (56, 3): where the reactor stands when the stream begins."""
 
-    s = StreamingReactor(model, seed=seed, reanchor_distance=reanchor_distance)
+    s = StreamingReactor(model, seed=seed, reanchor_distance=reanchor_distance, reactor_start=reactor_start)
     out = [s.push(f) for f in actor]
     pad = (-len(actor)) % s.r
     out += [s.push(actor[-1]) for _ in range(pad)]
@@ -194,9 +195,11 @@ def summarise(per: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def run(model, path: str | Path, limit: int | None = None, seed: int = 0, progress: bool = True,
-        save: str | Path | None = None, skip: int = 0) -> dict[str, Any]:
+        save: str | Path | None = None, skip: int = 0, placed: bool = False) -> dict[str, Any]:
     """Stream the model through the sessions of `path` (`limit` of them after the first
-    `skip`; session k of the file samples with seed + k); the report. With `save`, each
+    `skip`; session k of the file samples with seed + k); the report. `placed`: each
+    stream starts from where the session's reactor stands at its first frame
+    (`StreamingReactor(reactor_start=...)`, as a robot knows its own place). With `save`, each
     streamed session is written there as soon as it is done (the real actor beside the
     generated reactor, with segments, subjects, re-anchorings and token size), to look at
     or to `judge`: a run cut short keeps what it finished."""
@@ -210,7 +213,8 @@ def run(model, path: str | Path, limit: int | None = None, seed: int = 0, progre
     try:
         for rec in tqdm(iter_sessions(path, chosen), total=len(chosen), desc="sessions", unit="session",
                         disable=not progress):
-            gen, reanchors = stream(model, rec.actor, seed=seed + keys.index(rec.key))
+            gen, reanchors = stream(model, rec.actor, seed=seed + keys.index(rec.key),
+                                    reactor_start=rec.reactor[0] if placed else None)
             per.append(evaluate_one(rec, gen, reanchors, model.r))
             if out is not None:
                 d = out.create_dataset(rec.key, data=np.concatenate([rec.actor, gen], -1).astype(np.float32))
@@ -220,7 +224,7 @@ def run(model, path: str | Path, limit: int | None = None, seed: int = 0, progre
     finally:
         if out is not None:
             out.close()
-    return {"data": str(path), "seed": seed, "summary": summarise(per), "sessions": per}
+    return {"data": str(path), "seed": seed, "placed": placed, "summary": summarise(per), "sessions": per}
 
 
 def judge(path: str | Path, streamed: list[str | Path]) -> dict[str, Any]:

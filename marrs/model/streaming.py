@@ -19,6 +19,14 @@ root at the window's first frame). When the actor wanders more than `reanchor_di
 the current context window and every cache is rebuilt from the raw
 history in the new frame; the emitted reactor frames are in world coordinates, so the
 reactor's root stays continuous.
+
+Where the reactor stands: a clip starts with the two placed for its interaction, and the
+model's first tokens put its reactor where training had it. A robot is already standing
+somewhere when a person walks up. `reactor_start` (a pose (56, 3) in the actor's
+coordinates: the robot's own place, heading and posture) primes the stream with
+`PRIME_TOKENS` tokens of both standing still, the actor in its first frame and the reactor
+in that pose, as if they had stood so before the stream began; the caches are built from
+that past as a re-anchoring builds them, and the first reactor frame continues from it.
 """
 
 from __future__ import annotations
@@ -29,6 +37,7 @@ import torch
 from marrs.model.blend import blend
 from marrs.model.capture import captured_step
 from marrs.model.conv import StreamState
+from marrs.model.errors import InputError
 from marrs.model.model import MARRS, stacked_vae
 from marrs.model.sampling import TokenDraw, _opts, check_actor
 from marrs.model.vae import decoder_history_tokens, encoder_history_frames
@@ -36,14 +45,23 @@ from marrs.skeleton import N_ROWS, TRANSL_ROW
 
 HORIZONTAL = [0, 2]  # x and z; y is up
 FADE_S = 1.0  # [s] over which a re-anchoring's root gap is faded out
+PRIME_TOKENS = 8  # tokens of standing still before the stream when `reactor_start` is given
 
 
 class StreamingReactor:
     def __init__(self, model: MARRS, seed: int = 0, reanchor_distance: float | None = 1.5,
-                 capture: bool = True, **overrides):
+                 capture: bool = True, reactor_start: np.ndarray | None = None, **overrides):
         if not model.cfg.generator.causal:
             raise ValueError(f"model {model.cfg.name!r} is offline (non-causal); streaming "
                              "needs a causal model")
+        if reactor_start is not None:
+            reactor_start = check_actor(reactor_start, "reactor_start").astype(np.float32)
+            if reactor_start.shape != (N_ROWS, 3):
+                raise InputError(f"reactor_start: one pose ({N_ROWS}, 3), got {reactor_start.shape}")
+            if model.generator.lead:
+                raise InputError(f"model {model.cfg.name!r} anticipates (condition 'past'); "
+                                 "reactor_start primes models conditioned on the present only")
+        self.reactor_start = reactor_start
         self.model = model.eval()
         self.opts = _opts(model, **overrides)
         self.seed = seed
@@ -110,6 +128,8 @@ class StreamingReactor:
         for frame in f.astype(np.float32):
             if self.anchor is None:  # a stream's first frame
                 self.anchor = frame[TRANSL_ROW].astype(np.float64)
+                if self.reactor_start is not None:
+                    self._prime(frame)
                 if self.lead:  # token 0 needs no actor token: out at once
                     out.append(self._emit(*self._decoded(None)))
             self.pending.append(frame)
@@ -187,14 +207,30 @@ class StreamingReactor:
         d = np.linalg.norm(chunk[-1, TRANSL_ROW, HORIZONTAL] - self.anchor[HORIZONTAL])
         return bool(d > self.reanchor_distance)
 
+    def _prime(self, frame: np.ndarray) -> None:
+        """A past of PRIME_TOKENS tokens: the actor still in `frame`, the reactor still in
+        `reactor_start`; every cache is built from it and the stream continues at token
+        PRIME_TOKENS."""
+        n = PRIME_TOKENS * self.r
+        self.actor_hist = np.repeat(frame[None], n, 0)
+        self.reactor_hist = np.repeat(self.reactor_start[None], n, 0)
+        self.token = PRIME_TOKENS
+        self._rebuild()
+
     def _reanchor(self) -> None:
         """Move the anchor to the actor's root at the start of the context window and
-        rebuild every cache from the raw histories (an anticipating model's reactor
-        history ends one token later than the actor's)."""
+        rebuild every cache from the raw histories."""
+        n_a = self.actor_hist.shape[0] // self.r
+        self.anchor = self.actor_hist[max(0, n_a - self.window) * self.r, TRANSL_ROW].astype(np.float64)
+        self._rebuild()
+        self.reanchors += 1
+
+    def _rebuild(self) -> None:
+        """Every cache from the raw histories in the present anchor's frame (an
+        anticipating model's reactor history ends one token later than the actor's)."""
         m, w, r = self.model, self.window, self.r
         n_a, n_r = self.actor_hist.shape[0] // r, self.reactor_hist.shape[0] // r
         a0, r0 = self.token - self.lead - n_a, self.token - n_r  # the histories' first tokens
-        self.anchor = self.actor_hist[max(0, n_a - w) * r, TRANSL_ROW].astype(np.float64)
         self.enc_state, self.dec_state = StreamState(), StreamState()
         actor = self.vae.encode(self._feats(self.actor_hist), self.enc_state)  # (1, n_a, d)
         reactor = m.encode(self._feats(self.reactor_hist))
@@ -215,7 +251,6 @@ class StreamingReactor:
             prev = None if j == j0 else {u: reactor[u][:, j - 1 - r0] for u in m.units}
             m.generator.step(self.cache, cond, j, prev)
         self.prev = {u: reactor[u][:, n_r - 1] for u in m.units}
-        self.reanchors += 1
 
 
 def stream_clip(reactor: StreamingReactor, actor: np.ndarray, chunk: int = 240, progress=None) -> np.ndarray:
