@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import json
 import re
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
 import mujoco
@@ -109,6 +109,32 @@ class BodyMap:
     # its joint controllers take a torque feed-forward: the simulation sends the static
     # torques of the measured pose with each target (sim/servo.py)
     torque_feedforward: bool = False
+    # the output filter while the IK balances the robot (legs follow or stand; None: the
+    # `filter` above): a lower cutoff, so the generated upper body's fast swings do not
+    # throw the robot off its feet, at more lag (docs/retarget.md)
+    balance_filter: OneEuroConfig | None = None
+
+
+def _filter_config(raw, key: str, where: str) -> OneEuroConfig:
+    """A body map's output filter (`filter`, `balance_filter`): its keys and values checked
+    by name."""
+    valid = [f.name for f in fields(OneEuroConfig)]
+    if not isinstance(raw, dict):
+        raise RetargetError(f"{where}: {key} must be an object with {', '.join(valid)}; got {raw!r}")
+    unknown = sorted(set(raw) - set(valid))
+    if unknown:
+        raise RetargetError(f"{where}: {key} has unknown key(s) {', '.join(unknown)}; "
+                            f"valid: {', '.join(valid)}")
+    cfg = OneEuroConfig(**raw)
+    for name in ("min_cutoff", "d_cutoff"):
+        v = getattr(cfg, name)
+        if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
+            raise RetargetError(f"{where}: {key}.{name} {v!r} must be a number of Hz > 0")
+    if not (isinstance(cfg.beta, (int, float)) and np.isfinite(cfg.beta) and cfg.beta >= 0):
+        raise RetargetError(f"{where}: {key}.beta {cfg.beta!r} must be a number >= 0")
+    if not (isinstance(cfg.order, int) and cfg.order >= 1):
+        raise RetargetError(f"{where}: {key}.order {cfg.order!r} must be an integer >= 1")
+    return cfg
 
 
 def _human(name: str, where: str) -> str:
@@ -223,7 +249,7 @@ def read_body_map(path: Path) -> BodyMap:
             collision_distance=float(raw.get("collision_distance", 0.005)),
             direct={k: tuple(v) for k, v in raw.get("direct", {}).items()},
             fingers=fingers,
-            filter=OneEuroConfig(**raw.get("filter", {})),
+            filter=_filter_config(raw.get("filter", {}), "filter", where),
             smoother=SmootherConfig(**raw.get("smoother", {})),
             sites=sites, joint_ranges=ranges, position_actuators=actuators,
             calibration={str(k): float(v) for k, v in raw.get("calibration", {}).items()},
@@ -231,6 +257,8 @@ def read_body_map(path: Path) -> BodyMap:
             arm_abduction=float(raw.get("arm_abduction", 0.0)),
             legs=str(raw.get("legs", "stand")),
             torque_feedforward=raw.get("torque_feedforward", False),
+            balance_filter=(_filter_config(raw["balance_filter"], "balance_filter", where)
+                            if "balance_filter" in raw else None),
         )
     except (KeyError, TypeError, ValueError, AttributeError) as e:
         raise RetargetError(f"{where}: malformed body map ({type(e).__name__}: {e})") from None

@@ -276,3 +276,44 @@ def test_the_balance_bench_reports_each_clip_against_the_unbalanced_ik(robots):
     assert f["stance_slide_m"]["max"] < 0.01 and f["com_margin_m"]["min"] > 0
     assert f["dynamic_fallbacks"] == f["per_clip"][0]["dynamic_fallbacks"] >= 0
     assert f["com_fallbacks"] == 0 and f["upper_error_vs_pinned_ik"] > 0
+
+
+@pytest.mark.parametrize("name", LEGGED)
+def test_a_balancing_retargeter_filters_with_the_robots_balance_filter(name, robots):
+    """While the IK balances the robot (follow, stand) the output filter is the body map's
+    `balance_filter` where it names one (a lower cutoff: docs/retarget.md); unbalanced, or
+    with a filter given, what was asked for."""
+    from marrs.filtering import OneEuroConfig
+
+    robot = robots[name]
+    bm = robot.body_map
+    balanced = bm.balance_filter or bm.filter
+    for legs in ("follow", "stand"):
+        assert Retargeter(robot, RetargetConfig(ik=IKConfig(legs=legs))).filter_config == balanced
+    assert Retargeter(robot, RetargetConfig(ik=IKConfig(legs=None))).filter_config == bm.filter
+    mine = OneEuroConfig(min_cutoff=3.0, beta=0.0, order=2)
+    assert Retargeter(robot, RetargetConfig(ik=IKConfig(legs="follow"), filter=mine)).filter_config == mine
+    assert Retargeter(robot, RetargetConfig(ik=IKConfig(legs="follow"), filter=None)).filter_config is None
+    if bm.balance_filter is not None:  # slower: more smoothing, more lag
+        assert bm.balance_filter.min_cutoff < bm.filter.min_cutoff
+
+
+@pytest.mark.parametrize("bad, message", [
+    ({"min_cutoff": 1.5, "cutoff": 2}, r"balance_filter has unknown key\(s\) cutoff; valid: min_cutoff, beta"),
+    ({"min_cutoff": 0.0}, r"balance_filter\.min_cutoff 0\.0 must be a number of Hz > 0"),
+    ({"min_cutoff": float("nan")}, r"balance_filter\.min_cutoff nan"),
+    ({"order": 0}, r"balance_filter\.order 0 must be an integer >= 1"),
+    ({"beta": -1}, r"balance_filter\.beta -1 must be a number >= 0"),
+    ([1.5], r"balance_filter must be an object with min_cutoff"),
+])
+def test_a_bad_balance_filter_is_refused_by_field(tmp_path, bad, message):
+    import json
+    import shutil
+
+    folder = tmp_path / "g1"
+    shutil.copytree(load_robot("g1").folder, folder)
+    raw = json.loads((folder / "body_map.json").read_text())
+    raw["balance_filter"] = bad
+    (folder / "body_map.json").write_text(json.dumps(raw))
+    with pytest.raises(RetargetError, match=r"body_map\.json: " + message):
+        load_robot("g1", folder=folder)
