@@ -25,8 +25,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 
 def main() -> int:
-    import numpy as np
-    from PIL import Image, ImageDraw
+    from PIL import Image
     from tqdm import tqdm
 
     from controller.model_stage import load_model
@@ -35,9 +34,7 @@ def main() -> int:
     from marrs.kinematics import forward_kinematics
     from marrs.model.streaming import StreamingReactor, stream_clip
     from marrs.synth.checks import check
-    from retarget.frames import positions_to_mujoco
-    from sim.clip_video import REAL_RGBA
-    from sim.people import ACTOR_RGBA, REACTOR_RGBA, render_people, view_angles
+    from sim.clip_video import furthest_move, generated_cell
     from sim.render import tile
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -73,15 +70,10 @@ def main() -> int:
                           "figure": round(float(res.figure), 4)}))
         pa, pr, pg = (forward_kinematics(p, s).positions for p, s in
                       ((clip.actor, ska), (clip.reactor, skr), (gen, skr)))
-        t = int(np.argmax(np.linalg.norm(pr[:, :22] - pr[:1, :22], axis=-1).max(1)))
-        people = [(positions_to_mujoco(p[t:t + 1]), rgba) for p, rgba in
-                  ((pa, ACTOR_RGBA), (pr, REAL_RGBA), (pg, REACTOR_RGBA))]
-        az, el = view_angles(people[0][0], people[1][0], "side")
-        img = Image.fromarray(next(render_people(people, *args.cell, azimuth=az, elevation=el)))
+        t = furthest_move(pr)
         verdict = "pass" if res.passed else "FAIL"
-        ImageDraw.Draw(img).text((8, 6), f"{action} ({clip.key[-4:]})  t={t / 30:.1f} s  {verdict} {res.figure:.2f}",
-                                 fill=(255, 255, 255))
-        cells.append(np.asarray(img))
+        cells.append(generated_cell(pa, pr, pg, t, f"{action} ({clip.key[-4:]})  t={t / 30:.1f} s  "
+                                    f"{verdict} {res.figure:.2f}", *args.cell))
     Image.fromarray(tile(cells, 4)).save(args.out)
     print(f"wrote {args.out}")
     return 0

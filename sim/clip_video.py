@@ -91,19 +91,29 @@ def session_sheet(rec, generated: np.ndarray, width: int = 400, height: int = 30
     moments = []
     for n in rec.segments:
         if n["kind"] in ("interaction", "aborted"):
-            s, e = n["start"], n["end"]
-            far = np.linalg.norm(pr[s:e, :22] - pr[s, :22], axis=-1).max(1)
-            moments.append((s + int(np.argmax(far)), f"{n['action']}{' (aborted)' if n['kind'] == 'aborted' else ''}"))
+            moments.append((furthest_move(pr, n["start"], n["end"]), f"{n['action']}{' (aborted)' if n['kind'] == 'aborted' else ''}"))
     spans = idle_spans(rec.segments)
     if spans:
         s, e = max(spans, key=lambda x: x[1] - x[0])
         moments.append(((s + e) // 2, "idle"))
-    cells = []
-    for t, name in moments:
-        people = [(positions_to_mujoco(p[t:t + 1]), rgba) for p, rgba in
-                  ((pa, ACTOR_RGBA), (pr, REAL_RGBA), (pg, REACTOR_RGBA))]
-        az, el = view_angles(people[0][0], people[1][0], "side")
-        img = Image.fromarray(next(render_people(people, width, height, azimuth=az, elevation=el)))
-        ImageDraw.Draw(img).text((8, 6), f"{name}  t={t / 30:.1f} s", fill=(255, 255, 255))
-        cells.append(np.asarray(img))
-    return tile(cells, cols)
+    return tile([generated_cell(pa, pr, pg, t, f"{name}  t={t / 30:.1f} s", width, height)
+                 for t, name in moments], cols)
+
+
+def furthest_move(pr: np.ndarray, start: int = 0, end: int | None = None) -> int:
+    """The frame of [start, end) where the joint positions `pr` (T, J, 3) are furthest
+    from their pose at `start`."""
+    far = np.linalg.norm(pr[start:end, :22] - pr[start, :22], axis=-1).max(1)
+    return start + int(np.argmax(far))
+
+
+def generated_cell(pa: np.ndarray, pr: np.ndarray, pg: np.ndarray, t: int, label: str,
+                   width: int = 400, height: int = 300) -> np.ndarray:
+    """Frame t of the actor (blue), the real reactor (grey) and the generated one (red),
+    joint positions (T, J, 3) each, seen from the side, `label` over it; (H, W, 3)."""
+    people = [(positions_to_mujoco(p[t:t + 1]), rgba) for p, rgba in
+              ((pa, ACTOR_RGBA), (pr, REAL_RGBA), (pg, REACTOR_RGBA))]
+    az, el = view_angles(people[0][0], people[1][0], "side")
+    img = Image.fromarray(next(render_people(people, width, height, azimuth=az, elevation=el)))
+    ImageDraw.Draw(img).text((8, 6), label, fill=(255, 255, 255))
+    return np.asarray(img)
