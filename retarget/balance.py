@@ -95,6 +95,8 @@ class Foot(NamedTuple):
     frames: tuple[int, ...]  # body-map frames rigidly on this foot
     offsets: np.ndarray  # (len(frames), 3) their origins in the foot frame
     rel_rot: np.ndarray  # (len(frames), 3, 3) their rotation in the foot frame
+    nearest: int  # the frame nearest the foot's origin (where the person's foot puts it)
+    rest_z: np.ndarray  # (len(frames),) the frames' heights standing flat [m]
 
 
 def no_feet_error(robot: Robot) -> RetargetError:
@@ -171,9 +173,11 @@ def find_feet(robot: Robot) -> tuple[Foot, ...]:
         if not frames:
             raise RetargetError(f"{robot.map_path}: foot body {m.body(b).name!r} has no "
                                 "body-map frame on it to follow the person's foot")
-        feet.append(Foot(m.body(b).name, b, sole, rb.copy(), float(xb[2] - pts[:, 2].min()),
-                         float(ext.min() / 2), tuple(frames), np.array(offsets),
-                         np.array(rel)))
+        offsets, height = np.array(offsets), float(xb[2] - pts[:, 2].min())
+        feet.append(Foot(m.body(b).name, b, sole, rb.copy(), height, float(ext.min() / 2),
+                         tuple(frames), offsets, np.array(rel),
+                         int(np.argmin(np.linalg.norm(offsets, axis=1))),
+                         height + (offsets @ rb.T)[:, 2]))
     return tuple(feet)
 
 
@@ -392,6 +396,12 @@ class Balancer:
         self.lifts = 0  # feet lifted since the reset
         self._hulls: dict = {}
         self._planes: dict = {}
+        self._edges: dict = {}
+        self._held: list = [None] * n  # _hold_foot's last target per foot
+        self._line = None  # _shared's planted soles and their centres
+        # Body-map frames on a foot the plant task holds this frame (follow): the IK goes
+        # without their own tasks, whose targets are the same pose at a thousandth the cost
+        self.held_frames: set[int] = set()
         self.com_margin: float | None = None  # the last solution's CoM margin [m]
         self.com_limit.history = []
         self._share: float | None = None  # the double-support share in force now
@@ -430,8 +440,16 @@ class Balancer:
             self._planes[key] = self._shrink(poly, single)
         return self._planes[key]
 
+    def _halfplanes(self, poly: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        key = poly.tobytes()
+        if key not in self._edges:
+            if len(self._edges) > 64:
+                self._edges.clear()
+            self._edges[key] = halfplanes(poly)
+        return self._edges[key]
+
     def _shrink(self, poly: np.ndarray, single: bool) -> tuple[np.ndarray, ...]:
-        n, b = halfplanes(poly)
+        n, b = self._halfplanes(poly)
         centre = poly.mean(axis=0)
         room = 0.8 * float(np.min(b - n @ centre))
         com = self.single_margin if single else self.margin
@@ -446,7 +464,7 @@ class Balancer:
         """Where the person's foot i puts the robot's foot body: xy, heading, and how high
         its frames are above their standing height [m] (the lowest of them)."""
         f = self.feet[i]
-        k = int(np.argmin(np.linalg.norm(f.offsets, axis=1)))
+        k = f.nearest
         fr = f.frames[k]
         if rot is not None:
             r_foot = rot[fr] @ f.rel_rot[k].T
@@ -455,8 +473,7 @@ class Balancer:
         yaw = _yaw(r_foot @ f.rest_rot.T)
         r_flat = _rz(yaw) @ f.rest_rot
         origin = pos[fr] - r_flat @ f.offsets[k]
-        rest_z = f.height + (f.offsets @ f.rest_rot.T)[:, 2]
-        up = float(np.min(pos[list(f.frames), 2] - rest_z))
+        up = float(np.min(pos[list(f.frames), 2] - f.rest_z))
         return origin[:2], yaw, up
 
     def update(self, pos: np.ndarray, rot: np.ndarray | None, cfg: mink.Configuration,
@@ -511,7 +528,10 @@ class Balancer:
                 self.offset = self.offset + d * min(1.0, step / max(float(np.linalg.norm(d)),
                                                                     1e-9))
         tasks = []
+        self.held_frames = set()
         for i, f in enumerate(self.feet):
+            if self.plant[i] is not None or not self.lifted[i]:
+                self.held_frames.update(f.frames)  # their targets are its plant task's
             if self.plant[i] is not None:
                 tasks.append(self._hold_foot(i, *self.plant[i], pos, rot))
             elif not self.lifted[i]:
@@ -523,10 +543,9 @@ class Balancer:
                 tasks.append(self._hold_foot(i, cfg.data.xpos[f.body_id, :2].copy(),
                                              _yaw(r @ f.rest_rot.T), pos, rot, z))
             else:
-                rest_z = f.height + (f.offsets @ f.rest_rot.T)[:, 2]
-                for k, fr in enumerate(f.frames):
-                    pos[fr, :2] += self.offset
-                    pos[fr, 2] = max(pos[fr, 2], rest_z[k])  # never under the floor
+                fr = list(f.frames)
+                pos[fr, :2] += self.offset
+                pos[fr, 2] = np.maximum(pos[fr, 2], f.rest_z)  # never under the floor
         rigid = {fr for f in self.feet for fr in f.frames}
         for fr in self._leg_frames - rigid:
             pos[fr, :2] += self.offset
@@ -566,15 +585,19 @@ class Balancer:
         """Foot i flat on the floor at (xy, yaw) (its body at height z: default on the
         floor): its task's target and its frames'."""
         f = self.feet[i]
-        p, r = self.foot_pose(i, xy, yaw)
-        if z is not None:
-            p[2] = z
-        self.plant_tasks[i].set_target(mink.SE3.from_rotation_and_translation(
-            mink.SO3.from_matrix(r), p))
-        for k, fr in enumerate(f.frames):
-            pos[fr] = p + r @ f.offsets[k]
-            if rot is not None:
-                rot[fr] = r @ f.rel_rot[k]
+        key = (float(xy[0]), float(xy[1]), float(yaw), z)
+        held = self._held[i]
+        if held is None or held[0] != key:  # a planted foot holds one target a stance
+            p, r = self.foot_pose(i, xy, yaw)
+            if z is not None:
+                p[2] = z
+            self.plant_tasks[i].set_target(mink.SE3.from_rotation_and_translation(
+                mink.SO3.from_matrix(r), p))
+            held = self._held[i] = (key, p + f.offsets @ r.T, r @ f.rel_rot)
+        frames = list(f.frames)
+        pos[frames] = held[1]
+        if rot is not None:
+            rot[frames] = held[2]
         return self.plant_tasks[i]
 
     def _stand(self, pos, rot, first: bool) -> list:
@@ -610,6 +633,7 @@ class Balancer:
             p, rot = self.foot_pose(i, *self.plant[i])
             self.plant_tasks[i].set_target(mink.SE3.from_rotation_and_translation(
                 mink.SO3.from_matrix(rot), p))
+            self._held[i] = None
         up = cfg.get_transform_frame_to_world(r.body_map.root, "body")
         self.upright_task.set_target(mink.SE3.from_rotation_and_translation(
             up.rotation(), np.array([*up.translation()[:2], self.stand_z])))
@@ -641,7 +665,11 @@ class Balancer:
         in from each, so neither foot is left with (nearly) no load: a foot with none
         lifts at the slightest sway, and the robot rolls over the other's edge."""
         c = self.config
-        p0, p1 = (self.sole_world(i, *self.plant[i]).mean(axis=0) for i in feet)
+        key = tuple((*self.plant[i][0], self.plant[i][1]) for i in feet)
+        if self._line is None or self._line[0] != key:  # the line between the soles
+            p0, p1 = (self.sole_world(i, *self.plant[i]).mean(axis=0) for i in feet)
+            self._line = (key, p0, p1)
+        _, p0, p1 = self._line
         u = p1 - p0
         length = float(np.linalg.norm(u))
         if length < 1e-6 or c.share <= 0:
@@ -682,7 +710,11 @@ class Balancer:
             cfg.update()
         support = self.support()
         com = cfg.data.subtree_com[self.root_body, :2]
-        self.com_margin = margin(com, support) if len(support) >= 3 else None
+        if len(support) >= 3:  # margin(com, support), its edges kept with the stance
+            n, b = self._halfplanes(support)
+            self.com_margin = float(np.min(b - n @ com))
+        else:
+            self.com_margin = None
         self.com_limit.push(com)
 
     def skip_frames(self) -> set[int]:

@@ -210,8 +210,9 @@ class IKSolver:
         if self._pending is not None:
             pos, rot = self._pending
             self._pending = None
-            self.tasks = self._base_tasks + self.balancer.update(pos, rot, cfg, first,
-                                                                frame_dt)
+            extra = self.balancer.update(pos, rot, cfg, first, frame_dt)
+            held = {id(self.frame_tasks[i]) for i in self.balancer.held_frames}
+            self.tasks = [t for t in self._base_tasks if id(t) not in held] + extra
             self._assign_targets(pos, rot)
         if first and self._root_task is not None:
             # Start the root at its target: a subject facing away from the robot's zero
