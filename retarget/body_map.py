@@ -113,10 +113,13 @@ class BodyMap:
     # `filter` above): a lower cutoff, so the generated upper body's fast swings do not
     # throw the robot off its feet, at more lag (docs/retarget.md)
     balance_filter: OneEuroConfig | None = None
+    # and in stand (None: balance_filter): the careful mode for a first run on hardware,
+    # where the legs cannot take up the upper body's swings, slower still
+    stand_filter: OneEuroConfig | None = None
 
 
 def _filter_config(raw, key: str, where: str) -> OneEuroConfig:
-    """A body map's output filter (`filter`, `balance_filter`): its keys and values checked
+    """A body map's output filter (`filter`, `balance_filter`, `stand_filter`): its keys and values checked
     by name."""
     valid = [f.name for f in fields(OneEuroConfig)]
     if not isinstance(raw, dict):
@@ -257,8 +260,8 @@ def read_body_map(path: Path) -> BodyMap:
             arm_abduction=float(raw.get("arm_abduction", 0.0)),
             legs=str(raw.get("legs", "stand")),
             torque_feedforward=raw.get("torque_feedforward", False),
-            balance_filter=(_filter_config(raw["balance_filter"], "balance_filter", where)
-                            if "balance_filter" in raw else None),
+            **{key: _filter_config(raw[key], key, where) if key in raw else None
+               for key in ("balance_filter", "stand_filter")},
         )
     except (KeyError, TypeError, ValueError, AttributeError) as e:
         raise RetargetError(f"{where}: malformed body map ({type(e).__name__}: {e})") from None

@@ -39,7 +39,8 @@ class RetargetConfig:
     fps: float = 30.0  # motion frame rate [Hz]
     ik: IKConfig = field(default_factory=IKConfig)
     # The output filter: ROBOT_FILTER (the body map's tuned one; its `balance_filter`, where
-    # it names one, while the IK balances the robot), a config, or None (off).
+    # it names one, while the IK balances the robot, and its `stand_filter` in stand), a
+    # config, or None (off).
     filter: OneEuroConfig | str | None = ROBOT_FILTER
     # The offline smoother of `run(clip, offline=True)`: ROBOT_FILTER (the body map's
     # tuned one), a config, or None (offline = per-frame IK, unfiltered).
@@ -86,9 +87,10 @@ class Retargeter:
         self.dt = 1.0 / self.config.fps
         n = self.robot.n_joints
         fcfg = self._robot_default("filter", OneEuroConfig)
-        if (self.config.filter == ROBOT_FILTER and self.robot.body_map.balance_filter is not None
-                and self.ik is not None and self.ik.balancer is not None):
-            fcfg = self.robot.body_map.balance_filter  # the robot's own while it balances
+        balancer = self.ik.balancer if self.ik is not None else None
+        if self.config.filter == ROBOT_FILTER and balancer is not None:  # the robot's own
+            bm = self.robot.body_map  # while it balances, and in stand
+            fcfg = (balancer.legs == "stand" and bm.stand_filter) or bm.balance_filter or fcfg
         self.filter_config: OneEuroConfig | None = fcfg  # the output filter in use (None: off)
         self._filter = OneEuroFilter(self.dt, fcfg) if fcfg is not None else None
         scfg = self._robot_default("smoother", SmootherConfig)

@@ -281,39 +281,46 @@ def test_the_balance_bench_reports_each_clip_against_the_unbalanced_ik(robots):
 @pytest.mark.parametrize("name", LEGGED)
 def test_a_balancing_retargeter_filters_with_the_robots_balance_filter(name, robots):
     """While the IK balances the robot (follow, stand) the output filter is the body map's
-    `balance_filter` where it names one (a lower cutoff: docs/retarget.md); unbalanced, or
-    with a filter given, what was asked for."""
+    `balance_filter` where it names one (a lower cutoff: docs/retarget.md), in stand its
+    `stand_filter` where it names one; unbalanced, or with a filter given, what was asked
+    for."""
     from marrs.filtering import OneEuroConfig
 
     robot = robots[name]
     bm = robot.body_map
     balanced = bm.balance_filter or bm.filter
-    for legs in ("follow", "stand"):
-        assert Retargeter(robot, RetargetConfig(ik=IKConfig(legs=legs))).filter_config == balanced
+    assert Retargeter(robot, RetargetConfig(ik=IKConfig(legs="follow"))).filter_config == balanced
+    stand = Retargeter(robot, RetargetConfig(ik=IKConfig(legs="stand"))).filter_config
+    assert stand == (bm.stand_filter or balanced)
     assert Retargeter(robot, RetargetConfig(ik=IKConfig(legs=None))).filter_config == bm.filter
     mine = OneEuroConfig(min_cutoff=3.0, beta=0.0, order=2)
     assert Retargeter(robot, RetargetConfig(ik=IKConfig(legs="follow"), filter=mine)).filter_config == mine
     assert Retargeter(robot, RetargetConfig(ik=IKConfig(legs="follow"), filter=None)).filter_config is None
     if bm.balance_filter is not None:  # slower: more smoothing, more lag
         assert bm.balance_filter.min_cutoff < bm.filter.min_cutoff
+    if bm.stand_filter is not None:  # slower still
+        assert bm.stand_filter.min_cutoff < balanced.min_cutoff
 
 
-@pytest.mark.parametrize("bad, message", [
-    ({"min_cutoff": 1.5, "cutoff": 2}, r"balance_filter has unknown key\(s\) cutoff; valid: min_cutoff, beta"),
-    ({"min_cutoff": 0.0}, r"balance_filter\.min_cutoff 0\.0 must be a number of Hz > 0"),
-    ({"min_cutoff": float("nan")}, r"balance_filter\.min_cutoff nan"),
-    ({"order": 0}, r"balance_filter\.order 0 must be an integer >= 1"),
-    ({"beta": -1}, r"balance_filter\.beta -1 must be a number >= 0"),
-    ([1.5], r"balance_filter must be an object with min_cutoff"),
+@pytest.mark.parametrize("field, bad, message", [
+    ("balance_filter", {"min_cutoff": 1.5, "cutoff": 2},
+     r"balance_filter has unknown key\(s\) cutoff; valid: min_cutoff, beta"),
+    ("balance_filter", {"min_cutoff": 0.0}, r"balance_filter\.min_cutoff 0\.0 must be a number of Hz > 0"),
+    ("balance_filter", {"min_cutoff": float("nan")}, r"balance_filter\.min_cutoff nan"),
+    ("balance_filter", {"order": 0}, r"balance_filter\.order 0 must be an integer >= 1"),
+    ("balance_filter", {"beta": -1}, r"balance_filter\.beta -1 must be a number >= 0"),
+    ("balance_filter", [1.5], r"balance_filter must be an object with min_cutoff"),
+    ("stand_filter", {"min_cutoff": -1.0}, r"stand_filter\.min_cutoff -1\.0 must be a number of Hz > 0"),
+    ("stand_filter", "slow", r"stand_filter must be an object with min_cutoff"),
 ])
-def test_a_bad_balance_filter_is_refused_by_field(tmp_path, bad, message):
+def test_a_bad_balance_filter_is_refused_by_field(tmp_path, field, bad, message):
     import json
     import shutil
 
     folder = tmp_path / "g1"
     shutil.copytree(load_robot("g1").folder, folder)
     raw = json.loads((folder / "body_map.json").read_text())
-    raw["balance_filter"] = bad
+    raw[field] = bad
     (folder / "body_map.json").write_text(json.dumps(raw))
     with pytest.raises(RetargetError, match=r"body_map\.json: " + message):
         load_robot("g1", folder=folder)

@@ -13,7 +13,7 @@ from sim.physics import Physics
 from sim.scene import build_scene
 from sim.servo import Feedforward, Servos
 
-FF_ROBOTS = ("humanoid", "g1", "h1")
+FF_ROBOTS = ("humanoid", "g1", "h1")  # bare position servos tip these over on their stand
 
 
 def on_its_stand(name: str):
@@ -52,7 +52,7 @@ def test_bare_position_servos_sag_and_tip_the_robot_over(name):
     assert tilt > 30
 
 
-@pytest.mark.parametrize("name", FF_ROBOTS)
+@pytest.mark.parametrize("name", (*FF_ROBOTS, "t1"))
 def test_with_the_feed_forward_it_stands_still_on_its_pose(name):
     tilt, worst, p, servos = stand(name, feedforward=True)
     assert tilt < 2 and worst < 0.02
@@ -70,7 +70,7 @@ def test_with_the_feed_forward_it_stands_still_on_its_pose(name):
 
 def test_the_body_maps_say_which_robots_take_a_torque():
     assert {n: load_robot(n).body_map.torque_feedforward for n in ("op3", "g1", "h1", "t1", "humanoid")} == {
-        "op3": False, "g1": True, "h1": True, "t1": False, "humanoid": True}
+        "op3": False, "g1": True, "h1": True, "t1": True, "humanoid": True}
 
 
 def test_the_feed_forward_carries_the_weight_on_the_loaded_feet_and_nothing_in_the_air():
