@@ -119,8 +119,8 @@ class BodyMap:
 
 
 def _filter_config(raw, key: str, where: str) -> OneEuroConfig:
-    """A body map's output filter (`filter`, `balance_filter`, `stand_filter`): its keys and values checked
-    by name."""
+    """A body map's output filter (`filter`, `balance_filter`, `stand_filter`): its keys
+    and values checked by name."""
     valid = [f.name for f in fields(OneEuroConfig)]
     if not isinstance(raw, dict):
         raise RetargetError(f"{where}: {key} must be an object with {', '.join(valid)}; got {raw!r}")
