@@ -18,6 +18,8 @@ its extra tasks and one extra limit:
   velocity towards an edge, so it can still stop there), and in double support keeps
   both within `share` of the line between the soles' centres, so neither foot goes
   unloaded; see `ComPolygonLimit`. What cannot be met is relaxed in steps (IKSolver).
+  The rows are linear in the step: a frame that lands outside them (`excess`) gets one
+  corrective QP (IKSolver.solve), or its capture point walks out frame by frame.
 - `follow`: a foot lifts only when the person's does (its targets rise `lift` above the
   other foot's, with hysteresis), and only once the CoM is inside the *other* foot's
   shrunk sole: until then a CoM task draws the CoM over the stance foot and the foot
@@ -294,6 +296,14 @@ class ComPolygonLimit(mink.Limit):
                 yield "position"
         finally:
             self.use_extra, self.slack, self.dynamic = saved
+
+    def excess(self, configuration) -> float:
+        """How far [m] the configuration as it stands puts the ZMP or the capture point
+        outside its polygon (0: inside, or no such rows: the position rows alone bring a
+        CoM outside back over several QPs by design)."""
+        if self.N is None or not (self.dynamic and len(self.history) == 2 and self.b_zmp is not None):
+            return 0.0
+        return max(0.0, -float(np.min(self.compute_qp_inequalities(configuration, 0.0).h)))
 
     def compute_qp_inequalities(self, configuration, dt):
         if self.N is None:

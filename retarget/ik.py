@@ -45,6 +45,10 @@ DYNAMIC_SLACK = (0.01, 0.03)  # [robot heights] see IKSolver._solve_once
 HELD_VELOCITY = 1e-6  # [rad/s] velocity limit of a joint the solver must not move
 HELD_COST = 1e3  # damping of a held joint's motion per frame (frame tasks weigh 0.1 .. 4)
 FIRST_STEP = 0.1  # [rad] per QP on the first frame, with collision avoidance
+# A frame whose step leaves the CoM limit's rows more than this [m] behind gets one
+# corrective QP, which may move the joints up to CORRECTION of a frame's velocity limit.
+COM_TOLERANCE = 0.002
+CORRECTION = 0.25
 
 
 class _Configuration(mink.Configuration):
@@ -135,6 +139,7 @@ class IKSolver:
             self._first_limits.append(self.collision_limit)
         self.balance_fallbacks = 0  # QPs where the CoM limit had to be relaxed
         self.dynamic_fallbacks = 0  # QPs that met it only loosened (see _solve_once)
+        self.corrections = 0  # frames given a corrective QP for the CoM limit (see solve)
         if self.balancer is not None:
             self.limits.append(self.balancer.com_limit)
             self._first_limits.append(self.balancer.com_limit)
@@ -232,12 +237,25 @@ class IKSolver:
                      else (self.config.iterations, self.limits))
         dt = frame_dt / n
         q, idx = cfg.data.qpos, self.robot.qpos_index
+        fallbacks = self.dynamic_fallbacks + self.balance_fallbacks
         for k in range(n):
             mujoco.mj_integratePos(cfg.model, q, self._solve_once(limits, dt), dt)
             if k == n - 1:
                 # The QP keeps joints inside their ranges up to integration round-off;
                 # make it exact before the one forward kinematics of the new pose.
                 q[idx] = np.clip(q[idx], self._lo, self._hi)
+            cfg.update()
+        if (self.balancer is not None and not first
+                and self.dynamic_fallbacks + self.balance_fallbacks == fallbacks
+                and self.balancer.com_limit.excess(cfg) > COM_TOLERANCE):
+            # The CoM limit is linear in the step, and a fast arm's step curves away from
+            # it: the CoM lands millimetres off, its capture point (c + c' / omega) nine
+            # times that, and frame by frame it walks out to a sole's edge. One QP more,
+            # from where the step landed, puts it back (docs/retarget.md).
+            self.corrections += 1
+            step = CORRECTION * frame_dt
+            mujoco.mj_integratePos(cfg.model, q, self._solve_once(limits, step), step)
+            q[idx] = np.clip(q[idx], self._lo, self._hi)
             cfg.update()
         if self.balancer is not None:
             self.balancer.after_solve(cfg)

@@ -238,6 +238,52 @@ def test_the_capture_point_rows_brake_before_the_edge_and_never_let_it_further_o
     assert np.all(G[4:] @ dq_for([v * dt * 0.7, 0]) <= h[4:] + 1e-9)  # braking
 
 
+def test_the_limits_excess_is_how_far_the_pose_as_it_stands_is_outside():
+    lim, cfg, _ = _com_limit_at_rest([0.0, 0.0])
+    assert lim.excess(cfg) == 0.0  # still, in the middle of its polygons
+    lim, cfg, _ = _com_limit_at_rest([0.1, 0.0])
+    # Stopped within a frame from 0.1 m/s: the ZMP lands (z / g) 3 m/s^2 behind the CoM,
+    # past its polygon's edge 4 cm behind
+    z = cfg.data.subtree_com[lim.body, 2]
+    assert lim.excess(cfg) == pytest.approx(z / 9.81 * 0.1 / lim.frame_dt - 0.04, rel=0.05)
+    lim.dynamic = False  # the position rows alone: they bring a CoM back over several QPs
+    assert lim.excess(cfg) == 0.0
+
+
+def swinging_arms(frames=90, period=8):
+    """Arms down, then both arms swung between down and forward every `period` frames
+    (3.75 Hz at 30 fps: a fast wave, faster than a person's)."""
+    out = []
+    for t in range(frames):
+        s = 0.5 - 0.5 * np.cos(2 * np.pi * t / period) if t >= 10 else 0.0
+        p = reach(s)
+        p[JOINT_INDEX["left_shoulder"]] = (0, 1.4 * (1 - s), -1.45 * s)
+        out.append(p)
+    return np.array(out)
+
+
+def test_fast_arms_do_not_carry_the_capture_point_out_frame_by_frame(robots, monkeypatch):
+    """The ZMP and capture-point rows are linear in the step; a fast arm's step curves
+    away from them, so the CoM lands off the row and its capture point nine times as far.
+    A corrective QP puts the frame back inside (IKSolver.solve): without it the G1's
+    capture point ends up centimetres outside its polygon on these swings."""
+    import retarget.ik as ik
+
+    def worst(tolerance):
+        monkeypatch.setattr(ik, "COM_TOLERANCE", tolerance)
+        rt = Retargeter(robots["g1"], RetargetConfig(ik=IKConfig(legs="follow")))
+        bal, after = rt.ik.balancer, rt.ik.balancer.after_solve
+        out = []
+        bal.after_solve = lambda cfg: (out.append(bal.com_limit.excess(cfg)), after(cfg))
+        stream(rt, swinging_arms())
+        assert rt.ik.balance_fallbacks == rt.ik.dynamic_fallbacks == 0
+        return max(out), rt.ik.corrections
+    excess, corrections = worst(ik.COM_TOLERANCE)
+    assert corrections > 10 and excess < 2.5 * ik.COM_TOLERANCE
+    excess, corrections = worst(np.inf)  # no correction
+    assert corrections == 0 and excess > 0.02
+
+
 def test_in_double_support_both_feet_keep_a_share_of_the_load(robots):
     robot = robots["g1"]
     rt = Retargeter(robot, RetargetConfig(ik=IKConfig(legs="follow")))
