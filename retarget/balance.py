@@ -297,25 +297,18 @@ class ComPolygonLimit(mink.Limit):
         finally:
             self.use_extra, self.slack, self.dynamic = saved
 
-    def excess(self, configuration) -> float:
-        """How far [m] the configuration as it stands puts the ZMP or the capture point
-        outside its polygon (0: inside, or no such rows: the position rows alone bring a
-        CoM outside back over several QPs by design)."""
-        if self.N is None or not (self.dynamic and len(self.history) == 2 and self.b_zmp is not None):
-            return 0.0
-        return max(0.0, -float(np.min(self.compute_qp_inequalities(configuration, 0.0).h)))
+    def _moving(self) -> bool:
+        """The ZMP's and capture point's rows are in force (else the position rows)."""
+        return self.dynamic and len(self.history) == 2 and self.b_zmp is not None
 
-    def compute_qp_inequalities(self, configuration, dt):
-        if self.N is None:
-            return mink.Constraint()
-        data = configuration.data
-        mujoco.mj_jacSubtreeCom(self.model, data, self._jac, self.body)
+    def _rows(self, data: mujoco.MjData) -> tuple[np.ndarray, tuple[float, ...], np.ndarray]:
+        """The rows in force as N, the scale of each block on N c_new, and h: the limit is
+        (scale_i N) (c_new - c) <= h_i for each block i, c the CoM now."""
         c = data.subtree_com[self.body, :2]
         rows = slice(0, len(self.b) - (0 if self.use_extra else self.extra))
         N, b = self.N[rows], self.b[rows]
-        NJ = N @ self._jac[:2]
-        if not (self.dynamic and len(self.history) == 2 and self.b_zmp is not None):
-            return mink.Constraint(G=NJ, h=self.gain * (b - N @ c))
+        if not self._moving():
+            return N, (1.0,), self.gain * (b - N @ c)
         b_zmp, b_dcm = self.b_zmp[rows] + self.slack, self.b_dcm[rows] + self.slack
         # The capture point inside its polygon keeps the CoM over the feet (the CoM
         # converges on it), so the position rows give way to the ZMP's and the capture
@@ -330,10 +323,26 @@ class ComPolygonLimit(mink.Limit):
         # Outside its polygon (a new stance, the first frames) it is brought back as fast
         # as a ZMP on the edge of its own polygon can, at half of that; never further out
         bound = np.maximum(b_dcm, np.minimum(xi, xi + 0.5 * wdt * (xi - b_zmp)))
-        G = np.vstack([(1 - k) * NJ, (1 + a) * NJ])
         h = np.concatenate([b_zmp - N @ ((1 - k) * c + k * (2 * c1 - c2)),
                             bound - N @ ((1 + a) * c - a * c1)])
-        return mink.Constraint(G=G, h=h)
+        return N, (1 - k, 1 + a), h
+
+    def excess(self, configuration) -> float:
+        """How far [m] the configuration as it stands puts the ZMP or the capture point
+        outside its polygon (0: inside, or no such rows: the position rows alone bring a
+        CoM outside back over several QPs by design)."""
+        if self.N is None or not self._moving():
+            return 0.0
+        return max(0.0, -float(np.min(self._rows(configuration.data)[2])))
+
+    def compute_qp_inequalities(self, configuration, dt):
+        if self.N is None:
+            return mink.Constraint()
+        data = configuration.data
+        mujoco.mj_jacSubtreeCom(self.model, data, self._jac, self.body)
+        N, scales, h = self._rows(data)
+        NJ = N @ self._jac[:2]
+        return mink.Constraint(G=np.vstack([s * NJ for s in scales]), h=h)
 
 
 class Balancer:
