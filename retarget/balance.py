@@ -37,6 +37,7 @@ A robot whose body map names no feet gets "no foot frames in <map>; pinned mode 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -198,12 +199,17 @@ def leg_joints(robot: Robot, feet: tuple[Foot, ...]) -> list[str]:
 
 
 def _rz(yaw: float) -> np.ndarray:
-    c, s = np.cos(yaw), np.sin(yaw)
+    c, s = math.cos(yaw), math.sin(yaw)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def _yaw(r: np.ndarray) -> float:
-    return float(np.arctan2(r[1, 0], r[0, 0]))
+    return math.atan2(r[1, 0], r[0, 0])
+
+
+def _same(a: tuple, b: tuple) -> bool:
+    """The same objects, one by one (what a cache was made of against what is now)."""
+    return len(a) == len(b) and all(x is y for x, y in zip(a, b, strict=True))
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> float:
@@ -268,6 +274,7 @@ class ComPolygonLimit(mink.Limit):
         self.frame_dt = 1 / 30
         self.history: list[np.ndarray] = []  # the CoM (xy) of the last two frames, newest last
         self._jac = np.zeros((3, model.nv))
+        self._g = -float(model.opt.gravity[2])
 
     def set_polygon(self, n: np.ndarray | None, b: np.ndarray | None,
                     b_zmp: np.ndarray | None = None, b_dcm: np.ndarray | None = None,
@@ -304,27 +311,29 @@ class ComPolygonLimit(mink.Limit):
     def _rows(self, data: mujoco.MjData) -> tuple[np.ndarray, tuple[float, ...], np.ndarray]:
         """The rows in force as N, the scale of each block on N c_new, and h: the limit is
         (scale_i N) (c_new - c) <= h_i for each block i, c the CoM now."""
-        c = data.subtree_com[self.body, :2]
-        rows = slice(0, len(self.b) - (0 if self.use_extra else self.extra))
-        N, b = self.N[rows], self.b[rows]
+        com = data.subtree_com[self.body]
+        n = len(self.b) - (0 if self.use_extra else self.extra)
+        N, b = self.N[:n], self.b[:n]
         if not self._moving():
-            return N, (1.0,), self.gain * (b - N @ c)
-        b_zmp, b_dcm = self.b_zmp[rows] + self.slack, self.b_dcm[rows] + self.slack
+            return N, (1.0,), self.gain * (b - N @ com[:2])
+        b_zmp, b_dcm = self.b_zmp[:n], self.b_dcm[:n]
+        if self.slack:
+            b_zmp, b_dcm = b_zmp + self.slack, b_dcm + self.slack
         # The capture point inside its polygon keeps the CoM over the feet (the CoM
         # converges on it), so the position rows give way to the ZMP's and the capture
         # point's: a position limit met by a sudden stop would throw the ZMP off the feet.
-        c1, c2 = self.history[1], self.history[0]
-        z = max(float(data.subtree_com[self.body, 2]), 1e-3)
-        g = -float(self.model.opt.gravity[2])
-        wdt = np.sqrt(g / z) * self.frame_dt
+        wdt = math.sqrt(self._g / max(float(com[2]), 1e-3)) * self.frame_dt
         k = 1 / wdt ** 2  # p = c_new - k (c_new - 2 c1 + c2)
         a = 1 / wdt  # xi = (1 + a) c_new - a c1
-        xi = N @ (c1 + a * (c1 - c2))  # the capture point now
+        # Of c (the CoM now), c1 and c2 (the last two frames'): the ZMP's and the capture
+        # point's parts that stand, as if c_new = c, and the capture point now
+        c2, c1 = self.history
+        weights = np.array([[1 - k, 2 * k, -k], [1 + a, -a, 0.0], [0.0, 1 + a, -a]])
+        zmp, dcm, xi = (N @ (weights @ np.array([com[:2], c1, c2])).T).T
         # Outside its polygon (a new stance, the first frames) it is brought back as fast
         # as a ZMP on the edge of its own polygon can, at half of that; never further out
         bound = np.maximum(b_dcm, np.minimum(xi, xi + 0.5 * wdt * (xi - b_zmp)))
-        h = np.concatenate([b_zmp - N @ ((1 - k) * c + k * (2 * c1 - c2)),
-                            bound - N @ ((1 + a) * c - a * c1)])
+        h = np.concatenate([b_zmp - zmp, bound - dcm])
         return N, (1 - k, 1 + a), h
 
     def excess(self, configuration) -> float:
@@ -333,7 +342,7 @@ class ComPolygonLimit(mink.Limit):
         CoM outside back over several QPs by design)."""
         if self.N is None or not self._moving():
             return 0.0
-        return max(0.0, -float(np.min(self._rows(configuration.data)[2])))
+        return max(0.0, -float(self._rows(configuration.data)[2].min()))
 
     def compute_qp_inequalities(self, configuration, dt):
         if self.N is None:
@@ -342,7 +351,7 @@ class ComPolygonLimit(mink.Limit):
         mujoco.mj_jacSubtreeCom(self.model, data, self._jac, self.body)
         N, scales, h = self._rows(data)
         NJ = N @ self._jac[:2]
-        return mink.Constraint(G=np.vstack([s * NJ for s in scales]), h=h)
+        return mink.Constraint(G=np.concatenate([s * NJ for s in scales]), h=h)
 
 
 class Balancer:
@@ -354,6 +363,11 @@ class Balancer:
         self.robot, self.legs = robot, legs
         self.config = c = config or BalanceConfig()
         self.feet = find_feet(robot)
+        # _human_foot's per foot: its nearest frame, the x axis of the foot's standing
+        # rotation seen from that frame, the frame's offset in the standing foot, its frames
+        self._foot_consts = [(f.frames[f.nearest], f.rel_rot[f.nearest].T @ f.rest_rot[0],
+                              f.rest_rot @ f.offsets[f.nearest], np.array(f.frames))
+                             for f in self.feet]
         if len(self.feet) < 2 and legs == "follow":
             raise RetargetError(f"{robot.map_path}: follow needs two feet, the map names "
                                 f"{len(self.feet)}")
@@ -373,6 +387,7 @@ class Balancer:
                                            orientation_cost=c.foot_rot_cost, lm_damping=0.0)
                             for f in self.feet]
         self.com_task = mink.ComTask(cost=np.array([c.shift_cost, c.shift_cost, 0.0]))
+        self.com_task.set_target(np.zeros(3))  # its xy written in place per frame
         self.com_limit = ComPolygonLimit(m, self.root_body, c.com_gain)
         frames = robot.body_map.frames
         self._pelvis = next((i for i, f in enumerate(frames) if f.frame == robot.body_map.root),
@@ -414,10 +429,10 @@ class Balancer:
         self.stance_q: np.ndarray | None = None  # stand: the held configuration
         self.lifts = 0  # feet lifted since the reset
         self._hulls: dict = {}
-        self._planes: dict = {}
-        self._edges: dict = {}
+        self._derived: dict = {}  # _of: each support polygon's half-planes, centre...
         self._held: list = [None] * n  # _hold_foot's last target per foot
-        self._line = None  # _shared's planted soles and their centres
+        self._line = None  # _shared's planted soles, their centres, the line between
+        self._shared_rows = None  # _shared's last inputs and rows
         # Body-map frames on a foot the plant task holds this frame (follow): the IK goes
         # without their own tasks, whose targets are the same pose at a thousandth the cost
         self.held_frames: set[int] = set()
@@ -436,36 +451,40 @@ class Balancer:
 
     def support(self, feet: list[int] | None = None) -> np.ndarray:
         """The support polygon (k, 2) of the planted feet (or of `feet`)."""
-        idx = [i for i in range(len(self.feet)) if self.plant[i] is not None] \
-            if feet is None else feet
+        idx = tuple(i for i in range(len(self.feet)) if self.plant[i] is not None) \
+            if feet is None else tuple(feet)
         if not idx:
             return np.zeros((0, 2))
-        key = tuple((i, *self.plant[i][0], self.plant[i][1]) for i in idx)
-        poly = self._hulls.get(key)
-        if poly is None:  # a stance changes a few times a clip: hull it once
-            if len(self._hulls) > 64:
-                self._hulls.clear()
-            poly = self._hulls[key] = hull(np.concatenate(
-                [self.sole_world(i, *self.plant[i]) for i in idx]))
-        return poly
+        # A stance changes a few times a clip: hull it once. Each plant is a new tuple
+        # when a foot lands, so the cache holds the tuples it was made of.
+        plants = tuple(self.plant[i] for i in idx)
+        hit = self._hulls.get(idx)
+        if hit is None or not _same(hit[0], plants):
+            hit = self._hulls[idx] = (plants, hull(np.concatenate(
+                [self.sole_world(i, *self.plant[i]) for i in idx])))
+        return hit[1]
+
+    def _of(self, poly: np.ndarray, what: str, make):
+        """make(), once per support polygon (each `support` polygon is an array of its
+        own, kept with the stance: its identity is the key, held with it in the entry)."""
+        key = (id(poly), what)
+        hit = self._derived.get(key)
+        if hit is None or hit[0] is not poly:
+            if len(self._derived) > 64:
+                self._derived.clear()
+            hit = self._derived[key] = (poly, make())
+        return hit[1]
 
     def _shrunk(self, poly: np.ndarray, single: bool) -> tuple[np.ndarray, ...]:
         """`poly` shrunk by the margin (`single`: one foot's sole), as half-planes N x <= b;
         and b for the ZMP's and the capture point's margins."""
-        key = (poly.tobytes(), single)
-        if key not in self._planes:
-            if len(self._planes) > 64:
-                self._planes.clear()
-            self._planes[key] = self._shrink(poly, single)
-        return self._planes[key]
+        return self._of(poly, f"shrunk{single}", lambda: self._shrink(poly, single))
 
     def _halfplanes(self, poly: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        key = poly.tobytes()
-        if key not in self._edges:
-            if len(self._edges) > 64:
-                self._edges.clear()
-            self._edges[key] = halfplanes(poly)
-        return self._edges[key]
+        return self._of(poly, "edges", lambda: halfplanes(poly))
+
+    def _centre(self, poly: np.ndarray) -> np.ndarray:
+        return self._of(poly, "centre", lambda: poly.mean(axis=0))
 
     def _shrink(self, poly: np.ndarray, single: bool) -> tuple[np.ndarray, ...]:
         n, b = self._halfplanes(poly)
@@ -483,17 +502,19 @@ class Balancer:
         """Where the person's foot i puts the robot's foot body: xy, heading, and how high
         its frames are above their standing height [m] (the lowest of them)."""
         f = self.feet[i]
-        k = f.nearest
-        fr = f.frames[k]
+        fr, x_axis, offset, frames = self._foot_consts[i]
+        # The foot's heading: its rotation (the frame's, taken back to the foot's) against
+        # the standing one, about z: the first column of r_foot rest_rot^T, in xy
         if rot is not None:
-            r_foot = rot[fr] @ f.rel_rot[k].T
+            x = rot[fr, :2] @ x_axis
         else:
-            r_foot = cfg.data.xmat[f.body_id].reshape(3, 3)
-        yaw = _yaw(r_foot @ f.rest_rot.T)
-        r_flat = _rz(yaw) @ f.rest_rot
-        origin = pos[fr] - r_flat @ f.offsets[k]
-        up = float(np.min(pos[list(f.frames), 2] - f.rest_z))
-        return origin[:2], yaw, up
+            x = cfg.data.xmat[f.body_id].reshape(3, 3)[:2] @ f.rest_rot[0]
+        yaw = math.atan2(x[1], x[0])
+        # The foot body's origin: the frame's, less its offset turned to that heading
+        cy, sy = math.cos(yaw), math.sin(yaw)
+        origin = pos[fr, :2] - (cy * offset[0] - sy * offset[1], sy * offset[0] + cy * offset[1])
+        up = float((pos[frames, 2] - f.rest_z).min())
+        return origin, yaw, up
 
     def update(self, pos: np.ndarray, rot: np.ndarray | None, cfg: mink.Configuration,
                first: bool, dt: float = 1 / 30) -> list:
@@ -538,14 +559,13 @@ class Balancer:
             # The drift between the robot's planted feet and the person's, followed at
             # shift_speed: a foot landing elsewhere than the person's does not make the
             # pelvis target jump.
-            new = np.mean([self.plant[i][0] - human[i][0] for i in planted], axis=0)
+            new = sum(self.plant[i][0] - human[i][0] for i in planted) / len(planted)
             if first:
                 self.offset = new
             else:
                 d = new - self.offset
                 step = c.shift_speed * h * dt
-                self.offset = self.offset + d * min(1.0, step / max(float(np.linalg.norm(d)),
-                                                                    1e-9))
+                self.offset = self.offset + d * min(1.0, step / max(math.hypot(*d), 1e-9))
         tasks = []
         self.held_frames = set()
         for i, f in enumerate(self.feet):
@@ -579,23 +599,23 @@ class Balancer:
                 now = cfg.data.xpos[self.root_body]
                 d = pos[self._pelvis] - now
                 step = c.pelvis_speed * h * dt
-                pos[self._pelvis] = now + d * min(1.0, step / max(float(np.linalg.norm(d)),
-                                                                  1e-9))
+                pos[self._pelvis] = now + d * min(1.0, step / max(math.hypot(*d), 1e-9))
         self._set_support()
         if self.shift is not None:
             # Over the stance foot, at shift_speed: a CoM thrown across in one frame
             # would pull the stance foot with it (and topple a real robot).
             if self._com_target is None:
                 self._com_target = com.copy()
-            goal = self.support([self.shift]).mean(axis=0) - self._com_target
+            goal = self._centre(self.support([self.shift])) - self._com_target
             step = c.shift_speed * h * dt
             self._com_target += goal * min(1.0, step / max(float(np.linalg.norm(goal)), 1e-9))
-            xy = self._com_target
-            self.com_task.set_target(np.array([xy[0], xy[1], 0.0]))
-            self.com_task.set_cost(np.array([c.shift_cost, c.shift_cost, 0.0]))
+            self.com_task.target_com[:2] = self._com_target
+            self.com_task.cost[:2] = c.shift_cost
         else:
             self._com_target = None
-            self.com_task.set_cost(np.array([c.centre_cost, c.centre_cost, 0.0]))
+            self.com_task.cost[:2] = c.centre_cost
+            if c.centre_cost == 0:  # a task of zero cost adds nothing to the QP
+                return tasks
         tasks.append(self.com_task)
         return tasks
 
@@ -629,7 +649,7 @@ class Balancer:
                            else None, _yaw(pr) if pr is not None else 0.0)
         self.stance_q = None
         c = self.config
-        self.com_task.set_cost(np.array([c.shift_cost, c.shift_cost, 0.0]))
+        self.com_task.cost[:2] = c.shift_cost
         return [self.upright_task, *self.plant_tasks, self.com_task]
 
     def place_stance(self, cfg: mink.Configuration) -> None:
@@ -675,8 +695,7 @@ class Balancer:
             self.com_limit.set_polygon(n, b, b_zmp, b_dcm, extra=len(b) - rows)
         else:
             self.com_limit.set_polygon(None, None)
-        xy = support.mean(axis=0) if len(support) else np.zeros(2)
-        self.com_task.set_target(np.array([xy[0], xy[1], 0.0]))
+        self.com_task.target_com[:2] = self._centre(support) if len(support) else 0.0
 
     def _shared(self, feet: list[int], n, b, b_zmp, b_dcm) -> tuple[np.ndarray, ...]:
         """Two half-planes more: across the line between the two soles' centres, the CoM
@@ -684,16 +703,15 @@ class Balancer:
         in from each, so neither foot is left with (nearly) no load: a foot with none
         lifts at the slightest sway, and the robot rolls over the other's edge."""
         c = self.config
-        key = tuple((*self.plant[i][0], self.plant[i][1]) for i in feet)
-        if self._line is None or self._line[0] != key:  # the line between the soles
+        plants = tuple(self.plant[i] for i in feet)  # new tuples when a foot lands
+        if self._line is None or not _same(self._line[0], plants):
             p0, p1 = (self.sole_world(i, *self.plant[i]).mean(axis=0) for i in feet)
-            self._line = (key, p0, p1)
-        _, p0, p1 = self._line
-        u = p1 - p0
-        length = float(np.linalg.norm(u))
+            u = p1 - p0
+            length = float(np.linalg.norm(u))
+            self._line = (plants, p0, p1, u / max(length, 1e-12), length)
+        _, p0, p1, u, length = self._line
         if length < 1e-6 or c.share <= 0:
             return n, b, b_zmp, b_dcm
-        u = u / length
         # Where they come back (both feet planted again, the CoM drawn over one of them
         # before) they start where the CoM is and tighten at share_rate: all at once, the
         # CoM would be thrown across (the G1's hugs fell so).
@@ -702,14 +720,19 @@ class Balancer:
             self._share = float(np.clip(min(t, 1 - t) - 0.02, 0.0, c.share))
         else:
             self._share = min(c.share, self._share + c.share_rate * self.com_limit.frame_dt)
+        last = self._shared_rows
+        if last is not None and last[1] == self._share and _same(last[0], (n, b, b_zmp, b_dcm)):
+            return last[2]  # the stance's rows, the share at its full value: as before
         rows = np.array([-u, u])
 
         def lim(share):
             return np.array([-(u @ p0) - share * length, u @ p1 - share * length])
         f = self._share / c.share
-        return (np.vstack([n, rows]), np.concatenate([b, lim(self._share)]),
-                np.concatenate([b_zmp, lim(f * c.zmp_share)]),
-                np.concatenate([b_dcm, lim(f * c.dcm_share)]))
+        out = (np.concatenate([n, rows]), np.concatenate([b, lim(self._share)]),
+               np.concatenate([b_zmp, lim(f * c.zmp_share)]),
+               np.concatenate([b_dcm, lim(f * c.dcm_share)]))
+        self._shared_rows = ((n, b, b_zmp, b_dcm), self._share, out)
+        return out
 
     def share_failed(self) -> None:
         """The share's rows could not be met this frame (see _shared): they begin again
@@ -731,7 +754,7 @@ class Balancer:
         com = cfg.data.subtree_com[self.root_body, :2]
         if len(support) >= 3:  # margin(com, support), its edges kept with the stance
             n, b = self._halfplanes(support)
-            self.com_margin = float(np.min(b - n @ com))
+            self.com_margin = float((b - n @ com).min())
         else:
             self.com_margin = None
         self.com_limit.push(com)

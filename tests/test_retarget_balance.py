@@ -238,6 +238,40 @@ def test_the_capture_point_rows_brake_before_the_edge_and_never_let_it_further_o
     assert np.all(G[4:] @ dq_for([v * dt * 0.7, 0]) <= h[4:] + 1e-9)  # braking
 
 
+def test_the_stances_polygon_and_rows_are_those_of_the_feet_planted_now(robots):
+    """The balancer keeps a stance's polygon, its half-planes and the double-support rows
+    while the feet stay (each frame the same); a foot planted elsewhere, even on the
+    same spot, gets its own, computed anew."""
+    from retarget.balance import Balancer, halfplanes
+
+    bal = Balancer(robots["g1"], "follow")
+    xy = [np.array([0.0, 0.1]), np.array([0.0, -0.1])]
+    bal.plant = [(xy[0], 0.0), (xy[1], 0.0)]
+
+    def fresh():
+        return hull(np.concatenate([bal.sole_world(i, *bal.plant[i]) for i in (0, 1)]))
+    bal._share = bal.config.share  # the double-support rows at their full share
+    bal._set_support()
+    poly, rows = bal.support(), bal.com_limit.N
+    assert bal.support() is poly and np.array_equal(poly, fresh())
+    bal._set_support()
+    assert bal.com_limit.N is rows  # the same stance: nothing computed again
+    for moved in (xy[0] + [0.05, 0.02], xy[0].copy()):
+        bal.plant[0] = (moved, 0.1)
+        bal._set_support()
+        assert np.array_equal(bal.support(), fresh())
+        n, b = halfplanes(bal.support())
+        assert np.allclose(bal.com_limit.N[:len(n)], n)
+        assert np.allclose(bal.com_limit.b[:len(b)], b - bal.margin)
+        assert np.allclose(bal.com_task.target_com[:2], fresh().mean(axis=0))
+        p0, p1 = (bal.sole_world(i, *bal.plant[i]).mean(axis=0) for i in (0, 1))
+        u = (p1 - p0) / np.linalg.norm(p1 - p0)  # the rows across the line between the soles
+        assert np.allclose(bal.com_limit.N[-2:], [-u, u])
+        bal.plant[0] = (xy[0], 0.0)
+        bal._set_support()
+        assert np.array_equal(bal.support(), fresh())
+
+
 def test_the_limits_excess_is_how_far_the_pose_as_it_stands_is_outside():
     lim, cfg, _ = _com_limit_at_rest([0.0, 0.0])
     assert lim.excess(cfg) == 0.0  # still, in the middle of its polygons
