@@ -394,6 +394,9 @@ class Balancer:
                             None)
         leg_set = set(self.leg_joints)
         self._leg_frames = self._frames_below(leg_set)
+        # the legs' frames not on a foot (knees, shins): moved with the stance's offset
+        self._shin_frames = np.array(sorted(self._leg_frames - {
+            fr for f in self.feet for fr in f.frames}), dtype=int)
         self.root_task = mink.FrameTask(robot.body_map.root, "body", position_cost=c.root_cost,
                                         orientation_cost=c.root_cost, lm_damping=0.0)
         self.upright_task = mink.FrameTask(robot.body_map.root, "body",
@@ -585,10 +588,8 @@ class Balancer:
                 fr = list(f.frames)
                 pos[fr, :2] += self.offset
                 pos[fr, 2] = np.maximum(pos[fr, 2], f.rest_z)  # never under the floor
-        rigid = {fr for f in self.feet for fr in f.frames}
-        for fr in self._leg_frames - rigid:
-            pos[fr, :2] += self.offset
-            pos[fr, 2] += self.z_offset
+        pos[self._shin_frames, :2] += self.offset
+        pos[self._shin_frames, 2] += self.z_offset
         if self._pelvis is not None:
             pos[self._pelvis, :2] += self.offset
             pos[self._pelvis, 2] = min(pos[self._pelvis, 2] + self.z_offset, self.stand_z)
@@ -633,7 +634,7 @@ class Balancer:
             self.plant_tasks[i].set_target(mink.SE3.from_rotation_and_translation(
                 mink.SO3.from_matrix(r), p))
             held = self._held[i] = (key, p + f.offsets @ r.T, r @ f.rel_rot)
-        frames = list(f.frames)
+        frames = self._foot_consts[i][3]
         pos[frames] = held[1]
         if rot is not None:
             rot[frames] = held[2]
