@@ -722,7 +722,8 @@ class Balancer:
         else:
             self._share = min(c.share, self._share + c.share_rate * self.com_limit.frame_dt)
         last = self._shared_rows
-        if last is not None and last[1] == self._share and _same(last[0], (n, b, b_zmp, b_dcm)):
+        made_of = (n, b, b_zmp, b_dcm, self._line)
+        if last is not None and last[1] == self._share and _same(last[0], made_of):
             return last[2]  # the stance's rows, the share at its full value: as before
         rows = np.array([-u, u])
 
@@ -732,7 +733,7 @@ class Balancer:
         out = (np.concatenate([n, rows]), np.concatenate([b, lim(self._share)]),
                np.concatenate([b_zmp, lim(f * c.zmp_share)]),
                np.concatenate([b_dcm, lim(f * c.dcm_share)]))
-        self._shared_rows = ((n, b, b_zmp, b_dcm), self._share, out)
+        self._shared_rows = (made_of, self._share, out)
         return out
 
     def share_failed(self) -> None:
