@@ -434,7 +434,6 @@ class Balancer:
         self._hulls: dict = {}
         self._derived: dict = {}  # _of: each support polygon's half-planes, centre...
         self._held: list = [None] * n  # _hold_foot's last target per foot
-        self._line = None  # _shared's planted soles, their centres, the line between
         self._shared_rows = None  # _shared's last inputs and rows
         # Body-map frames on a foot the plant task holds this frame (follow): the IK goes
         # without their own tasks, whose targets are the same pose at a thousandth the cost
@@ -585,7 +584,7 @@ class Balancer:
                 tasks.append(self._hold_foot(i, cfg.data.xpos[f.body_id, :2].copy(),
                                              _yaw(r @ f.rest_rot.T), pos, rot, z))
             else:
-                fr = list(f.frames)
+                fr = self._foot_consts[i][3]
                 pos[fr, :2] += self.offset
                 pos[fr, 2] = np.maximum(pos[fr, 2], f.rest_z)  # never under the floor
         pos[self._shin_frames, :2] += self.offset
@@ -688,7 +687,7 @@ class Balancer:
             both = [i for i, p in enumerate(self.plant) if p is not None]
             rows = len(b)
             if self.dynamic and len(both) == 2 and self.shift is None:
-                n, b, b_zmp, b_dcm = self._shared(both, n, b, b_zmp, b_dcm)
+                n, b, b_zmp, b_dcm = self._shared(both, support, n, b, b_zmp, b_dcm)
             else:
                 self._share = None
             if not self.dynamic:
@@ -698,19 +697,19 @@ class Balancer:
             self.com_limit.set_polygon(None, None)
         self.com_task.target_com[:2] = self._centre(support) if len(support) else 0.0
 
-    def _shared(self, feet: list[int], n, b, b_zmp, b_dcm) -> tuple[np.ndarray, ...]:
+    def _shared(self, feet: list[int], support: np.ndarray, n, b, b_zmp,
+                b_dcm) -> tuple[np.ndarray, ...]:
         """Two half-planes more: across the line between the two soles' centres, the CoM
         (the ZMP, the capture point) stays `share` (`zmp_share`, `dcm_share`) of the way
         in from each, so neither foot is left with (nearly) no load: a foot with none
         lifts at the slightest sway, and the robot rolls over the other's edge."""
         c = self.config
-        plants = tuple(self.plant[i] for i in feet)  # new tuples when a foot lands
-        if self._line is None or not _same(self._line[0], plants):
+
+        def line():  # the line between the soles' centres, once per stance (`support`)
             p0, p1 = (self.sole_world(i, *self.plant[i]).mean(axis=0) for i in feet)
-            u = p1 - p0
-            length = float(np.linalg.norm(u))
-            self._line = (plants, p0, p1, u / max(length, 1e-12), length)
-        _, p0, p1, u, length = self._line
+            length = float(np.linalg.norm(p1 - p0))
+            return p0, p1, (p1 - p0) / max(length, 1e-12), length
+        p0, p1, u, length = self._of(support, "line", line)
         if length < 1e-6 or c.share <= 0:
             return n, b, b_zmp, b_dcm
         # Where they come back (both feet planted again, the CoM drawn over one of them
@@ -722,7 +721,7 @@ class Balancer:
         else:
             self._share = min(c.share, self._share + c.share_rate * self.com_limit.frame_dt)
         last = self._shared_rows
-        made_of = (n, b, b_zmp, b_dcm, self._line)
+        made_of = (n, b, b_zmp, b_dcm)  # the stance's own (_shrunk): its line too
         if last is not None and last[1] == self._share and _same(last[0], made_of):
             return last[2]  # the stance's rows, the share at its full value: as before
         rows = np.array([-u, u])
