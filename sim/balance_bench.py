@@ -3,8 +3,10 @@ legs mode, against today's (unbalanced) IK.
 
 Each clip's person is retargeted as the controller streams it (`Retargeter.step`, the
 causal filter) with `legs` = follow / stand, and played in free-root physics (sim/
-simulate.py, 500 Hz, position servos): falls (when and why), stance slide per clip (each
-stance's drift from where it began, summed: sim/metrics.py), the CoM's margin in the
+simulate.py, 500 Hz, position servos): falls (when and why), stumbles (a foot on the floor
+tipped onto its edge, the robot staying up: when and why) and the most a foot on the floor
+tilted, stance slide per clip (each stance's drift from where it began, summed: sim/
+metrics.py), the CoM's margin in the
 support polygon of the feet on the floor (min and 5th percentile of the ticks, per clip
 and over all), feet lifted by the IK. Against the unbalanced IK on the same clips (what
 the pinned simulation gets): keypoint error of hands and head, and the retargeting's CPU
@@ -69,7 +71,9 @@ def balance_figures(robot, clips, legs=LEGS, progress=None) -> dict:
             if m is not None:
                 sim = simulate(scene, traj, config=SimConfig(mode="free")).metrics
                 row |= {"fell": sim.fell, "fall_time": sim.fall_time,
-                        "fall_reason": sim.fall_reason, "stance_slide_m": sim.stance_slide,
+                        "fall_reason": sim.fall_reason, "stumble_time": sim.stumble_time,
+                        "stumble_reason": sim.stumble_reason,
+                        "foot_tilt_max_deg": sim.foot_tilt_max, "stance_slide_m": sim.stance_slide,
                         "com_margin_min_m": sim.com_margin_min,
                         "com_margin_p5_m": sim.com_margin_p5,
                         "feet_lifted": rt.ik.balancer.lifts,
@@ -97,6 +101,12 @@ def balance_figures(robot, clips, legs=LEGS, progress=None) -> dict:
             "falls": int(sum(x["fell"] for x in r)),
             "fallen": [{k: x[k] for k in ("clip", "fall_time", "fall_reason")}
                        for x in r if x["fell"]],
+            # stumbles: a foot on the floor on its edge (sim/metrics.py), standing up after
+            "stumbles": int(sum(x["stumble_time"] is not None and not x["fell"] for x in r)),
+            "stumbled": [{k: x[k] for k in ("clip", "stumble_time", "stumble_reason")}
+                         for x in r if x["stumble_time"] is not None and not x["fell"]],
+            "foot_tilt_max_deg": {"median": float(np.median([x["foot_tilt_max_deg"] for x in r])),
+                                  "max": float(max(x["foot_tilt_max_deg"] for x in r))},
             "stance_slide_m": {"median": float(np.median(slide)), "p95": float(
                 np.percentile(slide, 95)), "max": float(slide.max())},
             "com_margin_m": {"min": float(min(mins)) if mins else None,

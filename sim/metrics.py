@@ -1,6 +1,10 @@
 """Simulation metrics, accumulated tick by tick: joint tracking error, foot sliding,
-self-collisions, limit hits, and (free base) falls, their time and cause, and the centre
-of mass's margin in the support polygon of the feet on the floor.
+self-collisions, limit hits, and (free base) falls and stumbles, their time and cause,
+and the centre of mass's margin in the support polygon of the feet on the floor.
+
+A fall is the root down or tipped over; a stumble is a foot on the floor tilted past
+STUMBLE_TILT (the robot rocks over its edge), which a robot may come back from: the two
+are reported apart, and a stumble counts whether or not a fall follows.
 
 Foot slide, two ways: `foot_slide` is the path length of every foot geom while it touches
 the floor (it counts a foot's rocking too); `stance_slide` is, per foot, the horizontal
@@ -24,6 +28,9 @@ LIMIT_FORCE = 0.01  # [N m] a joint pressing its range end this hard counts as a
 FALL_HEIGHT = 0.5  # a fall: the root below this fraction of its starting height
 FALL_TILT = np.cos(np.radians(60))  # or the root's up axis tilted more than 60 deg
 STANCE_GAP = 0.1  # [s] a foot off the floor this long ends its stance
+# A stumble: a foot on the floor tilted more than this from flat (on its edge, toe or
+# heel: the balanced IK keeps a foot on the floor flat), whether or not the robot falls
+STUMBLE_TILT = 20.0  # [deg]
 
 
 @dataclass(frozen=True)
@@ -44,6 +51,13 @@ class SimMetrics:
     stance_slide: float = 0.0  # [m] summed over stances: each one's drift from its start
     com_margin_min: float | None = None  # [m] CoM to the support polygon's edge (< 0: out)
     com_margin_p5: float | None = None  # [m]
+    stumble_time: float | None = None  # [s] the first tick a foot on the floor tilted past
+    stumble_reason: str | None = None  # STUMBLE_TILT: which foot, how far
+    foot_tilt_max: float = 0.0  # [deg] the most a foot on the floor tilted from flat
+
+    @property
+    def stumbled(self) -> bool:
+        return self.stumble_time is not None
 
     def as_dict(self) -> dict:
         return dict(self.__dict__)
@@ -80,6 +94,11 @@ class MetricsRecorder:
             [m.geom(g).id for g in scene.robot.body_map.feet
              if m.geom_bodyid[m.geom(g).id] == b] for b in self._foot_body]
         self._stance: list[tuple[np.ndarray, float, float] | None] = [None] * len(self._foot)
+        # each foot's sole normal in its body's frame (its standing rotation's z row)
+        self._foot_up = [f.rest_rot[2] for f in self._foot]
+        self._tilts = [0.0] * len(self._foot)  # [deg] the most each foot tilted on the floor
+        self.stumble_time: float | None = None
+        self._stumbled: int | None = None  # the foot that stumbled first
         self._stance_slide = 0.0
         self._margins: list[float] = []
         self._root_body = m.body(scene.robot.body_map.root).id
@@ -147,12 +166,27 @@ class MetricsRecorder:
                 if self.free:
                     r = d.xmat[b].reshape(3, 3)
                     sole.append((d.xpos[b] + f.sole @ r.T)[:, :2])
+                    self._tilt(i, r, p.time)
             elif st is not None and p.time - st[2] > STANCE_GAP:
                 self._stance_slide += st[1]
                 self._stance[i] = None
         if sole and self.free:  # (the CoM's margin means something with a free root)
             self._margins.append(margin(d.subtree_com[self._root_body, :2],
                                         hull(np.concatenate(sole))))
+
+    def _tilt(self, i: int, r: np.ndarray, now: float) -> None:
+        """Foot i on the floor, body rotation r: its tilt from flat, and a stumble."""
+        tilt = float(np.degrees(np.arccos(np.clip(r[2] @ self._foot_up[i], -1.0, 1.0))))
+        self._tilts[i] = max(self._tilts[i], tilt)
+        if tilt > STUMBLE_TILT and self.stumble_time is None:
+            self.stumble_time, self._stumbled = now, i
+
+    @property
+    def stumble_reason(self) -> str | None:
+        i = self._stumbled
+        return None if i is None else (
+            f"foot {self._foot[i].body} on the floor tipped onto its edge, up to "
+            f"{self._tilts[i]:.0f} deg (a stumble: over {STUMBLE_TILT:.0f})")
 
     def result(self) -> SimMetrics:
         n = max(self._n, 1)
@@ -168,4 +202,6 @@ class MetricsRecorder:
             stance_slide=self._stance_slide + sum(st[1] for st in self._stance if st),
             com_margin_min=float(np.min(self._margins)) if self._margins else None,
             com_margin_p5=float(np.percentile(self._margins, 5)) if self._margins else None,
+            stumble_time=self.stumble_time, stumble_reason=self.stumble_reason,
+            foot_tilt_max=max(self._tilts, default=0.0),
         )

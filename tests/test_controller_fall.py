@@ -62,6 +62,7 @@ def test_the_free_sim_sink_stands_on_the_balanced_commands(model):
     assert rep["stopped_by"] == "end of stream" and rep["exit_status"] == 0
     m = rep["sinks"][0]
     assert m["mode"] == "free" and not m["fell"] and sink.fall is None
+    assert m["stumble_time_s"] is None and m["stumble_reason"] is None and m["foot_tilt_max_deg"] < 5
     # free: the root is physics', it moved off its start without being put back
     z0 = rest.root_pos[2]
     assert abs(sink.physics.root_pose()[0][2] - z0) < 0.1 * robot.height

@@ -145,6 +145,29 @@ def test_balanced_free_physics_stands_and_does_not_slide(robots):
         assert m.com_margin_min > 0.005
 
 
+def test_a_foot_tipped_onto_its_edge_is_a_stumble_and_a_flat_stance_is_not(robots):
+    # A stumble (sim/metrics.py) is a foot on the floor tilted past STUMBLE_TILT, reported
+    # apart from a fall: the robot may stay up.
+    from sim.metrics import STUMBLE_TILT
+    robot = robots["op3"]
+    scene = build_scene(robot, actor=False)
+    traj = Retargeter(robot, RetargetConfig(ik=IKConfig(legs="stand"))).run(motion(45))
+    flat = simulate(scene, traj, config=SimConfig(mode="free")).metrics
+    assert not flat.stumbled and flat.stumble_reason is None and flat.foot_tilt_max < 2.0
+    tipped = {}
+    for roll in (0.3, 0.6):  # the left ankle rolled over 0.5 s: the sole lifts off one edge
+        q = traj.q.copy()
+        q[:, robot.joint_index("l_ank_roll")] += roll * np.clip(np.arange(len(q)) / 15, 0, 1)
+        tipped[roll] = simulate(scene, traj._replace(q=q), config=SimConfig(mode="free")).metrics
+    assert not tipped[0.3].stumbled and flat.foot_tilt_max < tipped[0.3].foot_tilt_max < STUMBLE_TILT
+    m = tipped[0.6]
+    assert m.stumbled and not m.fell and 0 < m.stumble_time < 1.0
+    assert m.foot_tilt_max > STUMBLE_TILT
+    assert m.stumble_reason.startswith("foot l_ank_roll_link on the floor tipped onto its edge")
+    assert f"up to {m.foot_tilt_max:.0f} deg (a stumble: over 20)" in m.stumble_reason
+    assert m.as_dict()["stumble_time"] == m.stumble_time
+
+
 def test_offline_keeps_the_planted_legs(robots):
     robot = robots["g1"]
     rt = Retargeter(robot, RetargetConfig(ik=IKConfig(legs="follow")))
@@ -353,6 +376,8 @@ def test_the_balance_bench_reports_each_clip_against_the_unbalanced_ik(robots):
     assert set(out) == {"clips", "frames", "pinned_ik", "follow"} and out["clips"] == 1
     f = out["follow"]
     assert f["falls"] == 0 and f["fallen"] == [] and len(f["per_clip"]) == 1
+    assert f["stumbles"] == 0 and f["stumbled"] == [] and f["per_clip"][0]["stumble_time"] is None
+    assert 0 <= f["foot_tilt_max_deg"]["median"] <= f["foot_tilt_max_deg"]["max"] < 5
     assert f["stance_slide_m"]["max"] < 0.01 and f["com_margin_m"]["min"] > 0
     assert f["dynamic_fallbacks"] == f["per_clip"][0]["dynamic_fallbacks"] >= 0
     assert f["com_fallbacks"] == 0 and f["upper_error_vs_pinned_ik"] > 0

@@ -3,12 +3,13 @@
 For each robot, the reactors of a ReGenNet file (`--per-class` clips of each class, each on
 its subject's skeleton) are streamed through the retargeter as the controller does
 (`Retargeter.step`, causal filter) with `--legs` follow and stand, and played in free-root
-physics: falls (when and why), stance slide per clip (median, p95, max), the CoM's margin
-in the support polygon (min, 5th percentile), feet lifted, QPs that met the CoM limit only
-loosened (`dynamic_fallbacks`) or not at all (`com_fallbacks`); against today's unbalanced IK
-(`pinned_ik`, what the pinned simulation gets) on the same clips: keypoint error of hands
-and head and CPU time per frame (thread time of `step`; pinned to one core unless
-`--all-cores`). JSON with "hardware" (CPU, the one thread, load before and after).
+physics: falls (when and why), stumbles (a foot on the floor tipped past 20 deg onto its
+edge, the robot staying up: when and why) and the most a foot tilted, stance slide per clip
+(median, p95, max), the CoM's margin in the support polygon (min, 5th percentile), feet
+lifted, QPs that met the CoM limit only loosened (`dynamic_fallbacks`) or not at all
+(`com_fallbacks`); against today's unbalanced IK (`pinned_ik`, what the pinned simulation
+gets) on the same clips: keypoint error of hands and head and CPU time per frame (thread
+time of `step`; pinned to one core unless `--all-cores`). JSON with "hardware" (CPU, the one thread, load before and after).
 
 `--reactors streamed`: instead of the file's reactors, the model's (`--model`, default the
 shipped weights) streamed reactions to the same clips' actors, one actor frame at a time as

@@ -148,7 +148,9 @@ class SimSink:
         m = self.metrics.result().as_dict()
         return {"sink": self.name, "mode": self.mode, "control_hz": 1.0 / self.dt_ctrl,
                 "ticks": self.ticks, "fell": m["fell"], "fall_time_s": m["fall_time"],
-                "fall_reason": m["fall_reason"], "stance_slide_m": m["stance_slide"],
+                "fall_reason": m["fall_reason"], "stumble_time_s": m["stumble_time"],
+                "stumble_reason": m["stumble_reason"], "foot_tilt_max_deg": m["foot_tilt_max"],
+                "stance_slide_m": m["stance_slide"],
                 "com_margin_min_m": m["com_margin_min"],
                 "tracking_rms_rad": m["tracking_rms"], "tracking_max_rad": m["tracking_max"],
                 "limit_hit_ticks": m["limit_hit_ticks"], "self_collision_ticks": m["self_collision_ticks"]}
