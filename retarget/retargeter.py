@@ -1,7 +1,14 @@
 """The Retargeter: one human frame in, the robot's joint targets and root pose out.
 
-Per frame: validate -> scale the human to the robot -> IK (or the direct fallback) warm
-started from the previous frame -> fingers -> filter -> clip to the joint ranges. The
+Per frame: validate -> scale the human to the robot -> ground it -> IK (or the direct
+fallback) warm started from the previous frame -> fingers -> filter -> clip to the joint
+ranges. Grounding, while the IK balances the robot on its feet (follow, stand): the
+scaled person's lower foot is put on the robot's floor, at the first frame exactly, then
+followed at `ground_speed`; a person whose body is not the skeleton's (the model's
+reactor, a clip without its subject's shape) would otherwise float above the floor or
+stand in it, where a robot on its feet cannot follow their hands and head. The pinned
+IK (no balance) takes the person's height as it comes: the root goes where the pelvis
+does. The
 object keeps the IK configuration and the filter between calls; `reset()` forgets both.
 `step` is the streaming path (causal filter). `run(clip, offline=True)` is the clip
 path: per-frame IK unfiltered, then the zero-phase trajectory smoother (`smoothing.py`).
@@ -45,6 +52,11 @@ class RetargetConfig:
     # The offline smoother of `run(clip, offline=True)`: ROBOT_FILTER (the body map's
     # tuned one), a config, or None (offline = per-frame IK, unfiltered).
     smoother: SmootherConfig | str | None = ROBOT_FILTER
+    # While the IK balances (follow, stand): how fast the ground follows the person's lower
+    # foot after the first frame [robot heights per second] (a jump barely moves it; a
+    # slow drift of the person's height is taken up); None: not grounded (the scaled
+    # person's height as it comes, as in the pinned IK).
+    ground_speed: float | None = 0.05
 
 
 class RobotFrame(NamedTuple):
@@ -101,6 +113,11 @@ class Retargeter:
         self._root_f = next(i for i, f in enumerate(self.robot.body_map.frames)
                             if f.human == "pelvis")
         self._lo, self._hi = self.robot.joint_limits[:, 0], self.robot.joint_limits[:, 1]
+        # grounding (a balancer only): each foot's body-map frames, their heights standing
+        self._feet = [(np.array(f.frames), f.rest_z) for f in balancer.feet] if balancer else []
+        if self.config.ground_speed is not None and not self.config.ground_speed >= 0:
+            raise RetargetError(f"ground_speed must be >= 0 robot heights per second or None; "
+                                f"got {self.config.ground_speed!r}")
         self._n = n
         self.reset()
 
@@ -126,6 +143,7 @@ class Retargeter:
         """Forget the warm start and the filter state; the next frame is frame 0."""
         self.frame = 0
         self._last_quat = None
+        self.ground = 0.0  # [m] taken off the targets' height (see the module doc)
         if self.ik is not None:
             self.ik.reset()
         if self._filter is not None:
@@ -146,6 +164,7 @@ class Retargeter:
         else:
             raise RetargetError(f"frame {frame}: expected a pose (56, 3) or joint positions "
                                 f"(55, 3), got shape {x.shape}")
+        targets = self._grounded(targets)
         fingers = self.hands(pose) if pose is not None and len(self.hands) else None
         if fingers is not None and self.ik is not None and self.ik.holds_fingers:
             self.ik.hold(self.hands.qpos_index, fingers)
@@ -163,6 +182,21 @@ class Retargeter:
         self._last_quat = root_quat
         self.frame += 1
         return RobotFrame(np.clip(q, self._lo, self._hi), root_pos, root_quat, targets)
+
+    def _grounded(self, targets: np.ndarray) -> np.ndarray:
+        """The targets with the person's lower foot on the floor (module doc)."""
+        speed = self.config.ground_speed
+        if speed is None or not self._feet:
+            return targets
+        low = min(float((targets[fr, 2] - z).min()) for fr, z in self._feet)
+        if self.frame == 0:
+            self.ground = low
+        else:
+            step = speed * self.robot.height * self.dt
+            self.ground += min(max(low - self.ground, -step), step)
+        out = targets.copy()
+        out[:, 2] -= self.ground
+        return out
 
     def _solve(self, pose, targets, rots) -> np.ndarray:
         if self.ik is not None:

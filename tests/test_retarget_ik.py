@@ -13,6 +13,7 @@ from marrs.skeleton import JOINT_INDEX
 from retarget.errors import RetargetError
 from retarget.filtering import OneEuroFilter
 from retarget.frames import positions_to_human, positions_to_mujoco, rotations_to_mujoco
+from retarget.ik import IKConfig
 from retarget.quality import evaluate, frame_positions, jitter
 from retarget.retargeter import RetargetConfig, Retargeter
 from retarget.robots import load_robot
@@ -292,7 +293,8 @@ def test_human_hand_shapes_show_on_the_humanoid_fingers(shape, robots):
 
 def test_subject_skeleton_keeps_a_tall_subject_on_the_floor(robots):
     """A 1.90 m subject standing: with their skeleton the robot stands at its own height;
-    with the default 1.70 m one it would float."""
+    with the default 1.70 m one the pinned IK floats (it takes the person's height as it
+    comes; the balanced IK grounds the person: the next test)."""
     from marrs.skeleton import Skeleton
 
     tall = Skeleton.default(1.90)
@@ -303,6 +305,62 @@ def test_subject_skeleton_keeps_a_tall_subject_on_the_floor(robots):
         assert own.root_pos[2] == pytest.approx(standing_root_height(robot), abs=0.005), name
         default = Retargeter(robot).step(pose)
         assert default.root_pos[2] > standing_root_height(robot) + 0.02 * robot.height, name
+
+
+def test_the_balanced_ik_puts_a_tall_or_short_person_on_the_floor(robots):
+    """On the default skeleton a 1.90 m subject's scaled person floats and a 1.50 m one's
+    stands in the floor; while the IK balances, their lower foot is put on the floor."""
+    from marrs.skeleton import Skeleton
+
+    for height, sign in ((1.90, 1), (1.50, -1)):
+        pose = tpose()
+        pose[55, 1] = Skeleton.default(height).pelvis_standing_height()
+        for name, robot in robots.items():
+            for legs in ("follow", "stand"):
+                rt = Retargeter(robot, RetargetConfig(ik=IKConfig(legs=legs)))
+                feet = [(np.array(f.frames), f.rest_z) for f in rt.ik.balancer.feet]
+                got = rt.step(pose)
+                low = min(float((got.targets[fr, 2] - z).min()) for fr, z in feet)
+                assert low == pytest.approx(0.0, abs=1e-9), (name, legs, height)
+                assert sign * rt.ground > 0.02 * robot.height, (name, legs, height)
+                raw = Retargeter(robot, RetargetConfig(ik=IKConfig(legs=legs), ground_speed=None))
+                assert np.allclose(raw.step(pose).targets[:, 2] - rt.ground, got.targets[:, 2])
+
+
+def test_the_ground_follows_the_persons_lower_foot_at_ground_speed_only(robots):
+    """Causal grounding: the first frame's lower foot on the floor exactly; a jump of the
+    person's whole body moves the ground at ground_speed at most, and it comes back."""
+    robot = robots["g1"]
+    base = tpose()
+    rt = Retargeter(robot, RetargetConfig(ik=IKConfig(legs="follow"), ground_speed=0.05))
+    first = rt.step(base)
+    feet = [(np.array(f.frames), f.rest_z) for f in rt.ik.balancer.feet]
+
+    def lower_foot(frame):
+        return min(float((frame.targets[fr, 2] - z).min()) for fr, z in feet)
+    assert lower_foot(first) == pytest.approx(0.0, abs=1e-9)
+    up = base.copy()
+    up[55, 1] += 0.10  # the whole person 10 cm up for 6 frames (a jump), then down
+    per_frame = 0.05 * robot.height / 30
+    grounds = [rt.ground]
+    for x in [up] * 6 + [base] * 40:
+        rt.step(x)
+        grounds.append(rt.ground)
+    steps = np.abs(np.diff(grounds))
+    assert steps.max() <= per_frame + 1e-12 and max(grounds) > 0  # it moved, slowly
+    assert max(grounds) <= 6 * per_frame + 1e-12  # six frames up: six steps at most
+    assert grounds[-1] == pytest.approx(grounds[0], abs=1e-9)  # and came back
+
+
+def test_a_bad_ground_speed_is_refused_and_the_pinned_ik_is_not_grounded(robots):
+    for bad in (-1.0, float("nan")):
+        with pytest.raises(RetargetError, match="ground_speed must be >= 0 .* got"):
+            Retargeter(robots["op3"], RetargetConfig(ground_speed=bad))
+    pose = tpose()
+    pose[55, 1] += 0.3  # the person 30 cm up: the pinned IK's root goes with them
+    a = Retargeter(robots["op3"], RetargetConfig(ground_speed=0.05)).step(pose)
+    b = Retargeter(robots["op3"], RetargetConfig(ground_speed=None)).step(pose)
+    assert np.array_equal(a.targets, b.targets)
 
 
 @pytest.mark.parametrize("name", ROBOTS)
