@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from model_util import micro_config, random_model
 
+from controller.cli.demo import free_root_summary
 from controller.sources.replay import load_actor
 from controller.stops import EXIT_STATUS, exit_status, help_text, kind_of
 
@@ -63,6 +64,8 @@ def test_the_free_sim_sink_stands_on_the_balanced_commands(model):
     m = rep["sinks"][0]
     assert m["mode"] == "free" and not m["fell"] and sink.fall is None
     assert m["stumble_time_s"] is None and m["stumble_reason"] is None and m["foot_tilt_max_deg"] < 5
+    line = free_root_summary(m)  # what `reactor demo` prints of it
+    assert line.startswith("free root: no fall, no stumble (feet tilted at most ") and "CoM margin min " in line
     # free: the root is physics', it moved off its start without being put back
     z0 = rest.root_pos[2]
     assert abs(sink.physics.root_pose()[0][2] - z0) < 0.1 * robot.height
@@ -84,6 +87,7 @@ def test_a_fall_in_run_holds_stops_and_turns_torque_off(model):
     assert rep["exit_status"] == 5
     assert sink.limp  # torque off
     assert rep["sinks"][0]["fell"] and rep["sinks"][0]["fall_time_s"] < 1.5
+    assert free_root_summary(rep["sinks"][0]).startswith("free root: fell: root ")
     stop = [e for e in rep["events"] if e["what"] == "stop"]
     assert stop and stop[0]["kind"] == "fall"
 

@@ -93,6 +93,19 @@ def run(args: argparse.Namespace) -> int:
     print("  stages p50/p99 [ms]: " + ", ".join(f"{k} {v['p50']}/{v['p99']}" for k, v in st.items()))
     print(f"  tracking error RMS {sink['tracking_rms_rad']:.4f} rad, max {sink['tracking_max_rad']:.3f} rad; "
           f"safety {report['safety']}; retarget failures {report['retarget_failures']}")
+    if sink.get("mode") == "free":
+        print("  " + free_root_summary(sink))
     rrd = f", {args.rrd}" if args.rrd else ""
     print(f"  wrote {out}, {out.with_suffix('.json')}, {out.with_suffix('.jsonl')}{rrd} in {report['wall_s']} s")
     return 0 if report["stopped_by"] == "end of stream" else 1
+
+
+def free_root_summary(sink: dict) -> str:
+    """One line on the simulated robot on its own feet (a free-root sim sink's report)."""
+    fall = f"fell: {sink['fall_reason']} at {sink['fall_time_s']:.2f} s" if sink["fell"] else "no fall"
+    stumble = (f"stumbled at {sink['stumble_time_s']:.2f} s: {sink['stumble_reason']}"
+               if sink["stumble_time_s"] is not None else "no stumble")
+    margin = sink["com_margin_min_m"]
+    return (f"free root: {fall}, {stumble} (feet tilted at most {sink['foot_tilt_max_deg']:.1f} deg); "
+            f"stance slide {100 * sink['stance_slide_m']:.2f} cm, CoM margin min "
+            + ("-" if margin is None else f"{100 * margin:.1f} cm"))
