@@ -8,9 +8,10 @@ followed at `ground_speed`; a person whose body is not the skeleton's (the model
 reactor, a clip without its subject's shape) would otherwise float above the floor or
 stand in it, where a robot on its feet cannot follow their hands and head. The pinned
 IK (no balance) takes the person's height as it comes: the root goes where the pelvis
-does. The
-object keeps the IK configuration and the filter between calls; `reset()` forgets both.
-`step` is the streaming path (causal filter). `run(clip, offline=True)` is the clip
+does.
+
+The object keeps the IK configuration and the filter between calls; `reset()` forgets
+both. `step` is the streaming path (causal filter). `run(clip, offline=True)` is the clip
 path: per-frame IK unfiltered, then the zero-phase trajectory smoother (`smoothing.py`).
 """
 

@@ -6,9 +6,8 @@ causal filter) with `legs` = follow / stand, and played in free-root physics (si
 simulate.py, 500 Hz, position servos): falls (when and why), stumbles (a foot on the floor
 tipped onto its edge, the robot staying up: when and why) and the most a foot on the floor
 tilted, stance slide per clip (each stance's drift from where it began, summed: sim/
-metrics.py), the CoM's margin in the
-support polygon of the feet on the floor (min and 5th percentile of the ticks, per clip
-and over all), feet lifted by the IK. Against the unbalanced IK on the same clips (what
+metrics.py), the CoM's margin in the support polygon of the feet on the floor (min and 5th
+percentile of the ticks, per clip and over all), feet lifted by the IK. Against the unbalanced IK on the same clips (what
 the pinned simulation gets): keypoint error of hands and head, and the retargeting's CPU
 time per frame (the thread's CPU time of `step`, every frame of every clip, first frames
 excluded), their ratio and difference.

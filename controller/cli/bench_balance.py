@@ -9,7 +9,8 @@ edge, the robot staying up: when and why) and the most a foot tilted, stance sli
 lifted, QPs that met the CoM limit only loosened (`dynamic_fallbacks`) or not at all
 (`com_fallbacks`); against today's unbalanced IK (`pinned_ik`, what the pinned simulation
 gets) on the same clips: keypoint error of hands and head and CPU time per frame (thread
-time of `step`; pinned to one core unless `--all-cores`). JSON with "hardware" (CPU, the one thread, load before and after).
+time of `step`; pinned to one core unless `--all-cores`). JSON with "hardware" (CPU, the
+one thread, load before and after).
 
 `--reactors streamed`: instead of the file's reactors, the model's (`--model`, default the
 shipped weights) streamed reactions to the same clips' actors, one actor frame at a time as
