@@ -7,10 +7,10 @@ simulate.py, 500 Hz, position servos): falls (when and why), stumbles (a foot on
 tipped onto its edge, the robot staying up: when and why) and the most a foot on the floor
 tilted, stance slide per clip (each stance's drift from where it began, summed: sim/
 metrics.py), the CoM's margin in the support polygon of the feet on the floor (min and 5th
-percentile of the ticks, per clip and over all), feet lifted by the IK. Against the unbalanced IK on the same clips (what
-the pinned simulation gets): keypoint error of hands and head, and the retargeting's CPU
-time per frame (the thread's CPU time of `step`, every frame of every clip, first frames
-excluded), their ratio and difference.
+percentile of the ticks, per clip and over all), feet lifted by the IK. Against the
+unbalanced IK on the same clips (what the pinned simulation gets): keypoint error of hands
+and head, and the retargeting's CPU time per frame (the thread's CPU time of `step`, every
+frame of every clip, first frames excluded), their ratio and difference.
 """
 
 from __future__ import annotations
