@@ -504,7 +504,7 @@ class Balancer:
         """Where the person's foot i puts the robot's foot body: xy, heading, and how high
         its frames are above their standing height [m] (the lowest of them)."""
         f = self.feet[i]
-        fr, x_axis, offset, frames = self._foot_consts[i]
+        fr, x_axis, offset, _ = self._foot_consts[i]
         # The foot's heading: its rotation (the frame's, taken back to the foot's) against
         # the standing one, about z: the first column of r_foot rest_rot^T, in xy
         if rot is not None:
@@ -515,8 +515,17 @@ class Balancer:
         # The foot body's origin: the frame's, less its offset turned to that heading
         cy, sy = math.cos(yaw), math.sin(yaw)
         origin = pos[fr, :2] - (cy * offset[0] - sy * offset[1], sy * offset[0] + cy * offset[1])
-        up = float((pos[frames, 2] - f.rest_z).min())
-        return origin, yaw, up
+        return origin, yaw, self._up(i, pos)
+
+    def _up(self, i: int, pos: np.ndarray) -> float:
+        """How high the person's foot i is above the floor [m]: its frames' targets `pos`
+        against their standing heights, the lowest of them."""
+        return float((pos[self._foot_consts[i][3], 2] - self.feet[i].rest_z).min())
+
+    def lower_foot(self, pos: np.ndarray) -> float:
+        """How high the person's lower foot is above the floor [m] (the Retargeter's
+        grounding)."""
+        return min(self._up(i, pos) for i in range(len(self.feet)))
 
     def update(self, pos: np.ndarray, rot: np.ndarray | None, cfg: mink.Configuration,
                first: bool, dt: float = 1 / 30) -> list:

@@ -114,8 +114,6 @@ class Retargeter:
         self._root_f = next(i for i, f in enumerate(self.robot.body_map.frames)
                             if f.human == "pelvis")
         self._lo, self._hi = self.robot.joint_limits[:, 0], self.robot.joint_limits[:, 1]
-        # grounding (a balancer only): each foot's body-map frames, their heights standing
-        self._feet = [(np.array(f.frames), f.rest_z) for f in balancer.feet] if balancer else []
         if self.config.ground_speed is not None and not self.config.ground_speed >= 0:
             raise RetargetError(f"ground_speed must be >= 0 robot heights per second or None; "
                                 f"got {self.config.ground_speed!r}")
@@ -187,17 +185,17 @@ class Retargeter:
     def _grounded(self, targets: np.ndarray) -> np.ndarray:
         """The targets with the person's lower foot on the floor (module doc)."""
         speed = self.config.ground_speed
-        if speed is None or not self._feet:
+        balancer = self.ik.balancer if self.ik is not None else None
+        if speed is None or balancer is None:
             return targets
-        low = min(float((targets[fr, 2] - z).min()) for fr, z in self._feet)
+        low = balancer.lower_foot(targets)
         if self.frame == 0:
             self.ground = low
         else:
             step = speed * self.robot.height * self.dt
             self.ground += min(max(low - self.ground, -step), step)
-        out = targets.copy()
-        out[:, 2] -= self.ground
-        return out
+        targets[:, 2] -= self.ground  # (a new array each frame: the scaled person's)
+        return targets
 
     def _solve(self, pose, targets, rots) -> np.ndarray:
         if self.ik is not None:
